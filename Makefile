@@ -1,0 +1,28 @@
+# make test: create .venv, install morphid with its test extras, run the suite.
+# make demo: the main job on embedded defaults (grows with the pipeline).
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+DEMO_HOME ?= $(CURDIR)/.morphid-demo
+
+.PHONY: test demo bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "morphid needs Python 3.11 (PyBullet wheels)"'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $@
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+demo: $(STAMP)
+	$(BIN)/morphid demo --home $(DEMO_HOME)
+
+bench: $(STAMP)
+	$(BIN)/python bench/robot.py
+
+clean:
+	rm -rf $(VENV) $(DEMO_HOME) .pytest_cache

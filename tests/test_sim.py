@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+
+from morphid.schemas.constants import TOTAL_MASS_KG, UPRIGHT_LIMIT_RAD
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.seeding import rng_for
+from morphid.workers.bullet import pybullet
+from morphid.workers.posture import REJECTION_REASONS, find_rest_posture
+from morphid.workers.sampling import sample_valid
+from morphid.workers.sim import PhysicsSession
+
+PAPER_EXAMPLE = RobotCode.parse("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1")
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    with PhysicsSession(tmp_path_factory.mktemp("urdf")) as s:
+        yield s
+
+
+def test_loads_with_twelve_revolute_joints_and_the_spec_masses(session):
+    robot = session.load(PAPER_EXAMPLE)
+    p = robot.client
+    kinds = [p.getJointInfo(robot.body, j)[2] for j in range(p.getNumJoints(robot.body))]
+    assert kinds.count(pybullet.JOINT_REVOLUTE) == 12
+    masses = {robot.link_names[j]: p.getDynamicsInfo(robot.body, j)[0] for j in range(-1, p.getNumJoints(robot.body))}
+    assert masses["base"] == pytest.approx(0.4228)
+    assert masses["leg3_module2"] == pytest.approx(0.10689)
+    assert masses["leg2_link"] == pytest.approx(0.12059)
+    assert sum(masses.values()) == pytest.approx(TOTAL_MASS_KG, abs=1e-3)
+    inertia = p.getDynamicsInfo(robot.body, -1)[2]
+    assert inertia == pytest.approx((2.375e-3,) * 3)  # from the file, not recomputed from shapes
+
+
+def test_accepted_rest_posture_stands_for_1000_more_steps(session):
+    accepted, _ = sample_valid(session, 3, seed=2)
+    for result in accepted:
+        posture = result.posture
+        robot = session.load(result.code)
+        robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
+        robot.step(1000)
+        pose = robot.base_pose()
+        assert np.all(np.abs(pose.euler[:2]) < UPRIGHT_LIMIT_RAD)
+        assert np.linalg.norm(pose.position - posture.base_position) < 0.02
+        assert "base" not in robot.ground_contacts()
+        assert pose.position[2] > robot.foot_positions()[:, 2].max()
+
+
+def test_filter_is_deterministic_and_reports_reasons(session):
+    first = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, 0))
+    again = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, 0))
+    assert first.accepted and again.accepted
+    assert first.posture.angles == again.posture.angles
+    _, rejected = sample_valid(session, 12, seed=4)
+    assert rejected, "a dozen draws should meet at least one robot that cannot stand"
+    assert all(r.reason in REJECTION_REASONS for r in rejected)
+
+
+def test_client_is_replaced_after_a_bounded_number_of_robots(tmp_path):
+    with PhysicsSession(tmp_path, robots_per_client=2) as session:
+        clients = [session.load(PAPER_EXAMPLE).client for _ in range(3)]
+    assert clients[0] is clients[1] and clients[2] is not clients[0]
