@@ -33,7 +33,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp, PhysicsSession(tmp) as session:
         start = time.perf_counter()
-        results = [r for r, _ in zip(filtered_draws(session, args.seed), range(args.codes))]
+        results = [r for (_, r), _ in zip(filtered_draws(session, args.seed), range(args.codes))]
         wall = time.perf_counter() - start
     accepted = [r for r in results if r.accepted]
     reasons = collections.Counter(r.reason for r in results if not r.accepted)

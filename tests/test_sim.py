@@ -3,10 +3,10 @@ import pytest
 
 from morphid.schemas.constants import TOTAL_MASS_KG, UPRIGHT_LIMIT_RAD
 from morphid.schemas.morphology import RobotCode
-from morphid.schemas.seeding import rng_for
+from morphid.schemas.seeding import Purpose, rng_for
 from morphid.workers.bullet import pybullet
 from morphid.workers.posture import REJECTION_REASONS, find_rest_posture
-from morphid.workers.sampling import sample_valid
+from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
 PAPER_EXAMPLE = RobotCode.parse("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1")
@@ -33,8 +33,8 @@ def test_loads_with_twelve_revolute_joints_and_the_spec_masses(session):
 
 
 def test_accepted_rest_posture_stands_for_1000_more_steps(session):
-    accepted, _ = sample_valid(session, 3, seed=2)
-    for result in accepted:
+    accepted, _ = take_accepted(session, 3, seed=2)
+    for _, result in accepted:
         posture = result.posture
         robot = session.load(result.code)
         robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
@@ -47,13 +47,13 @@ def test_accepted_rest_posture_stands_for_1000_more_steps(session):
 
 
 def test_filter_is_deterministic_and_reports_reasons(session):
-    first = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, 0))
-    again = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, 0))
+    first = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, Purpose.SAMPLING, 0, 0))
+    again = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, Purpose.SAMPLING, 0, 0))
     assert first.accepted and again.accepted
     assert first.posture.angles == again.posture.angles
-    _, rejected = sample_valid(session, 12, seed=4)
-    assert rejected, "a dozen draws should meet at least one robot that cannot stand"
-    assert all(r.reason in REJECTION_REASONS for r in rejected)
+    _, rejected = take_accepted(session, 6, seed=4)
+    assert rejected, "six accepted robots should come with at least one that cannot stand"
+    assert set(rejected) <= set(REJECTION_REASONS)
 
 
 def test_client_is_replaced_after_a_bounded_number_of_robots(tmp_path):

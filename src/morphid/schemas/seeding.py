@@ -1,14 +1,23 @@
 """Deterministic random streams keyed by where a draw happens, not by who does it.
 
-Every draw derives from (job seed, shard index, robot index, trial index, ...), so a job
-gives the same data whatever the number of workers or the order they run in.
+Every draw derives from (job seed, purpose, indices...), so a job gives the same data
+whatever the number of workers or the order they run in. The purpose tag keeps the
+streams of different kinds of draw apart.
 """
 
 from __future__ import annotations
 
+import enum
+
 import numpy as np
 
 
-def rng_for(seed: int, *keys: int) -> np.random.Generator:
-    """An independent generator for one (seed, key...) address."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), *map(int, keys)]))
+class Purpose(enum.IntEnum):
+    SAMPLING = 1  # keys: shard (stream), draw
+    BABBLING = 2  # keys: robot index, trial attempt
+    SPLIT = 3  # keys: none
+
+
+def rng_for(seed: int, purpose: Purpose, *keys: int) -> np.random.Generator:
+    """An independent generator for one (seed, purpose, key...) address."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(purpose), *map(int, keys)]))

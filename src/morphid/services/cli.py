@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from morphid import __version__
+from morphid.schemas.constants import DEFAULT_STEPS, DEFAULT_TRIALS
+from morphid.schemas.generation import DEFAULT_SHARD_SIZE
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
 
 
@@ -43,12 +45,12 @@ def cmd_robot_urdf(args: argparse.Namespace) -> int:
 
 
 def _check(code: RobotCode, seed: int):
-    from morphid.schemas.seeding import rng_for
+    from morphid.schemas.seeding import Purpose, rng_for
     from morphid.workers.posture import find_rest_posture
     from morphid.workers.sim import PhysicsSession
 
     session = PhysicsSession()
-    return session, find_rest_posture(session, code, rng_for(seed, 0))
+    return session, find_rest_posture(session, code, rng_for(seed, Purpose.SAMPLING, 0, 0))
 
 
 def cmd_robot_check(args: argparse.Namespace) -> int:
@@ -69,7 +71,7 @@ def cmd_robot_sample(args: argparse.Namespace) -> int:
         raise UsageError(f"-n must be at least 1, got {args.n}")
     accepted = drawn = 0
     with PhysicsSession() as session, tqdm(total=args.n, unit="robot", file=sys.stderr, disable=args.quiet) as bar:
-        for result in filtered_draws(session, args.seed):
+        for _, result in filtered_draws(session, args.seed):
             drawn += 1
             if result.accepted:
                 accepted += 1
@@ -93,6 +95,52 @@ def cmd_robot_render(args: argparse.Namespace) -> int:
     image = render(session.load(code), result.posture, args.width, args.height)
     session.close()
     print(save_png(image, args.out))
+    return 0
+
+
+def _validation_message(error) -> str:
+    """A pydantic ValidationError as one line naming each offending field."""
+    return "; ".join(f"{'.'.join(map(str, e['loc'])) or 'spec'}: {e['msg']}" for e in error.errors())
+
+
+def _generate_spec(args: argparse.Namespace):
+    from pydantic import ValidationError
+
+    from morphid.schemas.generation import GenerateSpec
+
+    try:
+        return GenerateSpec(robots=args.robots, seed=args.seed, shard_size=args.shard_size,
+                            babbling={"trials": args.trials, "steps": args.steps})
+    except ValidationError as e:
+        raise UsageError(_validation_message(e)) from None
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from morphid.schemas.dataset_format import validate_dataset_id
+    from morphid.workers.generate import DatasetExistsError, run_generation
+
+    spec = _generate_spec(args)
+    out = args.out.resolve()
+    try:
+        dataset_id = validate_dataset_id(args.id or out.name)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    with tqdm(total=spec.robots, unit="robot", file=sys.stderr) as bar:
+        def progress(p) -> None:
+            bar.update(p.robots_done - bar.n)
+            bar.set_postfix(shards=f"{p.shards_done}/{p.shards_total}", rate=f"{p.robots_per_s:.2f}/s")
+
+        try:
+            info = run_generation(spec, str(out), dataset_id, args.ray_address, args.workers, progress)
+        except DatasetExistsError as e:
+            raise UsageError(str(e)) from None
+    megabytes = sum(s.bytes for s in info.shards) / 1e6
+    rejected = ", ".join(f"{k} {v}" for k, v in sorted(info.counts.rejected.items())) or "none"
+    print(f"{info.dataset_id}: {info.counts.robots} robots accepted, {info.counts.trials} trials; "
+          f"rejected: {rejected}; dropped for falls: {info.counts.dropped_for_falls}; "
+          f"{megabytes:.1f} MB in {len(info.shards)} shards at {out}")
     return 0
 
 
@@ -129,6 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.set_defaults(func=cmd_robot_render)
+
+    p = top.add_parser("generate", help="generate a dataset on Ray: sample, babble, write Parquet shards")
+    p.add_argument("--robots", type=int, required=True, help="robots in the dataset")
+    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, help="babbling trials per robot")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="gait cycles per trial")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE, help="robots per shard")
+    p.add_argument("--out", type=Path, required=True, help="dataset folder (must not hold a dataset yet)")
+    p.add_argument("--id", help="dataset id (default: the folder name)")
+    p.add_argument("--workers", type=int, help="CPUs of the local Ray (default: all)")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: RAY_ADDRESS or local)")
+    p.set_defaults(func=cmd_generate)
 
     p = top.add_parser("demo", help="run the pipeline on embedded defaults")
     p.add_argument("--home", type=Path, default=Path(".morphid-demo"))

@@ -12,7 +12,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from morphid.workers.render import render, save_png
-from morphid.workers.sampling import sample_valid
+from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
 
@@ -21,9 +21,9 @@ def run_demo(home: Path, robots: int = 4, seed: int = 0) -> list[Path]:
     out = home / "demo"
     out.mkdir(parents=True, exist_ok=True)
     with PhysicsSession(home / "urdf") as session:
-        accepted, rejected = sample_valid(session, robots, seed)
-        print(f"validity filter: {len(accepted)} accepted, {len(rejected)} rejected "
-              f"({len(accepted) / (len(accepted) + len(rejected)):.0%} acceptance)")
+        draws, rejected = take_accepted(session, robots, seed)
+        accepted = [result for _, result in draws]
+        print(f"validity filter: {len(accepted)} accepted, {sum(rejected.values())} rejected {dict(rejected)}")
         pictures = []
         for result in tqdm(accepted, desc="rendering", unit="robot"):
             image = render(session.load(result.code), result.posture)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphid.schemas.constants import (
+    GAIT_PARAMETER_RANGES,
     LEG_COM_M,
     LEG_MASS_KG,
     MODULE_COM_M,
@@ -26,12 +27,13 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import body_mesh
+from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
 from morphid.workers.kinematics import leg_frames, mount_transform
 from morphid.workers.sim import PhysicsSession, SimRobot
 
-REJECTION_REASONS = ("self_collision", "fell", "no_support", "not_settled")
+REJECTION_REASONS = ("self_collision", "fell", "no_support", "not_settled", "fell_moving")
 CANDIDATES = 256  # random postures ranked by kinematics per robot
-SIMULATED = 6  # best-ranked postures simulated before a robot is rejected
+SIMULATED = 10  # best-ranked postures simulated before a robot is rejected
 SETTLE_STEPS = 480  # physics steps from the start pose to rest (2 s)
 STILL_STEPS = 4 * PHYSICS_STEPS_PER_SUBSTEP  # the window in which a settled robot must not move
 STILL_DISTANCE_M = 0.003
@@ -39,6 +41,8 @@ STILL_ANGLE_RAD = 0.01
 BODY_CLEARANCE_M = 0.01  # body above the ground, beyond its own radius
 MIN_SUPPORT_MARGIN = 0.15  # centre of mass inside the support, as a fraction of its length
 MIN_HALF_WIDTH_M = 0.04  # feet this far from the sagittal plane at least
+PITCH_WEIGHT = 1.0
+MOTION_PROBE_STEPS = 5  # gait cycles a rest posture must survive
 
 
 @dataclass(frozen=True)
@@ -111,12 +115,23 @@ def rank_candidates(code: RobotCode, right: np.ndarray) -> np.ndarray:
         & (body_height > body_radius + BODY_CLEARANCE_M)
         & (half_width > MIN_HALF_WIDTH_M)
     )
-    score = margin - pitch
+    score = margin - PITCH_WEIGHT * pitch
     order = np.argsort(-score, kind="stable")
     return order[plausible[order]]
 
 
-def _judge(robot: SimRobot, angles: np.ndarray) -> tuple[str | None, RestPosture | None]:
+def _keeps_standing(robot: SimRobot, posture: RestPosture, rng: np.random.Generator) -> bool:
+    """The paper's generation filter also drops robots that slip over while they move:
+    a short babble with the default gait ranges, from the settled pose."""
+    robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
+    for parameters in draw_gait_parameters(rng, GAIT_PARAMETER_RANGES, MOTION_PROBE_STEPS):
+        walk_cycle(robot, posture.normalised, parameters)
+        if has_fallen(robot):
+            return False
+    return True
+
+
+def _judge(robot: SimRobot, angles: np.ndarray, rng: np.random.Generator) -> tuple[str | None, RestPosture | None]:
     robot.reset(angles)
     if robot.self_collisions():
         return "self_collision", None
@@ -134,6 +149,8 @@ def _judge(robot: SimRobot, angles: np.ndarray) -> tuple[str | None, RestPosture
     if moved > STILL_DISTANCE_M or turned > STILL_ANGLE_RAD:
         return "not_settled", None
     posture = RestPosture(tuple(float(a) for a in angles), tuple(after.position.tolist()), tuple(after.orientation.tolist()))
+    if not _keeps_standing(robot, posture, rng):
+        return "fell_moving", None
     return None, posture
 
 
@@ -153,7 +170,7 @@ def find_rest_posture(
     reasons: dict[str, int] = {}
     first_reason = None
     for tried, index in enumerate(ranked, start=1):
-        reason, posture = _judge(robot, full_posture(right[index]))
+        reason, posture = _judge(robot, full_posture(right[index]), rng)
         if posture is not None:
             return FilterResult(code, posture, None, tried, time.perf_counter() - start, reasons)
         reasons[reason] = reasons.get(reason, 0) + 1

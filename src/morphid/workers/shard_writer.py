@@ -1,0 +1,234 @@
+"""Writes a dataset: trial shards while a job runs, then meta/ once at commit.
+
+Every file is written whole or not at all (temp file, fsync, rename on local disk; one
+object put on an object store), and info.json goes last, so a reader either sees a
+complete dataset or none. The layout itself is defined in schemas.dataset_format.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import posixpath
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.fs as pafs
+import pyarrow.parquet as pq
+
+from morphid.schemas.constants import NUM_FEATURES
+from morphid.schemas.dataset_format import (
+    INFO_PATH,
+    ROBOTS_PATH,
+    STATS_PATH,
+    DatasetInfo,
+    FeatureStats,
+    ShardInfo,
+    TrialRecord,
+    column_array,
+    field_shape,
+    parquet_write_options,
+    resolve_path,
+    robots_schema,
+    shard_path,
+    table_features,
+    trial_schema,
+    verify_shard,
+)
+
+
+def rows_to_table(rows: Sequence[object], schema: pa.Schema) -> pa.Table:
+    """A table of `schema` with one row per object; each column is read from the attribute
+    of the same name, so the schema alone decides what is stored. Rows are TrialRecords
+    for trial_schema, or any objects with robots_schema's attribute names for robots."""
+    return pa.Table.from_arrays([_column(rows, f) for f in schema], schema=schema)
+
+
+def write_shard(
+    data: pa.Table | Sequence[TrialRecord],
+    path: str | os.PathLike[str],
+    filesystem: pafs.FileSystem | None = None,
+) -> ShardInfo:
+    """Write one shard atomically and return what info.json records about it.
+
+    `path` is a local path or URI (or a path inside `filesystem`) ending in a shard name
+    such as data/shard-00000.parquet. Records are laid out with the trial schema their
+    own shapes imply.
+    """
+    table = data if isinstance(data, pa.Table) else _records_table(list(data))
+    if table.num_rows == 0:
+        raise ValueError(f"{os.fspath(path)}: a shard holds at least one trial, got none")
+    filesystem, path = (filesystem, os.fspath(path)) if filesystem else resolve_path(path)
+    name = posixpath.basename(path)
+    shard_path(name)  # rejects a name that info.json could not list
+    buffer = _parquet_bytes(table)
+    _atomic_write(filesystem, path, buffer)
+    return ShardInfo(
+        name=name,
+        rows=table.num_rows,
+        robots=pc.count_distinct(table.column("robot_index")).as_py(),
+        sha256=hashlib.sha256(buffer).hexdigest(),
+        bytes=buffer.size,
+    )
+
+
+def commit_dataset(
+    root: str | os.PathLike[str],
+    info: DatasetInfo,
+    robots_table: pa.Table,
+    shards: Sequence[ShardInfo],
+) -> DatasetInfo:
+    """Publish a dataset: check the shards, write robots.parquet and stats.json, then
+    info.json last. Returns the info as written (with `shards` as its shard list).
+
+    Refuses (ShardIntegrityError or ValueError) when a shard is missing or altered, when
+    the counts in `info` disagree with the files, or when robot indices are not a dense
+    0..N-1 shared by robots.parquet and the shards.
+    """
+    filesystem, base = resolve_path(root)
+    final = DatasetInfo.model_validate(
+        info.model_dump() | {"shards": [s.model_dump() for s in shards]}
+    )
+    if not final.shards:
+        raise ValueError(f"dataset {final.dataset_id}: nothing to commit, no shards given")
+    for shard in final.shards:
+        verify_shard(filesystem, base, shard)
+    robots = robots_table.cast(robots_schema())
+    _check_counts(final, robots, sum(s.rows for s in final.shards))
+    stats = _feature_stats(filesystem, base, final, robots)
+    _atomic_write(filesystem, posixpath.join(base, ROBOTS_PATH), _parquet_bytes(robots))
+    _atomic_write(filesystem, posixpath.join(base, STATS_PATH), stats.model_dump_json(indent=2).encode())
+    _atomic_write(filesystem, posixpath.join(base, INFO_PATH), final.model_dump_json(indent=2).encode())
+    return final
+
+
+@dataclass
+class _Moments:
+    """Mean and sum of squared deviations, merged batch by batch (Chan et al.), in float64,
+    so stats over millions of sub-steps need one shard in memory and lose no precision."""
+
+    count: int = 0
+    mean: np.ndarray = field(default_factory=lambda: np.zeros(NUM_FEATURES))
+    m2: np.ndarray = field(default_factory=lambda: np.zeros(NUM_FEATURES))
+
+    def add(self, batch: np.ndarray) -> None:
+        batch = np.asarray(batch, dtype=np.float64)
+        n = len(batch)
+        if n == 0:
+            return
+        batch_mean = batch.mean(axis=0)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.m2 = self.m2 + ((batch - batch_mean) ** 2).sum(axis=0) + delta**2 * self.count * n / total
+        self.mean = self.mean + delta * n / total
+        self.count = total
+
+    def stats(self) -> FeatureStats:
+        std = np.sqrt(self.m2 / self.count)
+        return FeatureStats(count=self.count, mean=self.mean.tolist(), std=std.tolist())
+
+
+_STATS_COLUMNS = ["robot_index", "code", "targets", "base_position", "base_orientation", "joint_positions"]
+
+
+def _feature_stats(
+    filesystem: pafs.FileSystem, base: str, info: DatasetInfo, robots: pa.Table
+) -> FeatureStats:
+    """Per-feature moments over every shard, read one at a time; on the way, check that
+    the trials belong to the robots of robots.parquet and that every robot has trials."""
+    robot_codes = np.empty(robots.num_rows, dtype=object)
+    robot_codes[column_array(robots, "robot_index")] = robots.column("code").to_pylist()
+    seen = np.zeros(robots.num_rows, dtype=bool)
+    moments = _Moments()
+    for shard in info.shards:
+        path = posixpath.join(base, shard_path(shard.name))
+        table = pq.read_table(path, columns=_STATS_COLUMNS, filesystem=filesystem)
+        seen[_check_robots(shard.name, table, robot_codes)] = True
+        features = table_features(table)
+        if features.shape[1] != info.generation.babbling.substeps:
+            raise ValueError(
+                f"shard {shard.name}: trials have {features.shape[1]} sub-steps, the babbling "
+                f"settings give {info.generation.babbling.substeps}"
+            )
+        moments.add(features.reshape(-1, NUM_FEATURES))
+    if not seen.all():
+        raise ValueError(f"robots without trials in any shard: robot_index {np.flatnonzero(~seen).tolist()}")
+    return moments.stats()
+
+
+def _check_robots(name: str, table: pa.Table, robot_codes: np.ndarray) -> np.ndarray:
+    """The shard's robot_index column, once each index is known to name a robot of
+    robots.parquet with the same code (workers assign global indices; a slip shows here)."""
+    index = column_array(table, "robot_index")
+    if index.min() < 0 or index.max() >= len(robot_codes):
+        raise ValueError(f"shard {name}: robot_index outside 0..{len(robot_codes) - 1}")
+    if robot_codes[index].tolist() != table.column("code").to_pylist():
+        raise ValueError(f"shard {name}: codes disagree with robots.parquet for the same robot_index")
+    return index
+
+
+def _check_counts(info: DatasetInfo, robots: pa.Table, rows: int) -> None:
+    index = column_array(robots, "robot_index")
+    if not np.array_equal(np.sort(index), np.arange(len(index))):
+        raise ValueError("robots table: robot_index must be dense 0..N-1, each index once")
+    if info.counts.robots != robots.num_rows or info.counts.trials != rows:
+        raise ValueError(
+            f"counts say {info.counts.robots} robots and {info.counts.trials} trials; the files "
+            f"hold {robots.num_rows} robots and {rows} trials"
+        )
+
+
+def _records_table(records: list[TrialRecord]) -> pa.Table:
+    return rows_to_table(records, trial_schema(records[0].steps) if records else trial_schema())
+
+
+def _column(rows: Sequence[object], column: pa.Field) -> pa.Array:
+    values = [getattr(row, column.name) for row in rows]
+    shape = field_shape(column)
+    if not shape:
+        return pa.array(values, type=column.type)
+    for k, value in enumerate(values):
+        if np.shape(value) != shape:
+            raise ValueError(
+                f"row {k}: {column.name} has shape {np.shape(value)}, the schema expects {shape}"
+            )
+    value_type = column.type.value_type.to_pandas_dtype()
+    flat = np.asarray(values, dtype=value_type).reshape(-1)
+    return pa.FixedSizeListArray.from_arrays(pa.array(flat), type=column.type)
+
+
+def _parquet_bytes(table: pa.Table) -> pa.Buffer:
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **parquet_write_options(table.schema))
+    return sink.getvalue()
+
+
+def _atomic_write(filesystem: pafs.FileSystem, path: str, data: pa.Buffer | bytes) -> None:
+    """Write a file so that readers see the old content or the new, never a part."""
+    parent = posixpath.dirname(path)
+    filesystem.create_dir(parent, recursive=True)
+    if not isinstance(filesystem, pafs.LocalFileSystem):
+        with filesystem.open_output_stream(path) as out:  # an object appears whole on close
+            out.write(data)
+        return
+    # Hidden and not *.parquet, so a glob over data/ never picks up a half-written file.
+    temp = posixpath.join(parent, f".{posixpath.basename(path)}.{uuid.uuid4().hex}.tmp")
+    try:
+        with open(temp, "xb") as out:
+            out.write(memoryview(data))
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
+    folder = os.open(parent, os.O_RDONLY)
+    try:
+        os.fsync(folder)  # make the rename itself durable
+    finally:
+        os.close(folder)
