@@ -38,7 +38,7 @@ from morphid.schemas.dataset_format import (
 )
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode, sample_code
-from morphid.schemas.seeding import rng_for
+from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.dataset import Dataset
 from morphid.workers.shard_writer import commit_dataset, rows_to_table, write_shard
 
@@ -49,11 +49,11 @@ ROBOTS_PER_SHARD = (2, 3)  # robots 0-1 in shard 0, robots 2-4 in shard 1
 
 
 def make_codes() -> list[RobotCode]:
-    return [sample_code(rng_for(7, k)) for k in range(sum(ROBOTS_PER_SHARD))]
+    return [sample_code(rng_for(7, Purpose.SAMPLING, k)) for k in range(sum(ROBOTS_PER_SHARD))]
 
 
 def make_trial(code: RobotCode, robot_index: int, trial: int) -> TrialRecord:
-    rng = rng_for(11, robot_index, trial)
+    rng = rng_for(11, Purpose.BABBLING, robot_index, trial)
     q = rng.normal(size=(T + 1, 4))
     return TrialRecord(
         code=str(code),
@@ -297,13 +297,8 @@ def test_trial_record_checks_shapes() -> None:
     assert good.steps == STEPS
 
 
-def test_ray_dataset_reads_the_listed_shards(committed) -> None:
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
-    try:
-        assert Dataset.open(committed.root).ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
-    finally:
-        ray.shutdown()
+def test_ray_dataset_reads_the_listed_shards(committed, ray_local) -> None:
+    assert Dataset.open(committed.root).ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
 
 
 def test_file_uri_roots(tmp_path: Path) -> None:

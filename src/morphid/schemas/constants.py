@@ -98,3 +98,41 @@ WEIGHT_DECAY = 1e-5
 DROPOUT = 0.3
 BATCH_SIZE = 128
 TRAIN_FRACTION = 0.8
+VALIDATION_FRACTION = 0.1  # [decision] of the training robots, held back for early stopping
+LSTM_GRADIENT_CLIP = 1.0  # max gradient norm, models with an LSTM only
+PAPER_EPOCHS = 800
+
+# --- Architecture of the release (spec 5) ----------------------------------------------
+CONV_KERNELS = (8, 5, 3)
+CONV_WIDTH_FACTORS = (1, 2, 1)  # widths H, 2H, H
+SE_REDUCTION = 16
+LSTM_LAYERS = 2
+RELEASE_WIDTH = 512  # H of the authors' release
+
+# --- Published results (spec 6; per head from the paper's Table I) ----------------------
+PAPER_TRAIN_ROBOTS = 160_092
+PAPER_TEST_ROBOTS = 40_023
+PAPER_LEG_ACC = {"OM": 0.96}
+PAPER_JNT_ACC = {  # Jnt 1..6
+    "OM": (0.749, 0.743, 0.746, 0.746, 0.752, 0.744),
+    "OM-rm_xyz": (0.592, 0.586, 0.588, 0.590, 0.590, 0.587),
+    "BL-LSTM": (0.629, 0.629, 0.625, 0.623, 0.631, 0.633),
+    "BL-MLP": (0.267, 0.268, 0.265, 0.263, 0.267, 0.269),
+}
+PAPER_JNT_ACC_MEAN = {"OM": 0.747, "OM-rm_xyz": 0.589, "BL-LSTM": 0.628, "BL-MLP": 0.266}
+PAPER_ERR_DIST_MEAN = {  # d / 6 per head
+    "OM": (0.057, 0.059, 0.059, 0.058, 0.057, 0.058),
+    "OM-rm_xyz": (0.104, 0.107, 0.107, 0.105, 0.106, 0.105),
+    "BL-LSTM": (0.087, 0.088, 0.090, 0.089, 0.087, 0.087),
+    "BL-MLP": (0.271, 0.273, 0.272, 0.274, 0.274, 0.273),
+}
+PAPER_ERR_DIST_MEAN_ALL = {"OM": 0.058, "OM-rm_xyz": 0.106, "BL-LSTM": 0.088, "BL-MLP": 0.273}
+PAPER_ERR_DIST_STD = {
+    "OM": (0.129, 0.131, 0.134, 0.128, 0.128, 0.129),
+    "OM-rm_xyz": (0.172, 0.177, 0.177, 0.172, 0.176, 0.174),
+    "BL-LSTM": (0.152, 0.154, 0.158, 0.155, 0.153, 0.153),
+    "BL-MLP": (0.268, 0.268, 0.268, 0.268, 0.270, 0.269),
+}
+RELEASE_TOT_ACC = 0.778  # the release's best run: 7-head mean
+RELEASE_EXACT_RATE = 0.234
+RELEASE_LEG_ACC_UNORDERED = 0.963

@@ -164,7 +164,7 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
 
 
 def robots_schema() -> pa.Schema:
-    """meta/robots.parquet: one row per robot in the dataset, robot_index dense 0..N-1."""
+    """meta/robots.parquet: one row per robot in the dataset, robot_index unique (0..N-1 for generate jobs)."""
     return pa.schema(
         [
             pa.field("robot_index", pa.int64(), nullable=False),

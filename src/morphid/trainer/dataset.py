@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     import ray.data
     import torch
 
-_ARRAY_COLUMNS = [
+MODEL_COLUMNS = [  # the trial columns the model's view (`model_arrays`) is computed from
     "robot_index", "code", "leg_class", "joint_codes",
     "targets", "base_position", "base_orientation", "joint_positions",
 ]
@@ -73,6 +73,11 @@ class Dataset:
         return self._info
 
     @property
+    def root(self) -> str:
+        """The dataset folder as a path inside `filesystem`."""
+        return self._base
+
+    @property
     def filesystem(self) -> pafs.FileSystem:
         return self._filesystem
 
@@ -96,12 +101,18 @@ class Dataset:
     def arrays(self) -> dict[str, Any]:
         """The model's view, shard by shard: features (N, T, 30) float32, labels (N, 7)
         int64 (leg class, then the six joint codes), robot_index (N,) int64, code (list)."""
-        parts = [_model_arrays(table) for table in self._shard_tables(_ARRAY_COLUMNS)]
+        parts = list(self.shard_arrays())
         merged: dict[str, Any] = {
             key: np.concatenate([p[key] for p in parts]) for key in ("features", "labels", "robot_index")
         }
         merged["code"] = [code for p in parts for code in p["code"]]
         return merged
+
+    def shard_arrays(self) -> Iterator[dict[str, Any]]:
+        """`arrays()` one shard at a time, so a pass over a large dataset (evaluation)
+        never holds more than one shard's features."""
+        for table in self._shard_tables(MODEL_COLUMNS):
+            yield model_arrays(table)
 
     def torch_tensors(self) -> dict[str, torch.Tensor]:
         """`arrays()` as tensors (features, labels, robot_index); codes are not tensors."""
@@ -110,11 +121,12 @@ class Dataset:
         arrays = self.arrays()
         return {key: torch.from_numpy(arrays[key]) for key in ("features", "labels", "robot_index")}
 
-    def ray_dataset(self) -> ray.data.Dataset:
-        """The trial rows as a Ray Dataset over exactly the listed shards (raw columns)."""
+    def ray_dataset(self, columns: list[str] | None = None) -> ray.data.Dataset:
+        """The trial rows as a Ray Dataset over exactly the listed shards (raw columns,
+        all of them or just `columns`)."""
         import ray.data
 
-        return ray.data.read_parquet(self.shard_paths(), filesystem=self._filesystem)
+        return ray.data.read_parquet(self.shard_paths(), filesystem=self._filesystem, columns=columns)
 
     def stats(self) -> FeatureStats:
         """meta/stats.json: per-feature mean/std for normalising the model input."""
@@ -127,7 +139,8 @@ class Dataset:
             yield pq.read_table(path, columns=columns, filesystem=self._filesystem)
 
 
-def _model_arrays(table: pa.Table) -> dict[str, Any]:
+def model_arrays(table: pa.Table) -> dict[str, Any]:
+    """The model's view of a table of trials (MODEL_COLUMNS at least), as in `arrays()`."""
     leg_class = column_array(table, "leg_class")[:, None]
     labels = np.concatenate([leg_class, column_array(table, "joint_codes")], axis=1)
     return {

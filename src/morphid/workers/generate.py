@@ -20,7 +20,11 @@ from morphid.schemas import constants as C
 from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, INFO_PATH, resolve_path, robots_schema
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
+from morphid.workers.progress import ProgressBoard
 from morphid.workers.tasks import CrashOnce, ShardResult, rollout_task, sample_task
+
+
+PROGRESS_INTERVAL_S = 1.0
 
 
 class DatasetExistsError(FileExistsError):
@@ -72,10 +76,12 @@ def ensure_ray(address: str | None = None, num_cpus: int | None = None) -> None:
              log_to_driver=False, configure_logging=False)
 
 
-def submit_shard(plan: ShardPlan, spec: GenerateSpec, root: str, crash: CrashOnce | None = None) -> ray.ObjectRef:
+def submit_shard(
+    plan: ShardPlan, spec: GenerateSpec, root: str, progress: ray.actor.ActorHandle | None = None, crash: CrashOnce | None = None
+) -> ray.ObjectRef:
     """One shard's sample -> rollout chain; Ray passes the sample result straight on."""
     sampled = sample_task.remote(plan, spec.seed)
-    return rollout_task.remote(sampled, spec.babbling, root, crash)
+    return rollout_task.remote(sampled, spec.babbling, root, progress, crash)
 
 
 def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardResult]) -> DatasetInfo:
@@ -114,18 +120,28 @@ def run_generation(
     ray_address: str | None = None,
     num_workers: int | None = None,
     on_progress: Callable[[Progress], None] | None = None,
+    max_in_flight: int | None = None,
     crash: CrashOnce | None = None,
 ) -> DatasetInfo:
-    """Generate and commit a dataset; blocks until done, reporting progress per shard."""
+    """Generate and commit a dataset; blocks until done.
+
+    At most `max_in_flight` shards run at once (default: as many as Ray has CPUs), so a
+    large job does not flood the scheduler; on_progress is called about once a second.
+    """
     refuse_existing(root)
     ensure_ray(ray_address, num_workers)
     start = time.perf_counter()
     plans = plan_shards(spec)
-    pending = [submit_shard(plan, spec, root, crash) for plan in plans]
-    results: list[ShardResult] = []
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
+    limit = max_in_flight or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    board = ProgressBoard.remote()
+    queued, running, results = list(reversed(plans)), [], []
+    while queued or running:
+        while queued and len(running) < limit:
+            running.append(submit_shard(queued.pop(), spec, root, board, crash))
+        done, running = ray.wait(running, num_returns=1, timeout=PROGRESS_INTERVAL_S)
         results += ray.get(done)
         if on_progress is not None:
-            on_progress(Progress(len(results), len(plans), sum(len(r.robots) for r in results), spec.robots, time.perf_counter() - start))
+            robots = ray.get(board.robots_done.remote())
+            on_progress(Progress(len(results), len(plans), robots, spec.robots, time.perf_counter() - start))
+    ray.kill(board)
     return commit(spec, root, dataset_id, results)

@@ -86,8 +86,8 @@ def commit_dataset(
     info.json last. Returns the info as written (with `shards` as its shard list).
 
     Refuses (ShardIntegrityError or ValueError) when a shard is missing or altered, when
-    the counts in `info` disagree with the files, or when robot indices are not a dense
-    0..N-1 shared by robots.parquet and the shards.
+    the counts in `info` disagree with the files, or when robot indices are not unique
+    and shared by robots.parquet and the shards.
     """
     filesystem, base = resolve_path(root)
     final = DatasetInfo.model_validate(
@@ -173,8 +173,8 @@ def _check_robots(name: str, table: pa.Table, robot_codes: np.ndarray) -> np.nda
 
 def _check_counts(info: DatasetInfo, robots: pa.Table, rows: int) -> None:
     index = column_array(robots, "robot_index")
-    if not np.array_equal(np.sort(index), np.arange(len(index))):
-        raise ValueError("robots table: robot_index must be dense 0..N-1, each index once")
+    if len(np.unique(index)) != len(index) or (len(index) and index.min() < 0):
+        raise ValueError("robots table: robot_index must be non-negative, each index once")
     if info.counts.robots != robots.num_rows or info.counts.trials != rows:
         raise ValueError(
             f"counts say {info.counts.robots} robots and {info.counts.trials} trials; the files "

@@ -75,6 +75,7 @@ class ShardResult:
     rejected: dict[str, int]
     dropped_for_falls: int
     seconds: float = 0.0
+    node_id: str = ""  # the Ray node that wrote the shard
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,13 @@ def sample_shard(plan: ShardPlan, seed: int) -> SampledShard:
     return SampledShard(plan, seed, robots, dict(rejected), robots[-1][0] + 1)
 
 
-def rollout_shard(sampled: SampledShard, settings: BabblingSettings, root: str, crash: CrashOnce | None = None) -> ShardResult:
+def rollout_shard(
+    sampled: SampledShard,
+    settings: BabblingSettings,
+    root: str,
+    progress: ray.actor.ActorHandle | None = None,
+    crash: CrashOnce | None = None,
+) -> ShardResult:
     start = time.perf_counter()
     session = worker_session()
     plan, rejected = sampled.plan, collections.Counter(sampled.rejected)
@@ -118,9 +125,12 @@ def rollout_shard(sampled: SampledShard, settings: BabblingSettings, root: str, 
             result.posture.base_orientation, hashlib.sha256(urdf_xml(result.code).encode()).hexdigest(),
             result.simulated, recording.aborted_trials,
         ))
+        if progress is not None:
+            progress.report.remote(plan.index, len(rows))
         _maybe_crash(crash, plan.index, len(rows))
     info = write_shard(records, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
-    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start)
+    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
+    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node)
 
 
 def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:

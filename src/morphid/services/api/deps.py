@@ -1,0 +1,32 @@
+"""Dependencies shared by the routers: the app's state and the bearer-token guard."""
+
+from __future__ import annotations
+
+import secrets
+
+from fastapi import Depends, HTTPException, Request, status
+
+from morphid.services.settings import Settings
+from morphid.services.store import JobStore
+
+
+def settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def store(request: Request) -> JobStore:
+    return request.app.state.store
+
+
+def require_token(request: Request, config: Settings = Depends(settings)) -> None:
+    """Mutating endpoints need 'Authorization: Bearer <token>' when a token is configured."""
+    if config.api_token is None:
+        return
+    scheme, _, token = request.headers.get("authorization", "").partition(" ")
+    if scheme.lower() != "bearer" or not secrets.compare_digest(token.encode(), config.api_token.encode()):
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
+
+
+def field_error(field: str, message: str, status_code: int = status.HTTP_422_UNPROCESSABLE_ENTITY) -> HTTPException:
+    """An error in the shape FastAPI gives validation errors, naming the body field."""
+    return HTTPException(status_code, [{"loc": ["body", *field.split(".")], "msg": message, "type": "value_error"}])

@@ -1,0 +1,105 @@
+"""/v1/jobs: submit, list, show and cancel jobs."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Response, status
+
+from morphid.schemas.dataset_format import INFO_PATH
+from morphid.schemas.jobs import GenerateJob, JobPage, JobSpec, JobState, JobView, RolloutJob
+from morphid.services.api.deps import field_error, require_token, settings, store
+from morphid.services.dispatcher import dataset_root
+from morphid.services.settings import Settings
+from morphid.services.metrics import JOBS_SUBMITTED
+from morphid.services.store import IdempotencyConflict, JobStore, view
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+
+def _check_limits(spec, config: Settings) -> None:
+    robots = getattr(spec, "robots", None)
+    if robots is not None and robots > config.max_robots_per_job:
+        raise field_error("robots", f"{robots} robots is over this server's limit of {config.max_robots_per_job} per job", 413)
+    babbling = getattr(spec, "babbling", None)
+    if babbling is not None and babbling.trials > config.max_trials_per_robot:
+        raise field_error("babbling.trials", f"{babbling.trials} trials is over this server's limit of {config.max_trials_per_robot}", 413)
+    if babbling is not None and babbling.steps > config.max_steps_per_trial:
+        raise field_error("babbling.steps", f"{babbling.steps} steps is over this server's limit of {config.max_steps_per_trial}", 413)
+
+
+def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
+    if not isinstance(spec, (GenerateJob, RolloutJob)):
+        return None
+    if spec.dataset_id is None:
+        return None
+    if jobs.dataset_claimed(spec.dataset_id) or (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
+        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists or is being written by another job", 409)
+    return spec.dataset_id
+
+
+def _check_sample_job(spec, jobs: JobStore) -> None:
+    if isinstance(spec, RolloutJob):
+        sample = jobs.get(spec.sample_job)
+        if sample is None or sample.kind != "sample" or sample.state != JobState.SUCCEEDED.value:
+            raise field_error("sample_job", f"{spec.sample_job!r} is not a succeeded sample job")
+
+
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobView, dependencies=[Depends(require_token)],
+             responses={200: {"description": "an earlier job with the same Idempotency-Key and body"},
+                        409: {"description": "Idempotency-Key reused with another body, or dataset_id taken"},
+                        413: {"description": "body or job over this server's limits"}})
+def submit_job(
+    response: Response,
+    spec: JobSpec = Body(..., examples=[{"kind": "generate", "robots": 20, "seed": 1}]),
+    idempotency_key: str | None = Header(None, max_length=200),
+    jobs: JobStore = Depends(store),
+    config: Settings = Depends(settings),
+) -> JobView:
+    """Queue a job. The same Idempotency-Key with the same body returns the first job (200)."""
+    _check_limits(spec, config)
+    normalised = spec.model_dump(mode="json")
+    try:
+        existing = jobs.by_idempotency_key(idempotency_key, normalised) if idempotency_key else None
+        if existing is None:
+            _check_sample_job(spec, jobs)
+            job, created = jobs.submit(spec.kind, normalised, _dataset_id(spec, jobs, config), idempotency_key)
+        else:
+            job, created = existing, False
+    except IdempotencyConflict as e:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(e)) from None
+    if created:
+        JOBS_SUBMITTED.labels(spec.kind).inc()
+    response.status_code = status.HTTP_202_ACCEPTED if created else status.HTTP_200_OK
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    return view(job)
+
+
+@router.get("", response_model=JobPage)
+def list_jobs(
+    state: JobState | None = None,
+    limit: int = Query(50, ge=1, le=500),
+    cursor: str | None = None,
+    jobs: JobStore = Depends(store),
+) -> JobPage:
+    try:
+        return jobs.list(state, limit, cursor)
+    except ValueError as e:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, [{"loc": ["query", "cursor"], "msg": str(e), "type": "value_error"}]) from None
+
+
+@router.get("/{job_id}", response_model=JobView)
+def show_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
+    job = jobs.get(job_id)
+    if job is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
+    return view(job)
+
+
+@router.post("/{job_id}/cancel", response_model=JobView, dependencies=[Depends(require_token)])
+def cancel_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
+    """Stops new shards; the job ends 'cancelled' and its partial output is never committed."""
+    job = jobs.cancel(job_id)
+    if job is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
+    if JobState(job.state).finished and job.state != JobState.CANCELLED.value:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"job {job_id} already ended {job.state}")
+    return view(job)

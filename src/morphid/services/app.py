@@ -1,0 +1,96 @@
+"""The coordinator: FastAPI app factory, lifespan (database, Ray, dispatcher), middleware."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from typing import AsyncIterator
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from morphid import __version__
+from morphid.services.api import datasets, health, jobs, robots
+from morphid.services.dispatcher import Dispatcher
+from morphid.services.metrics import LATENCY, REQUESTS
+from morphid.services.settings import Settings
+from morphid.services.store import JobStore
+from morphid.workers.generate import ensure_ray
+
+log = logging.getLogger("morphid.app")
+
+
+class BodyLimit:
+    """413 for request bodies over the limit, whether or not they declare their length."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = dict(scope.get("headers", [])).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            return await self._too_large(send)
+        seen = 0
+
+        async def counting() -> Message:
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.max_bytes:
+                raise _TooLarge
+            return message
+
+        try:
+            await self.app(scope, counting, send)
+        except _TooLarge:
+            await self._too_large(send)
+
+    async def _too_large(self, send: Send) -> None:
+        response = JSONResponse({"detail": f"request body is over this server's limit of {self.max_bytes} bytes"}, status_code=413)
+        await response({"type": "http"}, _empty_receive, send)
+
+
+class _TooLarge(Exception):
+    pass
+
+
+async def _empty_receive() -> Message:
+    return {"type": "http.request", "body": b""}
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.home.mkdir(parents=True, exist_ok=True)
+        app.state.store = JobStore(settings.db_url)
+        ensure_ray(settings.ray_address, settings.ray_num_cpus)
+        app.state.dispatcher = Dispatcher(app.state.store, settings)
+        app.state.dispatcher.start()
+        log.info("morphid coordinator ready, home %s", settings.home)
+        yield
+        app.state.dispatcher.stop()
+
+    app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
+                  description="Dataset generation, training and prediction for the reconfigurable quadruped family.")
+    app.state.settings = settings
+    for router in (jobs.router, datasets.router, robots.router, health.router):
+        app.include_router(router)
+
+    @app.middleware("http")
+    async def count(request: Request, call_next):
+        start = time.perf_counter()
+        response = await call_next(request)
+        route = request.scope.get("route")
+        path = getattr(route, "path", "unmatched")
+        REQUESTS.labels(request.method, path, str(response.status_code)).inc()
+        LATENCY.labels(request.method, path).observe(time.perf_counter() - start)
+        return response
+
+    app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    return app

@@ -1,0 +1,39 @@
+"""The `morphid` command line. User errors exit with code 2 and one line on stderr.
+
+Each command group lives in its own module with a `register(subparsers)` function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable, Sequence
+
+from morphid import __version__
+from morphid.services.cli import demo, generate, jobs, robot
+from morphid.services.cli.errors import UsageError
+
+COMMAND_GROUPS = (robot, generate, jobs, demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="morphid", description="Identify a reconfigurable quadruped from its motion.")
+    parser.add_argument("--version", action="version", version=f"morphid {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for group in COMMAND_GROUPS:
+        group.register(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return handler(args)
+    except UsageError as e:
+        print(f"morphid: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

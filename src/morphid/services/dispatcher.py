@@ -1,0 +1,265 @@
+"""The dispatcher: turns queued jobs into Ray shard tasks and finished shards into datasets.
+
+It runs as one background thread of the coordinator. All state lives in the JobStore;
+what is kept in memory (object refs of running shards, progress boards) is rebuilt after
+a restart by requeueing shards that were running, while shards recorded as done are
+kept when their files are still on disk with the recorded sha256.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import ray
+
+from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, verify_shard
+from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
+from morphid.schemas.jobs import GenerateJob, JobState, RolloutJob, SampleJob
+from morphid.services.settings import Settings
+from morphid.services.store import JobRow, JobStore, utcnow
+from morphid.workers.generate import commit, submit_shard
+from morphid.workers.progress import ProgressBoard
+from morphid.workers.shard_codec import result_from_json, result_to_json, sampled_from_json, sampled_to_json
+from morphid.workers.tasks import rollout_task, sample_task
+
+log = logging.getLogger("morphid.dispatcher")
+SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob}
+
+
+@dataclass
+class _Running:
+    job_id: str
+    shard: int
+
+
+def dataset_root(settings: Settings, dataset_id: str) -> Path:
+    return settings.datasets_dir / dataset_id
+
+
+class Dispatcher:
+    def __init__(self, store: JobStore, settings: Settings) -> None:
+        self.store, self.settings = store, settings
+        self._inflight: dict[ray.ObjectRef, _Running] = {}
+        self._boards: dict[str, Any] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # --- lifecycle ----------------------------------------------------------------------
+
+    def start(self) -> None:
+        self.reconcile()
+        self._thread = threading.Thread(target=self._loop, name="morphid-dispatcher", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+
+    def reconcile(self) -> None:
+        """After a restart: running shards go back to the queue; done shards whose files
+        are gone or altered are redone."""
+        requeued = self.store.requeue_running_shards()
+        for job in self.store.running():
+            for shard in self.store.shards(job.id):
+                if shard.state == "done" and job.kind != "sample" and not self._shard_on_disk(job, shard.result):
+                    self.store.set_shard(job.id, shard.index, state="queued", result=None)
+                    requeued += 1
+            self._count_done(job.id)
+        if requeued:
+            log.info("reconciled: %d shards back in the queue", requeued)
+
+    def _shard_on_disk(self, job: JobRow, result: dict | None) -> bool:
+        if not result:
+            return False
+        filesystem, base = resolve_path(str(dataset_root(self.settings, job.dataset_id)))
+        try:
+            verify_shard(filesystem, base, result_from_json(result).shard)
+        except (ShardIntegrityError, FileNotFoundError, OSError):
+            return False
+        return True
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.tick()
+            except Exception:  # the loop must outlive any one bad job
+                log.exception("dispatcher tick failed")
+                time.sleep(self.settings.dispatch_interval_s)
+
+    # --- one round ----------------------------------------------------------------------
+
+    def tick(self) -> None:
+        while (job := self.store.claim_next()) is not None:
+            self._plan(job)
+        for job in self.store.running():
+            if job.cancel_requested:
+                self._cancel(job)
+        self._submit()
+        self._collect()
+        for job in self.store.running():
+            self._update_progress(job)
+            self._finish_if_complete(job)
+
+    def _plan(self, job: JobRow) -> None:
+        spec = SPECS[job.kind].model_validate(job.spec)
+        if isinstance(spec, RolloutJob):
+            sample = self.store.get(spec.sample_job)
+            shards = [(s.index, s.first_robot, s.robots) for s in self.store.shards(sample.id)]
+            total = sample.robots_total
+        else:
+            plans = plan_shards(GenerateSpec(robots=spec.robots, seed=spec.seed, shard_size=spec.shard_size))
+            shards = [(p.index, p.first_robot, p.robots) for p in plans]
+            total = spec.robots
+        self.store.add_shards(job.id, shards, total)
+
+    def _limit(self) -> int:
+        return self.settings.max_shards_in_flight or max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+    def _submit(self) -> None:
+        free = self._limit() - len(self._inflight)
+        if free <= 0:
+            return
+        busy = {(r.job_id, r.shard) for r in self._inflight.values()}
+        for job in self.store.running():
+            if job.cancel_requested:
+                continue
+            for shard in self.store.shards(job.id):
+                if free <= 0:
+                    return
+                if shard.state == "done" or (job.id, shard.index) in busy:
+                    continue
+                ref = self._shard_task(job, ShardPlan(shard.index, shard.first_robot, shard.robots))
+                self._inflight[ref] = _Running(job.id, shard.index)
+                self.store.set_shard(job.id, shard.index, state="running", attempts=shard.attempts + 1)
+                free -= 1
+
+    def _board(self, job_id: str):
+        if job_id not in self._boards:
+            self._boards[job_id] = ProgressBoard.remote()
+        return self._boards[job_id]
+
+    def _shard_task(self, job: JobRow, plan: ShardPlan) -> ray.ObjectRef:
+        spec = SPECS[job.kind].model_validate(job.spec)
+        root = str(dataset_root(self.settings, job.dataset_id)) if job.dataset_id else ""
+        if isinstance(spec, SampleJob):
+            return sample_task.remote(plan, spec.seed)
+        if isinstance(spec, GenerateJob):
+            return submit_shard(plan, spec.generation(), root, self._board(job.id))
+        sampled = next(s for s in self.store.shards(spec.sample_job) if s.index == plan.index)
+        return rollout_task.remote(sampled_from_json(sampled.result), spec.babbling, root, self._board(job.id))
+
+    def _collect(self) -> None:
+        if not self._inflight:
+            time.sleep(self.settings.dispatch_interval_s)
+            return
+        done, _ = ray.wait(list(self._inflight), num_returns=len(self._inflight), timeout=self.settings.dispatch_interval_s)
+        for ref in done:
+            running = self._inflight.pop(ref)
+            job = self.store.get(running.job_id)
+            try:
+                value = ray.get(ref)
+            except Exception as error:  # a task that raised (worker deaths are retried by Ray)
+                self._shard_failed(job, running.shard, error)
+                continue
+            result = sampled_to_json(value) if job.kind == "sample" else result_to_json(value)
+            self.store.set_shard(job.id, running.shard, state="done", result=result, error=None)
+            self._count_done(job.id)
+
+    def _shard_failed(self, job: JobRow, index: int, error: Exception) -> None:
+        shard = next(s for s in self.store.shards(job.id) if s.index == index)
+        message = f"shard {index}: {type(error).__name__}: {str(error).splitlines()[-1] if str(error) else ''}"
+        if shard.attempts < self.settings.max_shard_attempts:
+            self.store.set_shard(job.id, index, state="queued", error=message)
+            return
+        self._end(job, JobState.FAILED, error=message)
+
+    def _count_done(self, job_id: str) -> None:
+        shards = self.store.shards(job_id)
+        done = [s for s in shards if s.state == "done"]
+        self.store.set_job(job_id, shards_done=len(done))
+
+    def _update_progress(self, job: JobRow) -> None:
+        shards = self.store.shards(job.id)
+        robots = sum(s.robots for s in shards if s.state == "done")
+        if job.id in self._boards:
+            try:
+                robots = max(robots, ray.get(self._boards[job.id].robots_done.remote(), timeout=2))
+            except ray.exceptions.GetTimeoutError:
+                pass
+        elapsed = (utcnow() - _aware(job.started_at)).total_seconds()
+        self.store.set_job(job.id, robots_done=min(robots, job.robots_total),
+                           robots_per_s=robots / elapsed if elapsed > 0 and robots else None)
+
+    # --- endings ------------------------------------------------------------------------
+
+    def _finish_if_complete(self, job: JobRow) -> None:
+        shards = self.store.shards(job.id)
+        if not shards or any(s.state != "done" for s in shards):
+            return
+        try:
+            result = self._finalize(job, shards)
+        except Exception as error:
+            log.exception("job %s could not be finalised", job.id)
+            self._end(job, JobState.FAILED, error=f"{type(error).__name__}: {error}")
+            return
+        self._end(job, JobState.SUCCEEDED, result=result)
+
+    def _finalize(self, job: JobRow, shards) -> dict[str, Any]:
+        spec = SPECS[job.kind].model_validate(job.spec)
+        if isinstance(spec, SampleJob):
+            return self._write_samples(job, [sampled_from_json(s.result) for s in shards])
+        results = [result_from_json(s.result) for s in shards]
+        if isinstance(spec, RolloutJob):
+            sample = SampleJob.model_validate(self.store.get(spec.sample_job).spec)
+            generation = GenerateSpec(robots=sample.robots, seed=sample.seed, shard_size=sample.shard_size, babbling=spec.babbling)
+        else:
+            generation = spec.generation()
+        info = commit(generation, str(dataset_root(self.settings, job.dataset_id)), job.dataset_id, results)
+        return {"dataset_id": info.dataset_id, "robots": info.counts.robots, "trials": info.counts.trials,
+                "rejected": info.counts.rejected, "dropped_for_falls": info.counts.dropped_for_falls,
+                "bytes": sum(s.bytes for s in info.shards), "nodes": sorted({r.node_id for r in results})}
+
+    def _write_samples(self, job: JobRow, sampled) -> dict[str, Any]:
+        path = self.settings.samples_dir / f"{job.id}.jsonl"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rejected: dict[str, int] = {}
+        lines = []
+        for shard in sampled:
+            for reason, n in shard.rejected.items():
+                rejected[reason] = rejected.get(reason, 0) + n
+            for _, r in shard.robots:
+                lines.append(json.dumps({"code": str(r.code), "rest_posture_rad": r.posture.angles}))
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text("\n".join(lines) + "\n")
+        tmp.replace(path)
+        return {"robots": len(lines), "rejected": rejected, "robots_file": str(path)}
+
+    def _cancel(self, job: JobRow) -> None:
+        for ref, running in list(self._inflight.items()):
+            if running.job_id == job.id:
+                ray.cancel(ref, force=True, recursive=True)
+                del self._inflight[ref]
+        if job.dataset_id:
+            shutil.rmtree(dataset_root(self.settings, job.dataset_id), ignore_errors=True)  # never committed
+        self._end(job, JobState.CANCELLED)
+
+    def _end(self, job: JobRow, state: JobState, **values: Any) -> None:
+        board = self._boards.pop(job.id, None)
+        if board is not None:
+            ray.kill(board)
+        self.store.set_job(job.id, state=state.value, finished_at=utcnow(), **values)
+
+
+def _aware(moment):
+    """SQLite hands datetimes back naive; they were stored as UTC."""
+    from datetime import timezone
+
+    return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)

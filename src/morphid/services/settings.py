@@ -1,0 +1,45 @@
+"""Coordinator settings, from the environment (MORPHID_*) or a .env file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_HOME = Path.home() / ".morphid"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="MORPHID_", env_file=".env", extra="ignore")
+
+    home: Path = Field(DEFAULT_HOME, description="datasets/, models/, jobs.db and logs live here")
+    database_url: str | None = Field(None, description="SQLAlchemy URL; default sqlite:///<home>/jobs.db")
+    ray_address: str | None = Field(None, description="join this Ray cluster; default: start a local Ray")
+    ray_num_cpus: int | None = Field(None, ge=1, description="CPUs of the local Ray (default: all)")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    api_token: str | None = Field(None, description="when set, mutating endpoints need 'Authorization: Bearer <token>'")
+    max_robots_per_job: int = Field(100_000, ge=1)
+    max_trials_per_robot: int = Field(100, ge=1)
+    max_steps_per_trial: int = Field(100, ge=1)
+    max_request_bytes: int = Field(1_000_000, ge=1024)
+    max_shards_in_flight: int | None = Field(None, ge=1, description="default: the CPUs Ray has")
+    max_shard_attempts: int = Field(3, ge=1)
+    dispatch_interval_s: float = Field(0.5, gt=0)
+
+    @property
+    def db_url(self) -> str:
+        return self.database_url or f"sqlite:///{self.home / 'jobs.db'}"
+
+    @property
+    def datasets_dir(self) -> Path:
+        return self.home / "datasets"
+
+    @property
+    def models_dir(self) -> Path:
+        return self.home / "models"
+
+    @property
+    def samples_dir(self) -> Path:
+        return self.home / "samples"

@@ -1,0 +1,247 @@
+"""The durable job queue: jobs and their shards in one database (SQLite WAL by default).
+
+Every state change is a short transaction, so the API and the dispatcher can share the
+database, and a coordinator killed at any point restarts from what was committed.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import uuid
+from datetime import datetime, timezone
+from typing import Any
+
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, create_engine, event, select, text, update
+from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+from morphid.schemas.jobs import JobPage, JobProgress, JobState, JobView
+
+
+def utcnow() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobRow(Base):
+    __tablename__ = "jobs"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    seq: Mapped[int] = mapped_column(Integer, unique=True, index=True)  # submission order, for cursors
+    kind: Mapped[str] = mapped_column(String(16))
+    state: Mapped[str] = mapped_column(String(16), index=True)
+    spec: Mapped[dict] = mapped_column(JSON)
+    spec_hash: Mapped[str] = mapped_column(String(64))
+    idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, nullable=True)
+    dataset_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    result: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    shards_total: Mapped[int] = mapped_column(Integer, default=0)
+    shards_done: Mapped[int] = mapped_column(Integer, default=0)
+    robots_total: Mapped[int] = mapped_column(Integer, default=0)
+    robots_done: Mapped[int] = mapped_column(Integer, default=0)
+    robots_per_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+
+
+class ShardRow(Base):
+    __tablename__ = "shards"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), primary_key=True)
+    index: Mapped[int] = mapped_column(Integer, primary_key=True)
+    state: Mapped[str] = mapped_column(String(16))  # queued, running, done
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    robots: Mapped[int] = mapped_column(Integer)
+    first_robot: Mapped[int] = mapped_column(Integer)
+    result: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+SUBMIT_RETRIES = 5
+DATASET_KINDS = ("generate", "rollout")  # jobs that write a dataset
+
+
+class IdempotencyConflict(Exception):
+    """The Idempotency-Key was used before with a different body."""
+
+
+def spec_hash(spec: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+def _encode_cursor(seq: int) -> str:
+    return base64.urlsafe_b64encode(str(seq).encode()).decode()
+
+
+def _decode_cursor(cursor: str) -> int:
+    try:
+        return int(base64.urlsafe_b64decode(cursor.encode()).decode())
+    except (ValueError, UnicodeDecodeError):
+        raise ValueError(f"cursor {cursor!r} is not one this server handed out") from None
+
+
+def make_engine(url: str) -> Engine:
+    sqlite = url.startswith("sqlite")
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30} if sqlite else {})
+    if sqlite:
+        @event.listens_for(engine, "connect")
+        def _wal(dbapi_connection, _record) -> None:
+            cursor = dbapi_connection.cursor()
+            cursor.execute("PRAGMA journal_mode=WAL")
+            cursor.execute("PRAGMA synchronous=NORMAL")
+            cursor.close()
+    Base.metadata.create_all(engine)
+    return engine
+
+
+class JobStore:
+    def __init__(self, url: str) -> None:
+        self.engine = make_engine(url)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def session(self) -> Session:
+        return self._sessions()
+
+    def ping(self) -> None:
+        with self.session() as s:
+            s.execute(text("SELECT 1"))
+
+    # --- submission and reading -------------------------------------------------------
+
+    def by_idempotency_key(self, key: str, spec: dict[str, Any]) -> JobRow | None:
+        """The job submitted earlier under `key`; IdempotencyConflict if its body differed."""
+        with self.session() as s:
+            job = s.scalar(select(JobRow).where(JobRow.idempotency_key == key))
+        if job is not None and job.spec_hash != spec_hash(spec):
+            raise IdempotencyConflict(f"Idempotency-Key {key!r} was used with a different body")
+        return job
+
+    def submit(self, kind: str, spec: dict[str, Any], dataset_id: str | None, idempotency_key: str | None) -> tuple[JobRow, bool]:
+        """(job, created). The same key with the same spec returns the first job. A job that
+        writes a dataset without naming it gets the id '<kind>-<first 8 of the job id>'."""
+        digest = spec_hash(spec)
+        if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
+            return existing, False
+        for _ in range(SUBMIT_RETRIES):  # two submissions may race for the next seq or the key
+            try:
+                with self.session() as s, s.begin():
+                    seq = (s.scalar(select(JobRow.seq).order_by(JobRow.seq.desc()).limit(1)) or 0) + 1
+                    job_id = str(uuid.uuid4())
+                    if dataset_id is None and kind in DATASET_KINDS:
+                        dataset_id = f"{kind}-{job_id[:8]}"
+                    job = JobRow(id=job_id, seq=seq, kind=kind, state=JobState.QUEUED.value, spec=spec,
+                                 spec_hash=digest, idempotency_key=idempotency_key, dataset_id=dataset_id, created_at=utcnow())
+                    s.add(job)
+                break
+            except IntegrityError:
+                if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
+                    return existing, False
+        else:
+            raise RuntimeError("could not allocate a job sequence number")
+        return job, True
+
+    def get(self, job_id: str) -> JobRow | None:
+        with self.session() as s:
+            return s.get(JobRow, job_id)
+
+    def list(self, state: JobState | None = None, limit: int = 50, cursor: str | None = None) -> JobPage:
+        """Newest first; next_cursor continues after the last job of this page."""
+        query = select(JobRow).order_by(JobRow.seq.desc()).limit(limit + 1)
+        if state is not None:
+            query = query.where(JobRow.state == state.value)
+        if cursor is not None:
+            query = query.where(JobRow.seq < _decode_cursor(cursor))
+        with self.session() as s:
+            rows = list(s.scalars(query))
+        more = len(rows) > limit
+        rows = rows[:limit]
+        return JobPage(jobs=[view(r) for r in rows], next_cursor=_encode_cursor(rows[-1].seq) if more else None)
+
+    def dataset_claimed(self, dataset_id: str) -> bool:
+        """Whether an unfinished or succeeded job already writes this dataset id."""
+        with self.session() as s:
+            return s.scalar(select(JobRow.id).where(
+                JobRow.dataset_id == dataset_id,
+                JobRow.state.in_([JobState.QUEUED.value, JobState.RUNNING.value, JobState.SUCCEEDED.value]),
+            ).limit(1)) is not None
+
+    # --- cancellation -------------------------------------------------------------------
+
+    def cancel(self, job_id: str) -> JobRow | None:
+        """A queued job is cancelled at once; a running one when the dispatcher sees it."""
+        with self.session() as s, s.begin():
+            job = s.get(JobRow, job_id)
+            if job is None or JobState(job.state).finished:
+                return job
+            if job.state == JobState.QUEUED.value:
+                job.state, job.finished_at = JobState.CANCELLED.value, utcnow()
+            else:
+                job.cancel_requested = True
+        return self.get(job_id)
+
+    # --- the dispatcher's side ----------------------------------------------------------
+
+    def claim_next(self) -> JobRow | None:
+        """Move the oldest queued job to running (a guarded update, safe with several coordinators)."""
+        with self.session() as s, s.begin():
+            job = s.scalar(select(JobRow).where(JobRow.state == JobState.QUEUED.value).order_by(JobRow.seq).limit(1))
+            if job is None:
+                return None
+            claimed = s.execute(update(JobRow).where(JobRow.id == job.id, JobRow.state == JobState.QUEUED.value)
+                                .values(state=JobState.RUNNING.value, started_at=utcnow())).rowcount
+        return self.get(job.id) if claimed else None
+
+    def running(self) -> list[JobRow]:
+        with self.session() as s:
+            return list(s.scalars(select(JobRow).where(JobRow.state == JobState.RUNNING.value).order_by(JobRow.seq)))
+
+    def add_shards(self, job_id: str, shards: list[tuple[int, int, int]], robots_total: int) -> None:
+        """Record a job's plan: (index, first robot, robots) per shard; idempotent."""
+        with self.session() as s, s.begin():
+            if s.scalar(select(ShardRow.index).where(ShardRow.job_id == job_id).limit(1)) is not None:
+                return
+            for index, first, robots in shards:
+                s.add(ShardRow(job_id=job_id, index=index, state="queued", robots=robots, first_robot=first, updated_at=utcnow()))
+            job = s.get(JobRow, job_id)
+            job.shards_total, job.robots_total = len(shards), robots_total
+
+    def shards(self, job_id: str) -> list[ShardRow]:
+        with self.session() as s:
+            return list(s.scalars(select(ShardRow).where(ShardRow.job_id == job_id).order_by(ShardRow.index)))
+
+    def set_shard(self, job_id: str, index: int, **values: Any) -> None:
+        with self.session() as s, s.begin():
+            s.execute(update(ShardRow).where(ShardRow.job_id == job_id, ShardRow.index == index).values(updated_at=utcnow(), **values))
+
+    def set_job(self, job_id: str, **values: Any) -> None:
+        with self.session() as s, s.begin():
+            s.execute(update(JobRow).where(JobRow.id == job_id).values(**values))
+
+    def requeue_running_shards(self) -> int:
+        """After a restart nothing of ours runs: shards left 'running' go back to the queue."""
+        with self.session() as s, s.begin():
+            return s.execute(update(ShardRow).where(ShardRow.state == "running").values(state="queued", updated_at=utcnow())).rowcount
+
+
+def view(job: JobRow) -> JobView:
+    rate = job.robots_per_s
+    remaining = job.robots_total - job.robots_done
+    progress = JobProgress(
+        shards_done=job.shards_done, shards_total=job.shards_total, robots_done=job.robots_done,
+        robots_total=job.robots_total, robots_per_s=rate,
+        eta_s=remaining / rate if rate and job.state == JobState.RUNNING.value else None,
+    )
+    return JobView(id=job.id, kind=job.kind, state=JobState(job.state), spec=job.spec, progress=progress,
+                   created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at,
+                   error=job.error, result=job.result)
+

@@ -1,0 +1,51 @@
+"""What a per-epoch checkpoint holds: enough to continue a run as if it never stopped.
+
+Besides the weights and the optimiser, it keeps the best weights so far (early stopping
+returns those, not the last ones), the early-stopping counters and the metric history, so
+a resumed run's history and its stopping decision are those of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import torch
+
+STATE_FILE = "state.pt"
+
+
+@dataclass
+class TrainState:
+    epoch: int = 0  # epochs completed
+    model: dict[str, Any] = field(default_factory=dict)
+    optimizer: dict[str, Any] = field(default_factory=dict)
+    best_model: dict[str, Any] = field(default_factory=dict)
+    best_epoch: int = 0
+    best_val_loss: float = float("inf")
+    stopped_early: bool = False
+    history: list[dict[str, float]] = field(default_factory=list)
+    resumed_at: list[int] = field(default_factory=list)  # epochs completed when each resume began
+
+    def save(self, directory: str | os.PathLike[str]) -> None:
+        torch.save(asdict(self), os.path.join(directory, STATE_FILE))
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> TrainState:
+        """weights_only: a checkpoint is data, never code to unpickle."""
+        return cls(**torch.load(os.path.join(directory, STATE_FILE), map_location="cpu", weights_only=True))
+
+    def record(self, metrics: dict[str, float], model_state: dict[str, Any], optimizer_state: dict[str, Any],
+               patience: int | None) -> None:
+        """Book one finished epoch: history, best weights, the early-stopping verdict."""
+        self.epoch = int(metrics["epoch"])
+        self.history.append(metrics)
+        self.model, self.optimizer = model_state, optimizer_state
+        if metrics["val_loss"] < self.best_val_loss:
+            self.best_val_loss, self.best_epoch = metrics["val_loss"], self.epoch
+            self.best_model = {k: v.detach().clone() for k, v in model_state.items()}
+        self.stopped_early = patience is not None and self.epoch - self.best_epoch >= patience
+
+    def finished(self, epochs: int) -> bool:
+        return self.stopped_early or self.epoch >= epochs

@@ -1,0 +1,137 @@
+"""The evaluation report: report.json for machines, report.md in the paper's Table I
+layout with our numbers beside the published ones, and the figures it links."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from morphid.schemas.constants import (
+    NUM_JOINT_HEADS,
+    PAPER_ERR_DIST_MEAN,
+    PAPER_ERR_DIST_MEAN_ALL,
+    PAPER_ERR_DIST_STD,
+    PAPER_JNT_ACC,
+    PAPER_JNT_ACC_MEAN,
+    PAPER_LEG_ACC,
+    PAPER_TEST_ROBOTS,
+    RELEASE_EXACT_RATE,
+    RELEASE_LEG_ACC_UNORDERED,
+    RELEASE_TOT_ACC,
+)
+from morphid.schemas.morphology import LEG_PAIRS
+from morphid.trainer.evaluation import Evaluation
+from morphid.trainer.metrics import Metrics
+from morphid.trainer.plots import accuracy_bars, confusion_plot, learning_curves
+from morphid.trainer.registry import ModelCard
+
+REPORT_JSON, REPORT_MD = "report.json", "report.md"
+FIGURES = {"accuracy": "accuracy.png", "leg_confusion": "leg_confusion.png", "learning_curves": "learning_curves.png"}
+_MISSING = "-"
+
+
+def write_report(folder: Path, evaluation: Evaluation, card: ModelCard, history: Sequence[Mapping[str, float]],
+                 extra_figures: Mapping[str, str] | None = None) -> Path:
+    """report.json, report.md and the figures into `folder`; `extra_figures` (title ->
+    file name in the folder, e.g. the services' render gallery) are linked as well."""
+    folder.mkdir(parents=True, exist_ok=True)
+    label = card.architecture.label
+    accuracy_bars({f"{card.name} v{card.version}": (label, evaluation.windows)}, folder / FIGURES["accuracy"])
+    confusion_plot(evaluation.leg_confusion, folder / FIGURES["leg_confusion"])
+    learning_curves(history, folder / FIGURES["learning_curves"])
+    figures = {**FIGURES, **(extra_figures or {})}
+    report = {
+        "model": {"name": card.name, "version": card.version, "architecture": card.architecture.model_dump(),
+                  "trained_on": card.dataset.model_dump(), "split": card.split.model_dump()},
+        "evaluation": evaluation.to_dict(),
+        "paper": _paper(label),
+        "figures": figures,
+    }
+    (folder / REPORT_JSON).write_text(json.dumps(report, indent=2))
+    (folder / REPORT_MD).write_text(_markdown(evaluation, card, figures))
+    return folder / REPORT_MD
+
+
+def _paper(label: str) -> dict:
+    return {
+        "model": label,
+        "test_robots": PAPER_TEST_ROBOTS,
+        "leg_acc": PAPER_LEG_ACC.get(label),
+        "jnt_acc": PAPER_JNT_ACC.get(label),
+        "jnt_acc_mean": PAPER_JNT_ACC_MEAN.get(label),
+        "err_dist_mean": PAPER_ERR_DIST_MEAN.get(label),
+        "err_dist_mean_all": PAPER_ERR_DIST_MEAN_ALL.get(label),
+        "err_dist_std": PAPER_ERR_DIST_STD.get(label),
+        "release_best_run": {"tot_acc": RELEASE_TOT_ACC, "exact_rate": RELEASE_EXACT_RATE,
+                             "leg_acc_unordered": RELEASE_LEG_ACC_UNORDERED},
+    }
+
+
+def _markdown(evaluation: Evaluation, card: ModelCard, figures: Mapping[str, str]) -> str:
+    label, w, r = card.architecture.label, evaluation.windows, evaluation.robots
+    per_robot = f"{evaluation.windows_per_robot:.3g}"
+    lines = [
+        f"# {card.name} v{card.version} ({label}, H = {card.architecture.width}) on {evaluation.dataset_id}",
+        "",
+        f"Held-out robots: {r.count} ({w.count} windows of {card.features.window} x {len(card.features.names)}, "
+        f"{per_robot} per robot), never seen in training or validation. Trained on {card.dataset.id} "
+        f"(sha256 {card.dataset.sha256[:12]}), split seed {card.split.seed}, best epoch "
+        f"{card.training.best_epoch} of {card.training.epochs_run}. The paper tested on {PAPER_TEST_ROBOTS:,} robots.",
+        "",
+        "## Summary",
+        "",
+        f"| metric | ours, per window | ours, per robot ({per_robot} windows combined) | paper {label} | release best run |",
+        "|---|---|---|---|---|",
+        _row("Leg-Acc (30 ordered)", w.leg_acc, r.leg_acc, PAPER_LEG_ACC.get(label), None),
+        _row("Leg-Acc (15 unordered)", w.leg_acc_unordered, r.leg_acc_unordered, None, RELEASE_LEG_ACC_UNORDERED),
+        _row("Jnt-Acc mean", w.jnt_acc_mean, r.jnt_acc_mean, PAPER_JNT_ACC_MEAN.get(label), None),
+        _row("Tot-Acc (7 heads)", w.tot_acc, r.tot_acc, None, RELEASE_TOT_ACC),
+        _row("Exact robot (7 of 7)", w.exact_rate, r.exact_rate, None, RELEASE_EXACT_RATE),
+        _row("Err-Dist mean", w.err_dist_mean_all, r.err_dist_mean_all, PAPER_ERR_DIST_MEAN_ALL.get(label), None),
+        "",
+        "## Table I: joint heads, per window",
+        "",
+        "Jnt 1 and 4 are inner joints, 2 and 5 middle, 3 and 6 outer. Err-Dist is the circular "
+        "distance d / 6.",
+        "",
+        "| | | " + " | ".join(f"Jnt {k}" for k in range(1, NUM_JOINT_HEADS + 1)) + " |",
+        "|---|---|" + "---|" * NUM_JOINT_HEADS,
+        *_table_i_rows("Acc Mean", label, w.jnt_acc, PAPER_JNT_ACC.get(label)),
+        *_table_i_rows("Err-Dist Mean", label, w.err_dist_mean, PAPER_ERR_DIST_MEAN.get(label)),
+        *_table_i_rows("Err-Dist Std.", label, w.err_dist_std, PAPER_ERR_DIST_STD.get(label)),
+        "",
+        "## Leg pattern accuracy per class, per window",
+        "",
+        "| class | faces (leg 1, leg 2) | windows | Leg-Acc |",
+        "|---|---|---|---|",
+        *(f"| {k} | {a}, {b} | {n} | {_fmt(acc)} |"
+          for k, ((a, b), n, acc) in enumerate(zip(LEG_PAIRS, w.leg_class_count, w.leg_class_acc)) if n),
+        "",
+        "## Figures",
+        "",
+        *(f"![{title}]({name})" for title, name in figures.items()),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _table_i_rows(metric: str, label: str, ours: Sequence[float], paper: Sequence[float] | None) -> list[str]:
+    return [
+        f"| **{metric}** | ours ({label}) | " + " | ".join(_fmt(v) for v in ours) + " |",
+        f"| | paper {label} | " + " | ".join(_fmt(v) for v in (paper or [None] * NUM_JOINT_HEADS)) + " |",
+    ]
+
+
+def _row(name: str, *values: float | None) -> str:
+    return f"| {name} | " + " | ".join(_fmt(v) for v in values) + " |"
+
+
+def _fmt(value: float | None) -> str:
+    return _MISSING if value is None else f"{value:.3f}"
+
+
+def summary_line(metrics: Metrics) -> str:
+    """One line of the headline numbers, for CLIs and logs."""
+    return (f"Leg-Acc {metrics.leg_acc:.3f} (15-class {metrics.leg_acc_unordered:.3f}), Jnt-Acc {metrics.jnt_acc_mean:.3f}, "
+            f"Tot-Acc {metrics.tot_acc:.3f}, exact {metrics.exact_rate:.3f}, Err-Dist {metrics.err_dist_mean_all:.3f}")

@@ -1,0 +1,302 @@
+"""The Ray Train run: split, normalise, train with checkpoints, evaluate, register.
+
+`run_training(config)` is the one entry point, for the CLI and the coordinator alike. The
+per-worker loop is a plain function of a config dict (Ray's own pattern): everything
+cluster-specific is in ScalingConfig / RunConfig. Checkpoints go under
+<registry>/.runs/<run id>, where the run id is a hash of what the config computes, so
+running an interrupted config again picks up its last checkpoint (Ray Train's
+restoration of a run by name and storage path) and a finished run's folder is removed
+once its model is registered.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import ray
+import torch
+
+from morphid import __version__
+from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
+from morphid.schemas.features import FEATURE_NAMES
+from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.trainer.checkpoint import TrainState
+from morphid.trainer.config import TrainConfig
+from morphid.trainer.data import (
+    Normalisation,
+    dataset_sha256,
+    feature_normalisation,
+    split_datasets,
+    torch_batches,
+    window_length,
+)
+from morphid.trainer.dataset import Dataset
+from morphid.trainer.evaluation import Evaluation, evaluate
+from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, MorphologyClassifier, build_model
+from morphid.trainer.predict import Predictor, save_weights
+from morphid.trainer.registry import (
+    HISTORY_FILE,
+    SPLITS_FILE,
+    ArchitectureCard,
+    DatasetRef,
+    FeatureCard,
+    LabelCard,
+    ModelCard,
+    ModelRegistry,
+    NormalisationCard,
+    RegisteredModel,
+    SplitCard,
+    TrainingCard,
+)
+from morphid.trainer.report import write_report
+from morphid.trainer.splits import SPLIT_NAMES, RobotSplit, held_out, split_robots
+from morphid.trainer.steps import EpochTotals, train_epoch, validate_epoch
+
+RUNS_DIR = ".runs"  # under the registry root; not a valid model name, so never listed as one
+CHECKPOINTS_KEPT = 2
+HEAD_NAMES = ("leg", *(f"leg{leg}_c{i}" for leg in (1, 2) for i in (1, 2, 3)))
+ProgressCallback = Callable[[int, int, Mapping[str, float]], None]  # (epoch, epochs, metrics)
+ReportHook = Callable[[Evaluation, Path], Mapping[str, str]]  # -> extra figures {title: file}
+
+
+@dataclass(frozen=True)
+class CrashAfterEpoch:
+    """Fault injection for tests: kill rank 0's process right after the checkpoint of
+    `epoch` is reported, the first time only (the marker file remembers)."""
+
+    epoch: int
+    marker: str
+
+    def maybe_crash(self, epoch: int) -> None:
+        if epoch == self.epoch and not os.path.exists(self.marker):
+            Path(self.marker).touch()
+            os._exit(1)
+
+
+def connect_ray(address: str | None = None) -> None:
+    """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+
+
+def train_loop_per_worker(loop: dict[str, Any]) -> None:
+    """One Ray Train worker: resume from the last checkpoint if there is one, then train
+    epoch by epoch, reporting metrics and a checkpoint after each."""
+    import ray.train
+    import ray.train.torch
+
+    config = TrainConfig.model_validate(loop["config"])
+    norm = Normalisation(**loop["normalisation"])
+    context = ray.train.get_context()
+    rank, world = context.get_world_rank(), context.get_world_size()
+    device = ray.train.torch.get_device()
+    torch.manual_seed(config.split_seed)
+    model = build_model(config.architecture, config.width, loop["window"], np.array(norm.mean), np.array(norm.std),
+                        config.dropout, config.noise_std)
+    state = TrainState()
+    checkpoint = ray.train.get_checkpoint()
+    if checkpoint is not None:
+        with checkpoint.as_directory() as folder:
+            state = TrainState.load(folder)
+        model.load_state_dict(state.model)
+        state.resumed_at.append(state.epoch)
+    model = ray.train.torch.prepare_model(model)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    if state.optimizer:
+        optimizer.load_state_dict(state.optimizer)
+    train_shard, val_shard = ray.train.get_dataset_shard("train"), ray.train.get_dataset_shard("val")
+    clip = ARCHITECTURES[config.architecture].gradient_clip
+    while not state.finished(config.epochs):
+        epoch, start = state.epoch + 1, time.perf_counter()
+        train = train_epoch(model, torch_batches(train_shard, config.batch_size, shuffle=True), optimizer,
+                            leg_weight=config.leg_loss_weight, gradient_clip=clip, device=device, bf16=config.bf16)
+        val = validate_epoch(model, torch_batches(val_shard, config.batch_size, shuffle=False),
+                             leg_weight=config.leg_loss_weight, device=device, bf16=config.bf16)
+        metrics = {"epoch": epoch, **_all_reduce(train, world, device).summary("train"),
+                   **_all_reduce(val, world, device).summary("val"), "epoch_s": time.perf_counter() - start}
+        state.record(metrics, _unwrap(model).state_dict(), optimizer.state_dict(), config.patience)
+        _report(state, metrics, rank)
+        if rank == 0 and loop.get("progress") is not None:
+            loop["progress"].put((epoch, config.epochs, metrics))
+        if rank == 0 and loop.get("crash") is not None:
+            loop["crash"].maybe_crash(epoch)
+
+
+def _all_reduce(totals: EpochTotals, world: int, device: torch.device) -> EpochTotals:
+    """Sums over all workers, so every worker sees the same metrics and takes the same
+    early-stopping decision."""
+    if world == 1:
+        return totals
+    values = totals.as_tensor().to(device)
+    torch.distributed.all_reduce(values)
+    return EpochTotals.from_tensor(values.cpu(), totals.seconds)
+
+
+def _unwrap(model: torch.nn.Module) -> MorphologyClassifier:
+    return getattr(model, "module", model)  # DDP wraps the model when there are several workers
+
+
+def _report(state: TrainState, metrics: dict[str, float], rank: int) -> None:
+    """Every worker reports; only rank 0 attaches the checkpoint (it is the same state)."""
+    import ray.train
+
+    with tempfile.TemporaryDirectory() as folder:
+        checkpoint = None
+        if rank == 0:
+            state.save(folder)
+            checkpoint = ray.train.Checkpoint.from_directory(folder)
+        ray.train.report({**metrics, "best_epoch": state.best_epoch}, checkpoint=checkpoint)
+
+
+def run_training(
+    config: TrainConfig,
+    on_progress: ProgressCallback | None = None,
+    *,
+    extend_report: ReportHook | None = None,
+    crash: CrashAfterEpoch | None = None,
+) -> RegisteredModel:
+    """Train `config` on Ray (starting a local Ray if none is connected), evaluate on the
+    held-out robots and register the model; blocks until done.
+
+    on_progress(epoch, epochs, metrics) runs once per finished epoch, on a helper thread
+    of this process. extend_report(evaluation, folder) may add files to the model's
+    folder before it is published (the CLI adds the render gallery) and returns them as
+    {title: file name} for the report to link. Raises ray.train.TrainingFailedError when
+    the workers fail more than config.max_failures times; running the same config again
+    then resumes from the last checkpoint.
+    """
+    connect_ray()
+    dataset = Dataset.open(config.dataset, verify=True)
+    window = window_length(dataset)
+    build_model(config.architecture, config.width, window, np.zeros(NUM_FEATURES), np.ones(NUM_FEATURES))  # fail fast
+    codes = dataset.robots().column("code").to_pylist()
+    split = split_robots(codes, config.split_seed, config.test_fraction, config.val_fraction)
+    windows = split_datasets(dataset, split)
+    normalisation = feature_normalisation(windows["train"])
+    run_folder = Path(config.registry).resolve() / RUNS_DIR
+    if not config.resume:
+        shutil.rmtree(run_folder / config.run_id, ignore_errors=True)
+    state = _fit(config, windows, normalisation, window, run_folder, on_progress, crash)
+    model = build_model(config.architecture, config.width, window, np.array(normalisation.mean),
+                        np.array(normalisation.std), config.dropout)
+    model.load_state_dict(state.best_model or state.model)
+    predictor = Predictor(model, window)
+    evaluation = evaluate(predictor, dataset, held_out(codes, split))
+
+    def write(folder: Path, version: int) -> ModelCard:
+        card = _card(config, version, dataset, split, normalisation, window, state, evaluation)
+        save_weights(model, folder)
+        (folder / SPLITS_FILE).write_text(_json({"seed": split.seed, **split.to_dict()}))
+        (folder / HISTORY_FILE).write_text(_json(state.history))
+        extra = extend_report(evaluation, folder) if extend_report is not None else None
+        write_report(folder, evaluation, card, state.history, extra)
+        return card
+
+    registered = ModelRegistry(config.registry).publish(config.model_name, write)
+    shutil.rmtree(run_folder / config.run_id, ignore_errors=True)
+    return registered
+
+
+def _fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisation: Normalisation, window: int,
+         run_folder: Path, on_progress: ProgressCallback | None, crash: CrashAfterEpoch | None) -> TrainState:
+    """Run the TorchTrainer; the final TrainState comes from its last checkpoint."""
+    from ray.train import CheckpointConfig, DataConfig, FailureConfig, RunConfig, ScalingConfig
+    from ray.train.torch import TorchTrainer
+    from ray.util.queue import Queue
+
+    progress = Queue(actor_options={"num_cpus": 0}) if on_progress is not None else None
+    use_gpu = config.use_gpu if config.use_gpu is not None else ray.cluster_resources().get("GPU", 0) > 0
+    trainer = TorchTrainer(
+        train_loop_per_worker,
+        train_loop_config={"config": config.model_dump(mode="json"), "normalisation": asdict(normalisation),
+                           "window": window, "progress": progress, "crash": crash},
+        scaling_config=ScalingConfig(num_workers=config.workers, use_gpu=use_gpu),
+        run_config=RunConfig(
+            name=config.run_id,
+            storage_path=str(run_folder),
+            checkpoint_config=CheckpointConfig(num_to_keep=CHECKPOINTS_KEPT),
+            failure_config=FailureConfig(max_failures=config.max_failures),
+        ),
+        datasets=windows,
+        dataset_config=DataConfig(datasets_to_split="all"),
+    )
+    with _relay(progress, on_progress):
+        result = trainer.fit()
+    if result.checkpoint is None:
+        raise RuntimeError(f"training run {config.run_id} finished without a checkpoint")
+    with result.checkpoint.as_directory() as folder:
+        return TrainState.load(folder)
+
+
+@contextlib.contextmanager
+def _relay(progress: Any, on_progress: ProgressCallback | None) -> Iterator[None]:
+    """Hand the workers' per-epoch messages to on_progress while fit() blocks, and the
+    last ones after it returns."""
+    if progress is None or on_progress is None:
+        yield
+        return
+    from ray.util.queue import Empty
+
+    stop = threading.Event()
+
+    def pump() -> None:
+        while not stop.is_set():
+            try:
+                on_progress(*progress.get(timeout=0.5))
+            except Empty:
+                continue
+
+    thread = threading.Thread(target=pump, name="morphid-train-progress", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        for item in progress.get_nowait_batch(progress.qsize()):
+            on_progress(*item)
+        progress.shutdown()
+
+
+def _card(config: TrainConfig, version: int, dataset: Dataset, split: RobotSplit, normalisation: Normalisation,
+          window: int, state: TrainState, evaluation: Evaluation) -> ModelCard:
+    arch = ARCHITECTURES[config.architecture]
+    best = next((h for h in state.history if h["epoch"] == state.best_epoch), state.history[-1])
+    return ModelCard(
+        name=config.model_name,
+        version=version,
+        created_at=datetime.now(timezone.utc),
+        package_version=__version__,
+        architecture=ArchitectureCard(name=config.architecture, label=arch.label, width=config.width, window=window,
+                                      dropout=config.dropout, columns=list(arch.columns)),
+        features=FeatureCard(names=list(FEATURE_NAMES), window=window, steps=window // SUBSTEPS_PER_STEP,
+                             substeps_per_step=SUBSTEPS_PER_STEP),
+        normalisation=NormalisationCard(mean=list(normalisation.mean), std=list(normalisation.std), count=normalisation.count),
+        labels=LabelCard(heads=list(HEAD_NAMES), head_sizes=list(HEAD_SIZES), leg_pairs=list(LEG_PAIRS),
+                         unordered_leg_pairs=list(UNORDERED_LEG_PAIRS)),
+        dataset=DatasetRef(id=dataset.info.dataset_id, sha256=dataset_sha256(dataset), root=config.dataset,
+                           robots=dataset.info.counts.robots, trials=dataset.info.counts.trials),
+        split=SplitCard(seed=split.seed, test_fraction=config.test_fraction, val_fraction=config.val_fraction,
+                        robots={name: len(split.of(name)) for name in SPLIT_NAMES}),
+        training=TrainingCard(config=config.model_dump(mode="json"), epochs_run=state.epoch, best_epoch=state.best_epoch,
+                              best_val_loss=state.best_val_loss, stopped_early=state.stopped_early,
+                              resumed_at=state.resumed_at, seconds=sum(h["epoch_s"] for h in state.history)),
+        metrics={"val": {k: v for k, v in best.items() if k.startswith("val_")},
+                 "test_windows": evaluation.windows.to_dict(), "test_robots": evaluation.robots.to_dict()},
+    )
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, indent=2)

@@ -1,0 +1,60 @@
+"""A real coordinator in a subprocess (uvicorn on 127.0.0.1, its own local Ray or a cluster)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+MORPHID = str(Path(sys.executable).parent / "morphid")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    def __init__(self, home: Path, **env: str) -> None:
+        self.home, self.port = home, free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.env = {**os.environ, "MORPHID_RAY_NUM_CPUS": "2", **env}
+        self.process: subprocess.Popen | None = None
+
+    def start(self, timeout_s: float = 120) -> Server:
+        home = self.home
+        home.mkdir(parents=True, exist_ok=True)
+        log = open(home / f"server-{self.port}.log", "ab")
+        self.process = subprocess.Popen([MORPHID, "serve", "--home", str(home), "--port", str(self.port)],
+                                        env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"server exited {self.process.returncode}; see {log.name}")
+            try:
+                if httpx.get(f"{self.url}/readyz", timeout=2).status_code == 200:
+                    return self
+            except httpx.TransportError:
+                pass
+            time.sleep(0.5)
+        raise TimeoutError(f"server not ready after {timeout_s} s; see {log.name}")
+
+    def kill(self) -> None:
+        """SIGKILL the server and everything it started (its local Ray too), like a crash."""
+        os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait()
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.kill()
