@@ -54,7 +54,17 @@ class GenerateJob(_Spec):
         return GenerateSpec(robots=self.robots, seed=self.seed, shard_size=self.shard_size, babbling=self.babbling)
 
 
-JobSpec = Annotated[Union[SampleJob, RolloutJob, GenerateJob], Field(discriminator="kind")]
+class TrainJob(_Spec):
+    """Fit a classifier on a dataset of this server and register it. `training` holds the
+    trainer's options (architecture, epochs, width, workers, ...); the server checks them
+    against the trainer's config when the job is submitted."""
+
+    kind: Literal["train"]
+    dataset_id: str = Field(pattern=DATASET_ID_REGEX)
+    training: dict[str, Any] = Field(default_factory=dict, examples=[{"architecture": "om", "epochs": 30}])
+
+
+JobSpec = Annotated[Union[SampleJob, RolloutJob, GenerateJob, TrainJob], Field(discriminator="kind")]
 
 
 class JobState(str, enum.Enum):
@@ -76,6 +86,8 @@ class JobProgress(BaseModel):
     robots_total: int = 0
     robots_per_s: float | None = None
     eta_s: float | None = None
+    epochs_done: int = 0  # train jobs
+    epochs_total: int = 0
 
 
 class JobView(BaseModel):

@@ -16,6 +16,7 @@ class Purpose(enum.IntEnum):
     SAMPLING = 1  # keys: shard (stream), draw
     BABBLING = 2  # keys: robot index, trial attempt
     SPLIT = 3  # keys: none
+    TRAINING = 4  # keys: epoch, worker rank (batch shuffles)
 
 
 def rng_for(seed: int, purpose: Purpose, *keys: int) -> np.random.Generator:

@@ -12,11 +12,13 @@ from fastapi.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from morphid import __version__
-from morphid.services.api import datasets, health, jobs, robots
+from morphid.services.api import datasets, health, jobs, models, robots
 from morphid.services.dispatcher import Dispatcher
+from morphid.services.prediction import ModelCache
 from morphid.services.metrics import LATENCY, REQUESTS
 from morphid.services.settings import Settings
 from morphid.services.store import JobStore
+from morphid.trainer.registry import ModelRegistry
 from morphid.workers.generate import ensure_ray
 
 log = logging.getLogger("morphid.app")
@@ -69,6 +71,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.home.mkdir(parents=True, exist_ok=True)
         app.state.store = JobStore(settings.db_url)
+        app.state.registry = ModelRegistry(settings.models_dir)
+        app.state.model_cache = ModelCache(app.state.registry)
         ensure_ray(settings.ray_address, settings.ray_num_cpus)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
         app.state.dispatcher.start()
@@ -79,7 +83,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
                   description="Dataset generation, training and prediction for the reconfigurable quadruped family.")
     app.state.settings = settings
-    for router in (jobs.router, datasets.router, robots.router, health.router):
+    for router in (jobs.router, datasets.router, models.router, robots.router, health.router):
         app.include_router(router)
 
     @app.middleware("http")

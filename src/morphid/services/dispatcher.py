@@ -21,16 +21,18 @@ import ray
 
 from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, verify_shard
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
-from morphid.schemas.jobs import GenerateJob, JobState, RolloutJob, SampleJob
+from morphid.schemas.jobs import GenerateJob, JobState, RolloutJob, SampleJob, TrainJob
 from morphid.services.settings import Settings
 from morphid.services.store import JobRow, JobStore, utcnow
+from morphid.services.train_task import train_config, train_task
 from morphid.workers.generate import commit, submit_shard
 from morphid.workers.progress import ProgressBoard
 from morphid.workers.shard_codec import result_from_json, result_to_json, sampled_from_json, sampled_to_json
 from morphid.workers.tasks import rollout_task, sample_task
 
 log = logging.getLogger("morphid.dispatcher")
-SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob}
+SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob, "train": TrainJob}
+DATASET_KINDS = ("generate", "rollout")
 
 
 @dataclass
@@ -69,7 +71,7 @@ class Dispatcher:
         requeued = self.store.requeue_running_shards()
         for job in self.store.running():
             for shard in self.store.shards(job.id):
-                if shard.state == "done" and job.kind != "sample" and not self._shard_on_disk(job, shard.result):
+                if shard.state == "done" and job.kind in DATASET_KINDS and not self._shard_on_disk(job, shard.result):
                     self.store.set_shard(job.id, shard.index, state="queued", result=None)
                     requeued += 1
             self._count_done(job.id)
@@ -110,6 +112,10 @@ class Dispatcher:
 
     def _plan(self, job: JobRow) -> None:
         spec = SPECS[job.kind].model_validate(job.spec)
+        if isinstance(spec, TrainJob):
+            self.store.add_shards(job.id, [(0, 0, 0)], 0)
+            self.store.set_job(job.id, epochs_total=self._train_config(spec).epochs)
+            return
         if isinstance(spec, RolloutJob):
             sample = self.store.get(spec.sample_job)
             shards = [(s.index, s.first_robot, s.robots) for s in self.store.shards(sample.id)]
@@ -151,6 +157,8 @@ class Dispatcher:
         root = str(dataset_root(self.settings, job.dataset_id)) if job.dataset_id else ""
         if isinstance(spec, SampleJob):
             return sample_task.remote(plan, spec.seed)
+        if isinstance(spec, TrainJob):
+            return train_task.remote(self._train_config(spec), self._board(job.id))
         if isinstance(spec, GenerateJob):
             return submit_shard(plan, spec.generation(), root, self._board(job.id))
         sampled = next(s for s in self.store.shards(spec.sample_job) if s.index == plan.index)
@@ -169,7 +177,7 @@ class Dispatcher:
             except Exception as error:  # a task that raised (worker deaths are retried by Ray)
                 self._shard_failed(job, running.shard, error)
                 continue
-            result = sampled_to_json(value) if job.kind == "sample" else result_to_json(value)
+            result = {"sample": sampled_to_json, "train": dict}.get(job.kind, result_to_json)(value)
             self.store.set_shard(job.id, running.shard, state="done", result=result, error=None)
             self._count_done(job.id)
 
@@ -186,7 +194,13 @@ class Dispatcher:
         done = [s for s in shards if s.state == "done"]
         self.store.set_job(job_id, shards_done=len(done))
 
+    def _train_config(self, spec: TrainJob):
+        return train_config(spec.dataset_id, spec.training, self.settings.datasets_dir, self.settings.models_dir)
+
     def _update_progress(self, job: JobRow) -> None:
+        if job.kind == "train":
+            self._update_epochs(job)
+            return
         shards = self.store.shards(job.id)
         robots = sum(s.robots for s in shards if s.state == "done")
         if job.id in self._boards:
@@ -197,6 +211,14 @@ class Dispatcher:
         elapsed = (utcnow() - _aware(job.started_at)).total_seconds()
         self.store.set_job(job.id, robots_done=min(robots, job.robots_total),
                            robots_per_s=robots / elapsed if elapsed > 0 and robots else None)
+
+    def _update_epochs(self, job: JobRow) -> None:
+        if job.id not in self._boards:
+            return
+        try:
+            self.store.set_job(job.id, epochs_done=ray.get(self._boards[job.id].robots_done.remote(), timeout=2))
+        except ray.exceptions.GetTimeoutError:
+            pass
 
     # --- endings ------------------------------------------------------------------------
 
@@ -214,6 +236,8 @@ class Dispatcher:
 
     def _finalize(self, job: JobRow, shards) -> dict[str, Any]:
         spec = SPECS[job.kind].model_validate(job.spec)
+        if isinstance(spec, TrainJob):
+            return shards[0].result
         if isinstance(spec, SampleJob):
             return self._write_samples(job, [sampled_from_json(s.result) for s in shards])
         results = [result_from_json(s.result) for s in shards]

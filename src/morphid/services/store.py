@@ -50,6 +50,8 @@ class JobRow(Base):
     robots_total: Mapped[int] = mapped_column(Integer, default=0)
     robots_done: Mapped[int] = mapped_column(Integer, default=0)
     robots_per_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    epochs_done: Mapped[int] = mapped_column(Integer, default=0)
+    epochs_total: Mapped[int] = mapped_column(Integer, default=0)
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
@@ -240,6 +242,7 @@ def view(job: JobRow) -> JobView:
         shards_done=job.shards_done, shards_total=job.shards_total, robots_done=job.robots_done,
         robots_total=job.robots_total, robots_per_s=rate,
         eta_s=remaining / rate if rate and job.state == JobState.RUNNING.value else None,
+        epochs_done=job.epochs_done, epochs_total=job.epochs_total,
     )
     return JobView(id=job.id, kind=job.kind, state=JobState(job.state), spec=job.spec, progress=progress,
                    created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at,

@@ -68,6 +68,7 @@ class TrainConfig(BaseModel):
     test_fraction: float = Field(TEST_FRACTION, gt=0.0, lt=1.0, description="robots held out for evaluation")
     val_fraction: float = Field(VALIDATION_FRACTION, gt=0.0, lt=1.0, description="of the rest, for early stopping")
     patience: int | None = Field(DEFAULT_PATIENCE, ge=1, description="None: never stop early")
+    restore_best: bool = Field(True, description="register the best-validation-loss weights, not the last")
     bf16: bool = Field(False, description="bfloat16 autocast (CPU or GPU)")
     workers: int = Field(1, ge=1, le=1024, description="Ray Train workers")
     use_gpu: bool | None = Field(None, description="None: use GPUs when the cluster has them")

@@ -97,14 +97,16 @@ def feature_normalisation(windows: ray.data.Dataset) -> Normalisation:
     return Normalisation(tuple(map(float, mean)), tuple(map(float, np.sqrt(m2 / count))), count)
 
 
-def torch_batches(shard: ray.data.DataIterator, batch_size: int, shuffle: bool) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-    """(features, labels) batches of a worker's dataset shard, on the worker's device."""
+def torch_batches(shard: ray.data.DataIterator, batch_size: int, shuffle_seed: int | None = None) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """(features, labels) batches of a worker's dataset shard, on the worker's device;
+    shuffled through a local buffer when a seed is given (vary it per epoch and worker)."""
     import torch
 
     batches = shard.iter_torch_batches(
         batch_size=batch_size,
         dtypes={FEATURES: torch.float32, LABELS: torch.int64},
-        local_shuffle_buffer_size=batch_size * SHUFFLE_BUFFER_BATCHES if shuffle else None,
+        local_shuffle_buffer_size=None if shuffle_seed is None else batch_size * SHUFFLE_BUFFER_BATCHES,
+        local_shuffle_seed=shuffle_seed,
     )
     for batch in batches:
         yield batch[FEATURES], batch[LABELS]

@@ -126,7 +126,8 @@ class Dataset:
         all of them or just `columns`)."""
         import ray.data
 
-        return ray.data.read_parquet(self.shard_paths(), filesystem=self._filesystem, columns=columns)
+        dataset = ray.data.read_parquet(self.shard_paths(), filesystem=self._filesystem)
+        return dataset if columns is None else dataset.select_columns(columns)  # pushed down into the read
 
     def stats(self) -> FeatureStats:
         """meta/stats.json: per-feature mean/std for normalising the model input."""

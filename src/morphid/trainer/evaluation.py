@@ -14,6 +14,8 @@ import numpy as np
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.metrics import Metrics, combine_windows, leg_confusion, score
 from morphid.trainer.predict import Predictor
+from morphid.trainer.registry import RegisteredModel
+from morphid.trainer.splits import held_out
 
 
 @dataclass(frozen=True)
@@ -69,3 +71,10 @@ def evaluate(predictor: Predictor, dataset: Dataset, codes: Set[str]) -> Evaluat
         robot_predicted=robot_predicted,
         correct_codes=tuple(c for c, ok in zip(robot_codes, exact) if ok),
     )
+
+
+def evaluate_model(registered: RegisteredModel, dataset: Dataset) -> Evaluation:
+    """A registered model on the robots of `dataset` it never trained or validated on:
+    its test split on its own dataset, every unseen robot on another one."""
+    codes = dataset.robots().column("code").to_pylist()
+    return evaluate(Predictor.load(registered.path), dataset, held_out(codes, registered.split()))

@@ -41,6 +41,11 @@ class Metrics:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, values: dict) -> Metrics:
+        """Inverse of to_dict (JSON turns the tuples into lists)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
 
 def score(predicted: np.ndarray, true: np.ndarray) -> Metrics:
     """All of spec 6 for (N, 7) predictions against (N, 7) labels; N must be > 0."""

@@ -17,6 +17,7 @@ Names are checked before they touch a path. No torch here: listing models is che
 from __future__ import annotations
 
 import errno
+import json
 import os
 import shutil
 import tempfile
@@ -28,6 +29,7 @@ from typing import Any, Callable
 from pydantic import BaseModel, ConfigDict, Field
 
 from morphid.trainer.config import validate_model_name
+from morphid.trainer.splits import RobotSplit
 
 CARD_FORMAT_VERSION = 1
 MODEL_FILE = "model.json"
@@ -123,6 +125,14 @@ class RegisteredModel:
     version: int
     path: Path
     card: ModelCard
+
+    def history(self) -> list[dict[str, float]]:
+        """Per-epoch metrics of the run that made it."""
+        return json.loads((self.path / HISTORY_FILE).read_text())
+
+    def split(self) -> RobotSplit:
+        """The codes it trained, validated and was tested on."""
+        return RobotSplit.from_dict(self.card.split.seed, json.loads((self.path / SPLITS_FILE).read_text()))
 
 
 class ModelRegistry:

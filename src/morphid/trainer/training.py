@@ -32,6 +32,7 @@ from morphid import __version__
 from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.schemas.features import FEATURE_NAMES
 from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.checkpoint import TrainState
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import (
@@ -120,9 +121,10 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     clip = ARCHITECTURES[config.architecture].gradient_clip
     while not state.finished(config.epochs):
         epoch, start = state.epoch + 1, time.perf_counter()
-        train = train_epoch(model, torch_batches(train_shard, config.batch_size, shuffle=True), optimizer,
+        shuffle_seed = int(rng_for(config.split_seed, Purpose.TRAINING, epoch, rank).integers(2**31))
+        train = train_epoch(model, torch_batches(train_shard, config.batch_size, shuffle_seed), optimizer,
                             leg_weight=config.leg_loss_weight, gradient_clip=clip, device=device, bf16=config.bf16)
-        val = validate_epoch(model, torch_batches(val_shard, config.batch_size, shuffle=False),
+        val = validate_epoch(model, torch_batches(val_shard, config.batch_size),
                              leg_weight=config.leg_loss_weight, device=device, bf16=config.bf16)
         metrics = {"epoch": epoch, **_all_reduce(train, world, device).summary("train"),
                    **_all_reduce(val, world, device).summary("val"), "epoch_s": time.perf_counter() - start}
@@ -185,33 +187,38 @@ def run_training(
     split = split_robots(codes, config.split_seed, config.test_fraction, config.val_fraction)
     windows = split_datasets(dataset, split)
     normalisation = feature_normalisation(windows["train"])
-    run_folder = Path(config.registry).resolve() / RUNS_DIR
     if not config.resume:
-        shutil.rmtree(run_folder / config.run_id, ignore_errors=True)
-    state = _fit(config, windows, normalisation, window, run_folder, on_progress, crash)
+        shutil.rmtree(run_folder(config), ignore_errors=True)
+    state = fit(config, windows, normalisation, window, on_progress, crash)
     model = build_model(config.architecture, config.width, window, np.array(normalisation.mean),
                         np.array(normalisation.std), config.dropout)
-    model.load_state_dict(state.best_model or state.model)
+    model.load_state_dict(state.best_model if config.restore_best and state.best_model else state.model)
     predictor = Predictor(model, window)
     evaluation = evaluate(predictor, dataset, held_out(codes, split))
 
     def write(folder: Path, version: int) -> ModelCard:
         card = _card(config, version, dataset, split, normalisation, window, state, evaluation)
         save_weights(model, folder)
-        (folder / SPLITS_FILE).write_text(_json({"seed": split.seed, **split.to_dict()}))
+        (folder / SPLITS_FILE).write_text(_json(split.to_dict()))
         (folder / HISTORY_FILE).write_text(_json(state.history))
         extra = extend_report(evaluation, folder) if extend_report is not None else None
         write_report(folder, evaluation, card, state.history, extra)
         return card
 
     registered = ModelRegistry(config.registry).publish(config.model_name, write)
-    shutil.rmtree(run_folder / config.run_id, ignore_errors=True)
+    shutil.rmtree(run_folder(config), ignore_errors=True)
     return registered
 
 
-def _fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisation: Normalisation, window: int,
-         run_folder: Path, on_progress: ProgressCallback | None, crash: CrashAfterEpoch | None) -> TrainState:
-    """Run the TorchTrainer; the final TrainState comes from its last checkpoint."""
+def run_folder(config: TrainConfig) -> Path:
+    """Where Ray Train keeps the run's checkpoints until its model is registered."""
+    return Path(config.registry).resolve() / RUNS_DIR / config.run_id
+
+
+def fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisation: Normalisation, window: int,
+        on_progress: ProgressCallback | None = None, crash: CrashAfterEpoch | None = None) -> TrainState:
+    """The TorchTrainer on ready windows {"train", "val"} (columns features, labels), as
+    run_training calls it; public for benchmarks. Returns the state of the last checkpoint."""
     from ray.train import CheckpointConfig, DataConfig, FailureConfig, RunConfig, ScalingConfig
     from ray.train.torch import TorchTrainer
     from ray.util.queue import Queue
@@ -225,7 +232,7 @@ def _fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisatio
         scaling_config=ScalingConfig(num_workers=config.workers, use_gpu=use_gpu),
         run_config=RunConfig(
             name=config.run_id,
-            storage_path=str(run_folder),
+            storage_path=str(run_folder(config).parent),
             checkpoint_config=CheckpointConfig(num_to_keep=CHECKPOINTS_KEPT),
             failure_config=FailureConfig(max_failures=config.max_failures),
         ),

@@ -1,7 +1,8 @@
-"""Robot-level progress from inside running shards, for progress bars and the job API.
+"""Progress from inside running tasks, for progress bars and the job API.
 
-Rollout tasks report how many robots their shard has done; a retried shard reports from
-zero again, so the board keeps each shard's latest count rather than a running sum.
+Rollout tasks report how many robots their shard has done (a train task, its epochs); a
+retried shard reports from zero again, so the board keeps each shard's latest count
+rather than a running sum.
 """
 
 from __future__ import annotations

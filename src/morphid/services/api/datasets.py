@@ -37,7 +37,7 @@ def show_dataset(dataset_id: str, config: Settings = Depends(settings)) -> dict:
     try:
         validate_dataset_id(dataset_id)
     except ValueError as e:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, [{"loc": ["path", "dataset_id"], "msg": str(e), "type": "value_error"}]) from None
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["path", "dataset_id"], "msg": str(e), "type": "value_error"}]) from None
     try:
         dataset = Dataset.open(config.datasets_dir / dataset_id)
     except NotADatasetError:

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Response, status
+from pydantic import ValidationError
 
 from morphid.schemas.dataset_format import INFO_PATH
-from morphid.schemas.jobs import GenerateJob, JobPage, JobSpec, JobState, JobView, RolloutJob
+from morphid.schemas.jobs import GenerateJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
 from morphid.services.api.deps import field_error, require_token, settings, store
 from morphid.services.dispatcher import dataset_root
-from morphid.services.settings import Settings
 from morphid.services.metrics import JOBS_SUBMITTED
+from morphid.services.settings import Settings
 from morphid.services.store import IdempotencyConflict, JobStore, view
+from morphid.services.train_task import train_config
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -34,6 +36,19 @@ def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
     if jobs.dataset_claimed(spec.dataset_id) or (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
         raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists or is being written by another job", 409)
     return spec.dataset_id
+
+
+def _check_training(spec, config: Settings) -> None:
+    if not isinstance(spec, TrainJob):
+        return
+    if not (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
+        raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
+    try:
+        train_config(spec.dataset_id, spec.training, config.datasets_dir, config.models_dir)
+    except ValidationError as e:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT,
+                            [{**err, "loc": ["body", "training", *map(str, err["loc"])]}
+                             for err in e.errors(include_url=False, include_context=False)]) from None
 
 
 def _check_sample_job(spec, jobs: JobStore) -> None:
@@ -61,6 +76,7 @@ def submit_job(
         existing = jobs.by_idempotency_key(idempotency_key, normalised) if idempotency_key else None
         if existing is None:
             _check_sample_job(spec, jobs)
+            _check_training(spec, config)
             job, created = jobs.submit(spec.kind, normalised, _dataset_id(spec, jobs, config), idempotency_key)
         else:
             job, created = existing, False
@@ -83,7 +99,7 @@ def list_jobs(
     try:
         return jobs.list(state, limit, cursor)
     except ValueError as e:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, [{"loc": ["query", "cursor"], "msg": str(e), "type": "value_error"}]) from None
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["query", "cursor"], "msg": str(e), "type": "value_error"}]) from None
 
 
 @router.get("/{job_id}", response_model=JobView)

@@ -1,0 +1,156 @@
+"""Serving trained models: a cache of loaded models and the predict / verify logic.
+
+Several windows of one robot are combined as a product of experts: per head the summed
+log-probabilities, renormalised. That is the combination the evaluation reports.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+
+import numpy as np
+
+from morphid.schemas.features import trial_features, trial_features_from_euler
+from morphid.schemas.morphology import LEG_PAIRS, InvalidCodeError, Labels, RobotCode
+from morphid.schemas.predict import (
+    Alternative,
+    Disagreement,
+    HeadPrediction,
+    PredictRequest,
+    PredictResponse,
+    RecordingIn,
+    VerifyRequest,
+    VerifyResponse,
+)
+from morphid.trainer.predict import Predictor
+from morphid.trainer.registry import ModelRegistry, RegisteredModel
+
+HEAD_NAMES = ("leg", *(f"leg{leg}_c{c}" for leg in (1, 2) for c in (1, 2, 3)))
+CACHED_MODELS = 4
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be fed to the model; the message names the field."""
+
+
+class ModelCache:
+    """Loaded models stay in memory, least recently used first out."""
+
+    def __init__(self, registry: ModelRegistry, size: int = CACHED_MODELS) -> None:
+        self.registry, self.size = registry, size
+        self._models: collections.OrderedDict[tuple[str, int], tuple[RegisteredModel, Predictor]] = collections.OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, name: str, version: int | None = None) -> tuple[RegisteredModel, Predictor]:
+        registered = self.registry.get(name, version)  # ModelNotFoundError names what is missing
+        key = (registered.name, registered.version)
+        with self._lock:
+            if key in self._models:
+                self._models.move_to_end(key)
+                return self._models[key]
+        loaded = (registered, Predictor.load(registered.path))
+        with self._lock:
+            self._models[key] = loaded
+            while len(self._models) > self.size:
+                self._models.popitem(last=False)
+        return loaded
+
+
+def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
+    """(K, T, 30) float32 windows of one robot, T checked against the model's window."""
+    if recording.features is not None:
+        features = _array("features", recording.features, 3)
+    else:
+        windows = []
+        for i, trial in enumerate(recording.trials):
+            try:
+                if trial.base_orientation is not None:
+                    windows.append(trial_features(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in ("targets", "base_position", "base_orientation", "joint_positions"))))
+                else:
+                    windows.append(trial_features_from_euler(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in ("targets", "base_position", "base_euler", "joint_positions"))))
+            except ValueError as e:
+                raise RecordingError(f"trials[{i}]: {e}") from None
+        if len({w.shape for w in windows}) > 1:
+            raise RecordingError(f"trials have different lengths: {sorted({w.shape[0] for w in windows})} sub-steps")
+        features = np.stack(windows)
+    if features.ndim != 3 or features.shape[2] != 30:
+        raise RecordingError(f"features must be (K, T, 30), got {features.shape}")
+    if not np.isfinite(features).all():
+        raise RecordingError("features contain NaN or inf")
+    if features.shape[1] != window:
+        raise RecordingError(f"this model reads windows of {window} sub-steps, the recording has {features.shape[1]}")
+    return features
+
+
+def _array(name: str, value: list, ndim: int) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float32)
+    except (ValueError, TypeError):
+        raise RecordingError(f"{name} is ragged: every row must have the same length") from None
+    if array.ndim != ndim:
+        raise RecordingError(f"{name} must be a {ndim}-d array of numbers, got shape {array.shape}")
+    if not np.isfinite(array).all():
+        raise RecordingError(f"{name} contains NaN or inf")
+    return array
+
+
+def combined_probabilities(log_probs: list[np.ndarray]) -> list[np.ndarray]:
+    """Per head, the windows' product of experts as a probability vector."""
+    out = []
+    for head in log_probs:
+        total = head.astype(np.float64).sum(axis=0)
+        total -= total.max()
+        p = np.exp(total)
+        out.append(p / p.sum())
+    return out
+
+
+def _head(name: str, p: np.ndarray, top_k: int) -> HeadPrediction:
+    order = np.argsort(-p, kind="stable")[:top_k]
+    best = int(order[0])
+    return HeadPrediction(head=name, value=best, probability=float(p[best]),
+                          top_k=[Alternative(value=int(c), probability=float(p[c])) for c in order])
+
+
+def predict(model: RegisteredModel, predictor: Predictor, request: PredictRequest) -> PredictResponse:
+    features = recording_features(request, predictor.window)
+    probabilities = combined_probabilities(predictor.log_probs(features))
+    heads = [_head(name, p, request.top_k) for name, p in zip(HEAD_NAMES, probabilities)]
+    labels = Labels(heads[0].value, tuple(h.value for h in heads[1:]))  # type: ignore[arg-type]
+    code = RobotCode.from_labels(labels)
+    urdf = latent = None
+    if request.include_urdf:
+        from morphid.workers.urdf import urdf_xml
+
+        urdf = urdf_xml(code)
+    if request.include_latent:
+        latent = predictor.latent(features).mean(axis=0).tolist()
+    return PredictResponse(
+        model=model.name, version=model.version, code=str(code), leg_faces=LEG_PAIRS[labels.leg],
+        leg=heads[0], joints=heads[1:], confidence=float(np.prod([h.probability for h in heads])),
+        windows=len(features), urdf=urdf, latent=latent,
+    )
+
+
+def verify(model: RegisteredModel, predictor: Predictor, request: VerifyRequest) -> VerifyResponse:
+    """How likely the recording still comes from `expected_code`, and which heads disagree
+    (the paper's motivation: noticing a changed or damaged body)."""
+    try:
+        expected = RobotCode.parse(request.expected_code)
+    except InvalidCodeError as e:
+        raise RecordingError(f"expected_code: {e}") from None
+    features = recording_features(request, predictor.window)
+    probabilities = combined_probabilities(predictor.log_probs(features))
+    want = (expected.labels.leg, *expected.labels.joints)
+    got = tuple(int(p.argmax()) for p in probabilities)
+    disagreements = [
+        Disagreement(head=name, expected=w, predicted=g, probability_of_expected=float(p[w]))
+        for name, w, g, p in zip(HEAD_NAMES, want, got, probabilities) if w != g
+    ]
+    predicted = RobotCode.from_labels(Labels(got[0], got[1:]))  # type: ignore[arg-type]
+    return VerifyResponse(
+        model=model.name, version=model.version, expected_code=str(expected), predicted_code=str(predicted),
+        same=not disagreements, probability_same=float(np.prod([p[w] for p, w in zip(probabilities, want)])),
+        disagreements=disagreements, windows=len(features),
+    )

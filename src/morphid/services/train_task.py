@@ -1,0 +1,33 @@
+"""A train job as one Ray task: it drives Ray Train from inside the cluster, so the
+coordinator can cancel it like any shard and a restart simply resubmits it (the trainer
+resumes from its last checkpoint)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import ray
+
+from morphid.trainer.config import TrainConfig
+
+
+def train_job(config: TrainConfig, board: Any | None = None, gallery: int = 9) -> dict[str, Any]:
+    from morphid.services.gallery import gallery_hook
+    from morphid.trainer.dataset import Dataset
+    from morphid.trainer.training import run_training
+
+    def progress(epoch: int, epochs: int, metrics: Any) -> None:
+        if board is not None:
+            board.report.remote(0, epoch)
+
+    registered = run_training(config, progress, extend_report=gallery_hook(Dataset.open(config.dataset), gallery))
+    return {"model": registered.name, "version": registered.version, "path": str(registered.path),
+            "metrics": registered.card.metrics.get("test_robots"), "report": str(registered.path / "report.md")}
+
+
+train_task = ray.remote(num_cpus=0, max_retries=0)(train_job)
+
+
+def train_config(dataset_id: str, training: dict[str, Any], datasets_dir, models_dir) -> TrainConfig:
+    """The trainer's config for a train job of this server (ValidationError names the field)."""
+    return TrainConfig(**{**training, "dataset": str(datasets_dir / dataset_id), "registry": str(models_dir)})

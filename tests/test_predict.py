@@ -1,0 +1,161 @@
+"""The predict endpoint end to end: a tiny model trained here, registered, served by a real
+uvicorn server, asked about raw recordings."""
+
+import concurrent.futures
+import json
+import math
+
+import httpx
+import numpy as np
+import pytest
+
+from morphid.schemas.features import euler_from_quaternion
+from morphid.schemas.generation import GenerateSpec
+from morphid.services.cli import main
+from morphid.services.recordings import recording_json, robot_trials
+from morphid.trainer.config import TrainConfig
+from morphid.trainer.dataset import Dataset
+from morphid.trainer.predict import Predictor
+from morphid.trainer.training import run_training
+from morphid.workers.generate import run_generation
+from tests.server import Server
+
+SPEC = GenerateSpec(robots=8, seed=11, shard_size=4, babbling={"trials": 4, "steps": 2})
+
+
+@pytest.fixture(scope="module")
+def served(ray_local, tmp_path_factory):
+    home = tmp_path_factory.mktemp("predict-home")
+    run_generation(SPEC, str(home / "datasets" / "tiny"), "tiny")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("RAY_TRAIN_HEALTH_CHECK_INTERVAL_S", "0.1")
+        model = run_training(TrainConfig(dataset=str(home / "datasets" / "tiny"), registry=str(home / "models"), name="tiny-om",
+                                         epochs=40, width=32, batch_size=8, learning_rate=3e-3, patience=None, restore_best=False))
+    server = Server(home).start()
+    yield server, model, Dataset.open(home / "datasets" / "tiny")
+    server.stop()
+
+
+def _post(server, path, body):
+    return httpx.post(f"{server.url}{path}", json=body, timeout=60)
+
+
+def test_raw_recording_predicts_what_the_trainer_predicts_offline(served):
+    server, model, dataset = served
+    offline = Predictor.load(model.path)
+    for code in sorted(model.split().test):
+        trials = robot_trials(dataset, code)
+        answer = _post(server, "/v1/models/tiny-om/predict", {**recording_json(trials), "top_k": 3, "include_urdf": True, "include_latent": True})
+        assert answer.status_code == 200, answer.text
+        body = answer.json()
+        assert body["code"] == offline.predict_trials(*(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))).code
+        assert body["windows"] == 4 and body["version"] == model.version
+        assert len(body["joints"]) == 6 and len(body["leg"]["top_k"]) == 3
+        assert body["leg"]["top_k"][0]["probability"] >= body["leg"]["top_k"][1]["probability"]
+        assert 0 < body["confidence"] <= 1 and "<robot" in body["urdf"] and len(body["latent"]) == 32
+
+
+def test_euler_orientation_and_feature_windows_give_the_same_answer(served):
+    server, model, dataset = served
+    code = sorted(model.split().test)[0]
+    trials = robot_trials(dataset, code)
+    quaternion = _post(server, "/v1/models/tiny-om/predict", recording_json(trials)).json()
+    euler = recording_json(trials)
+    for k, trial in enumerate(euler["trials"]):
+        trial["base_euler"] = euler_from_quaternion(trials["base_orientation"][k]).tolist()
+        del trial["base_orientation"]
+    by_euler = _post(server, "/v1/models/tiny-om/predict", euler).json()
+    windows = dataset.arrays()
+    features = windows["features"][np.asarray(windows["code"]) == code].tolist()
+    by_features = _post(server, "/v1/models/tiny-om/predict", {"features": features}).json()
+    assert quaternion["code"] == by_euler["code"] == by_features["code"]
+    assert math.isclose(quaternion["confidence"], by_features["confidence"], rel_tol=1e-4)
+
+
+def _identified_training_robot(model, dataset):
+    offline = Predictor.load(model.path)
+    for code in sorted(model.split().train):
+        trials = robot_trials(dataset, code)
+        if offline.predict_trials(*(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))).code == code:
+            return code, trials
+    pytest.fail("the tiny model identifies none of its training robots")
+
+
+def test_verify_says_same_for_the_true_code_and_flags_a_changed_joint(served):
+    server, model, dataset = served
+    code, trials = _identified_training_robot(model, dataset)
+    same = _post(server, "/v1/models/tiny-om/verify", {**recording_json(trials), "expected_code": code}).json()
+    assert same["same"] and same["disagreements"] == [] and same["predicted_code"] == code
+    values = [int(v) for v in code.split("_")]
+    values[6] = (values[6] + 3) % 12  # leg 2, c2 ...
+    values[10] = (12 - values[6]) % 12  # ... and its mirror on leg 3, so the code stays valid
+    changed = "_".join(map(str, values))
+    flagged = _post(server, "/v1/models/tiny-om/verify", {**recording_json(trials), "expected_code": changed}).json()
+    assert not flagged["same"] and [d["head"] for d in flagged["disagreements"]] == ["leg2_c2"]
+    assert flagged["probability_same"] < same["probability_same"]
+
+
+@pytest.mark.parametrize(
+    "mutate, fragment",
+    [
+        (lambda b: b["trials"][0].update(targets=b["trials"][0]["targets"][:-1]), "targets"),
+        (lambda b: b["trials"][0]["joint_positions"][3].append(0.0), "ragged"),
+        (lambda b: b["trials"][0]["base_position"][2].__setitem__(1, float("nan")), "NaN"),
+        (lambda b: b["trials"][0].update(base_euler=[[0, 0, 0]] * 33), "exactly one of base_orientation"),
+        (lambda b: b.update(features=[[[0.0] * 30] * 32]), "exactly one of trials or features"),
+        (lambda b: b.update(trials=[]), "no trial"),
+        (lambda b: b.update(trials=[{"targets": [[0]], "base_position": [[0]], "base_orientation": [[0]], "joint_positions": [[0]]}] * 101), "at most 100"),
+        (lambda b: b.update(trials=None, features=[[[0.0] * 29] * 32]), "(K, T, 30)"),
+        (lambda b: b.update(trials=None, features=[[[0.0] * 30] * 16]), "windows of 32 sub-steps"),
+        (lambda b: b.update(colour="red"), "colour"),
+        (lambda b: b.update(version=99), "no version 99"),
+    ],
+)
+def test_malformed_inputs_get_4xx_naming_the_problem(served, mutate, fragment):
+    server, model, dataset = served
+    body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
+    mutate(body)
+    response = httpx.post(f"{server.url}/v1/models/tiny-om/predict", content=json.dumps(body), headers={"Content-Type": "application/json"}, timeout=60)
+    assert 400 <= response.status_code < 500, response.text
+    assert fragment in response.text
+
+
+def test_unknown_model_and_bad_expected_code(served):
+    server, model, dataset = served
+    body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
+    assert _post(server, "/v1/models/nope/predict", body).status_code == 404
+    assert _post(server, "/v1/models/..%2Fx/predict", body).status_code in (404, 422)
+    bad = _post(server, "/v1/models/tiny-om/verify", {**body, "expected_code": "1_2_3"})
+    assert bad.status_code == 422 and "16 integers" in bad.text
+
+
+def test_models_listing_and_input_schema(served):
+    server, model, _ = served
+    listed = httpx.get(f"{server.url}/v1/models").json()
+    assert [m["name"] for m in listed] == ["tiny-om"] and listed[0]["latest"] == model.version
+    shown = httpx.get(f"{server.url}/v1/models/tiny-om").json()
+    assert shown["input"]["trial"]["base_position"] == [33, 3]
+    assert shown["versions"][0]["metrics"]["test_robots"]["count"] == 2
+
+
+def test_fifty_concurrent_requests_all_succeed(served):
+    server, model, dataset = served
+    body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
+    with concurrent.futures.ThreadPoolExecutor(50) as pool:
+        statuses = list(pool.map(lambda _: _post(server, "/v1/models/tiny-om/predict", body).status_code, range(50)))
+    assert statuses == [200] * 50
+    metrics = httpx.get(f"{server.url}/metrics").text
+    assert 'morphid_predictions_total{kind="predict",model="tiny-om"}' in metrics
+
+
+def test_predict_cli_reads_parquet_rows_and_json(served, tmp_path, capsys):
+    server, model, dataset = served
+    shard = dataset.shard_paths()[0]
+    assert main(["predict", "--model", "tiny-om", "--home", str(server.home), shard]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert len(lines) == 4 and all(line["code"].count("_") == 15 for line in lines)
+    recording = tmp_path / "recording.json"
+    recording.write_text(json.dumps(recording_json(robot_trials(dataset, lines[0]["true_code"]))))
+    assert main(["predict", "--model", "tiny-om", "--home", str(server.home), str(recording)]) == 0
+    assert json.loads(capsys.readouterr().out)["code"] == lines[0]["code"]
+    assert main(["predict", "--model", "missing", "--home", str(server.home), str(recording)]) == 2
