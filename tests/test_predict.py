@@ -159,3 +159,21 @@ def test_predict_cli_reads_parquet_rows_and_json(served, tmp_path, capsys):
     assert main(["predict", "--model", "tiny-om", "--home", str(server.home), str(recording)]) == 0
     assert json.loads(capsys.readouterr().out)["code"] == lines[0]["code"]
     assert main(["predict", "--model", "missing", "--home", str(server.home), str(recording)]) == 2
+
+
+def test_train_job_through_the_api_registers_a_new_version(served):
+    server, model, _ = served
+    bad = httpx.post(f"{server.url}/v1/jobs", json={"kind": "train", "dataset_id": "tiny", "training": {"epochs": 0}})
+    assert bad.status_code == 422 and "training" in bad.text and "epochs" in bad.text
+    missing = httpx.post(f"{server.url}/v1/jobs", json={"kind": "train", "dataset_id": "absent"})
+    assert missing.status_code == 422 and "dataset_id" in missing.text
+    from morphid.services.client import Client
+
+    client = Client(server.url)
+    job = client.submit({"kind": "train", "dataset_id": "tiny",
+                         "training": {"name": "tiny-om", "epochs": 2, "width": 16, "batch_size": 8, "patience": None}})
+    final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
+    assert final["state"] == "succeeded", final
+    assert final["progress"]["epochs_total"] == 2 and final["progress"]["epochs_done"] == 2
+    assert final["result"]["model"] == "tiny-om" and final["result"]["version"] == model.version + 1
+    assert httpx.get(f"{server.url}/v1/models/tiny-om").json()["versions"][-1]["version"] == model.version + 1

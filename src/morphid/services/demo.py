@@ -78,13 +78,13 @@ def _print_metrics(metrics: dict) -> None:
 
 def _predict_held_out(client: Client, dataset: Dataset, model: str, codes: list[str]) -> None:
     print(f"\npredict endpoint on {len(codes)} held-out robots' raw recordings")
-    print(f"  {'true code':<42} {'predicted code':<42} joints right  confidence")
+    print(f"  {'true code':<42} {'predicted code':<42} values right  confidence")
     right = 0
     for code in codes:
         answer = client.post(f"/v1/models/{model}/predict", recording_json(robot_trials(dataset, code)))
         joints = sum(a == b for a, b in zip(code.split("_"), answer["code"].split("_")))
         right += answer["code"] == code
-        print(f"  {code:<42} {answer['code']:<42} {joints:>2}/16        {answer['confidence']:.3f}")
+        print(f"  {code:<42} {answer['code']:<42} {joints:>2}/16        {answer['confidence']:.2g}")
     print(f"  whole robot right: {right}/{len(codes)}")
 
 

@@ -14,6 +14,7 @@ import shutil
 import threading
 import time
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -282,8 +283,6 @@ class Dispatcher:
         self.store.set_job(job.id, state=state.value, finished_at=utcnow(), **values)
 
 
-def _aware(moment):
+def _aware(moment: datetime) -> datetime:
     """SQLite hands datetimes back naive; they were stored as UTC."""
-    from datetime import timezone
-
     return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)

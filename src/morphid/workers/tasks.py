@@ -31,14 +31,16 @@ from morphid.workers.sim import PhysicsSession
 from morphid.workers.urdf import urdf_xml
 
 TASK_RETRIES = 3  # retries after a worker dies mid-task
+WORKER_NICENESS = 10  # physics is batch work: a coordinator or API sharing the machine goes first
 
 _session: PhysicsSession | None = None
 
 
 def worker_session() -> PhysicsSession:
-    """This process's physics session, created on first use."""
+    """This process's physics session, created on first use (and the process niced)."""
     global _session
     if _session is None:
+        os.nice(WORKER_NICENESS)
         _session = PhysicsSession(Path(tempfile.gettempdir()) / f"morphid-urdf-{os.getpid()}")
     return _session
 
