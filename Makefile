@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_HOME ?= $(CURDIR)/.morphid-demo
 
-.PHONY: test demo bench clean
+.PHONY: test test-cluster demo bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "morphid needs Python 3.11 (PyBullet wheels)"'
@@ -17,6 +17,11 @@ $(STAMP): pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The two-node Ray cluster test (deploy/local-cluster.sh), run on its own: inside the full
+# suite on a 2-core machine its coordinator has been sent SIGTERM by Ray (docs/deploy.md).
+test-cluster: $(STAMP)
+	$(BIN)/python -m pytest -q -m cluster
 
 demo: $(STAMP)
 	$(BIN)/morphid demo --home $(DEMO_HOME)

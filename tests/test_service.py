@@ -10,7 +10,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from morphid.services.client import ApiError, Client
+from morphid.services.client import Client
 from morphid.trainer.dataset import Dataset
 from tests.server import Server, free_port
 
@@ -175,6 +175,7 @@ def test_server_killed_mid_job_finishes_after_restart_with_every_robot_once(tmp_
         server.stop()
 
 
+@pytest.mark.cluster
 def test_a_job_runs_on_the_two_node_cluster_and_uses_both_nodes(tmp_path):
     script = REPO / "deploy" / "local-cluster.sh"
     cluster_tmp = tempfile.mkdtemp(prefix="mc-", dir="/tmp")  # Ray's socket paths must stay under 108 bytes
@@ -188,14 +189,7 @@ def test_a_job_runs_on_the_two_node_cluster_and_uses_both_nodes(tmp_path):
         server.start()
         client = Client(server.url)
         job = client.submit({"kind": "generate", "robots": 4, "seed": 2, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}})
-        try:
-            final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
-        except ApiError:
-            # Seen once on a loaded machine: the coordinator, a driver of the cluster, was
-            # sent SIGTERM by Ray. The queue is durable, so a restart carries the job on.
-            assert server.process.poll() is not None, "the server answered nothing but still runs"
-            server.start()
-            final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
+        final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
         assert final["state"] == "succeeded", final
         assert len(final["result"]["nodes"]) == 2, final["result"]
     finally:
