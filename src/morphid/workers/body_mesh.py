@@ -39,6 +39,12 @@ def body_mesh() -> trimesh.Trimesh:
 
 
 @functools.lru_cache(maxsize=1)
+def body_radius() -> float:
+    """Distance from the centre to the farthest point of the body, m."""
+    return float(np.linalg.norm(body_mesh().vertices, axis=1).max())
+
+
+@functools.lru_cache(maxsize=1)
 def body_mesh_obj() -> str:
     """The mesh as Wavefront OBJ text (deterministic, so its file can be content-addressed)."""
     return trimesh.exchange.obj.export_obj(body_mesh(), include_normals=False, include_texture=False)

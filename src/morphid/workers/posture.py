@@ -26,7 +26,7 @@ from morphid.schemas.constants import (
     UPRIGHT_LIMIT_RAD,
 )
 from morphid.schemas.morphology import LegCode, RobotCode
-from morphid.workers.body_mesh import body_mesh
+from morphid.workers.body_mesh import body_radius
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
 from morphid.workers.kinematics import leg_frames, mount_transform
 from morphid.workers.sim import PhysicsSession, SimRobot
@@ -108,11 +108,10 @@ def rank_candidates(code: RobotCode, right: np.ndarray) -> np.ndarray:
     margin = np.minimum(s, 1 - s)
     body_height = np.einsum("ij,ij->i", -f1[:, 1:], up)
     half_width = np.minimum(np.abs(f1[:, 0]), np.abs(f2[:, 0]))
-    body_radius = float(np.linalg.norm(body_mesh().vertices, axis=1).max())
     plausible = (
         (pitch < UPRIGHT_LIMIT_RAD * 0.75)
         & (margin > MIN_SUPPORT_MARGIN)
-        & (body_height > body_radius + BODY_CLEARANCE_M)
+        & (body_height > body_radius() + BODY_CLEARANCE_M)
         & (half_width > MIN_HALF_WIDTH_M)
     )
     score = margin - PITCH_WEIGHT * pitch

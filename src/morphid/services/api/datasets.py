@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, HTTPException, status
 
 from morphid.schemas.dataset_format import NotADatasetError, validate_dataset_id
-from morphid.services.api.deps import settings
+from morphid.services.api.deps import field_error, settings
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 
@@ -37,7 +37,7 @@ def show_dataset(dataset_id: str, config: Settings = Depends(settings)) -> dict:
     try:
         validate_dataset_id(dataset_id)
     except ValueError as e:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["path", "dataset_id"], "msg": str(e), "type": "value_error"}]) from None
+        raise field_error("dataset_id", str(e), where="path") from None
     try:
         dataset = Dataset.open(config.datasets_dir / dataset_id)
     except NotADatasetError:

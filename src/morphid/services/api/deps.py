@@ -27,6 +27,8 @@ def require_token(request: Request, config: Settings = Depends(settings)) -> Non
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
 
 
-def field_error(field: str, message: str, status_code: int = status.HTTP_422_UNPROCESSABLE_CONTENT) -> HTTPException:
-    """An error in the shape FastAPI gives validation errors, naming the body field."""
-    return HTTPException(status_code, [{"loc": ["body", *field.split(".")], "msg": message, "type": "value_error"}])
+def field_error(field: str, message: str, status_code: int = status.HTTP_422_UNPROCESSABLE_CONTENT,
+                where: str = "body") -> HTTPException:
+    """An error in the shape FastAPI gives validation errors, naming the field (dotted path,
+    or "" for the whole body) of the request's body, path or query."""
+    return HTTPException(status_code, [{"loc": [where, *(field.split(".") if field else [])], "msg": message, "type": "value_error"}])

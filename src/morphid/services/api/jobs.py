@@ -99,7 +99,7 @@ def list_jobs(
     try:
         return jobs.list(state, limit, cursor)
     except ValueError as e:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["query", "cursor"], "msg": str(e), "type": "value_error"}]) from None
+        raise field_error("cursor", str(e), where="query") from None
 
 
 @router.get("/{job_id}", response_model=JobView)

@@ -9,6 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from morphid.schemas.features import FEATURE_NAMES
 from morphid.schemas.predict import PredictRequest, PredictResponse, VerifyRequest, VerifyResponse
+from morphid.services.api.deps import field_error
 from morphid.services.metrics import PREDICTIONS, PREDICT_SECONDS
 from morphid.services.prediction import ModelCache, RecordingError, predict, verify
 from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
@@ -45,7 +46,7 @@ def show_model(name: str, models: ModelRegistry = Depends(registry)) -> dict:
     except ModelNotFoundError as e:
         raise _not_found(e) from None
     except ValueError as e:  # not a valid model name
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["path", "name"], "msg": str(e), "type": "value_error"}]) from None
+        raise field_error("name", str(e), where="path") from None
     versions = [models.get(name, v) for v in models.versions(name)]
     return {
         "name": name,
@@ -66,7 +67,7 @@ async def _serve(kind: str, name: str, body, handler, models: ModelCache):
     except ModelNotFoundError as e:
         raise _not_found(e) from None
     except (RecordingError, ValueError) as e:  # a bad recording, or a model name that cannot exist
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["body"], "msg": str(e), "type": "value_error"}]) from None
+        raise field_error("", str(e)) from None
     PREDICTIONS.labels(kind, name).inc()
     PREDICT_SECONDS.labels(kind).observe(time.perf_counter() - start)
     return response

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Depends, HTTPException, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
-from morphid.services.api.deps import settings
+from morphid.services.api.deps import field_error, settings
 from morphid.services.settings import Settings
 
 router = APIRouter(prefix="/v1/robots", tags=["robots"])
@@ -16,7 +16,7 @@ def _parse(code: str) -> RobotCode:
     try:
         return RobotCode.parse(code)
     except InvalidCodeError as e:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["path", "code"], "msg": str(e), "type": "value_error"}]) from None
+        raise field_error("code", str(e), where="path") from None
 
 
 @router.get("/{code}/urdf", response_class=Response, responses={200: {"content": {"application/xml": {}}}})
@@ -51,5 +51,5 @@ async def robot_image(code: str, config: Settings = Depends(settings)) -> Respon
     robot = _parse(code)
     png = await run_in_threadpool(_render_png, robot, config)
     if png is None:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, [{"loc": ["path", "code"], "msg": f"{robot} does not stand (the validity filter rejects it)", "type": "value_error"}])
+        raise field_error("code", f"{robot} does not stand (the validity filter rejects it)", where="path")
     return Response(png, media_type="image/png")
