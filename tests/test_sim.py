@@ -1,13 +1,17 @@
+import hashlib
+
 import numpy as np
 import pytest
 
 from morphid.schemas.constants import TOTAL_MASS_KG, UPRIGHT_LIMIT_RAD
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
+from morphid.workers.body_mesh import BODY_MESH_NAME
 from morphid.workers.bullet import pybullet
 from morphid.workers.posture import REJECTION_REASONS, find_rest_posture
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
+from morphid.workers.urdf import urdf_xml
 
 PAPER_EXAMPLE = RobotCode.parse("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1")
 
@@ -60,3 +64,13 @@ def test_client_is_replaced_after_a_bounded_number_of_robots(tmp_path):
     with PhysicsSession(tmp_path, robots_per_client=2) as session:
         clients = [session.load(PAPER_EXAMPLE).client for _ in range(3)]
     assert clients[0] is clients[1] and clients[2] is not clients[0]
+
+
+def test_a_private_session_keeps_no_urdf_and_removes_its_folder():
+    session = PhysicsSession(robots_per_client=1)
+    folder = session.urdf_dir
+    robots = [session.load(PAPER_EXAMPLE) for _ in range(2)]  # the second load replaces the client
+    assert [p.name for p in folder.iterdir()] == [BODY_MESH_NAME]
+    assert robots[1].urdf_sha256 == hashlib.sha256(urdf_xml(PAPER_EXAMPLE).encode()).hexdigest()
+    session.close()
+    assert not folder.exists()

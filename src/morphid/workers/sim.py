@@ -24,7 +24,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.morphology import RobotCode
 from morphid.workers.bullet import BulletClient, pybullet, pybullet_data, quiet_stdout
-from morphid.workers.urdf import BASE_LINK, contact_links, foot_links, joint_names, write_urdf
+from morphid.workers.urdf import BASE_LINK, contact_links, foot_links, joint_names, urdf_sha256, urdf_xml, write_urdf
 
 ROBOTS_PER_CLIENT = 300
 UPRIGHT_QUATERNION = (0.0, 0.0, 0.0, 1.0)
@@ -45,9 +45,10 @@ class BasePose:
 class SimRobot:
     """A loaded robot: position-controlled joints, base pose, contacts."""
 
-    def __init__(self, client: BulletClient, body: int, plane: int) -> None:
+    def __init__(self, client: BulletClient, body: int, plane: int, urdf_sha256: str) -> None:
         self.client = self._p = client
         self.body, self.plane = body, plane
+        self.urdf_sha256 = urdf_sha256  # of the URDF it was loaded from, for the dataset's robot table
         links = {client.getJointInfo(body, j)[12].decode(): j for j in range(client.getNumJoints(body))}
         joints = {client.getJointInfo(body, j)[1].decode(): j for j in range(client.getNumJoints(body))}
         links[BASE_LINK] = -1
@@ -105,13 +106,23 @@ class SimRobot:
 
 
 class PhysicsSession:
-    """Owns this process's PyBullet client and the folder the URDFs are written to."""
+    """Owns this process's PyBullet client and the folder the URDFs are written to.
+
+    Without a folder the session makes a private one, removed when the session closes or
+    the process exits, and deletes each URDF once PyBullet has parsed it, so a long-lived
+    worker leaves at most the body mesh behind even when it is killed.
+    """
 
     def __init__(self, urdf_dir: str | Path | None = None, robots_per_client: int = ROBOTS_PER_CLIENT) -> None:
-        self._urdf_dir = Path(urdf_dir) if urdf_dir else Path(tempfile.mkdtemp(prefix="morphid-urdf-"))
+        self._private = tempfile.TemporaryDirectory(prefix="morphid-urdf-") if urdf_dir is None else None
+        self._urdf_dir = Path(self._private.name if self._private else urdf_dir)
         self._robots_per_client = robots_per_client
         self._client: BulletClient | None = None
         self._loaded = 0
+
+    @property
+    def urdf_dir(self) -> Path:
+        return self._urdf_dir
 
     def load(self, code: RobotCode) -> SimRobot:
         """A fresh world (ground plane, gravity) holding only this robot at the start pose."""
@@ -121,8 +132,12 @@ class PhysicsSession:
         p.setPhysicsEngineParameter(fixedTimeStep=TIME_STEP_S, numSolverIterations=SOLVER_ITERATIONS)
         plane = p.loadURDF(str(Path(pybullet_data.getDataPath()) / "plane.urdf"))
         p.changeDynamics(plane, -1, lateralFriction=LATERAL_FRICTION)
-        body = p.loadURDF(str(write_urdf(code, self._urdf_dir)), START_POSITION_M, UPRIGHT_QUATERNION, flags=_LOAD_FLAGS)
-        robot = SimRobot(p, body, plane)
+        xml = urdf_xml(code)
+        path = write_urdf(code, self._urdf_dir, xml)
+        body = p.loadURDF(str(path), START_POSITION_M, UPRIGHT_QUATERNION, flags=_LOAD_FLAGS)
+        if self._private is not None:
+            path.unlink()
+        robot = SimRobot(p, body, plane, urdf_sha256(xml))
         for link in robot.contact_indices:
             p.changeDynamics(body, link, lateralFriction=LATERAL_FRICTION)
         self._loaded += 1
@@ -130,7 +145,7 @@ class PhysicsSession:
 
     def _fresh_client(self) -> BulletClient:
         if self._client is not None and self._loaded >= self._robots_per_client:
-            self.close()
+            self._disconnect()
         if self._client is None:
             with quiet_stdout():
                 self._client = BulletClient(connection_mode=pybullet.DIRECT)
@@ -138,6 +153,11 @@ class PhysicsSession:
         return self._client
 
     def close(self) -> None:
+        self._disconnect()
+        if self._private is not None:
+            self._private.cleanup()
+
+    def _disconnect(self) -> None:
         if self._client is not None:
             self._client.disconnect()
             self._client = None

@@ -10,10 +10,8 @@ the same stream, so robot indices stay dense.
 from __future__ import annotations
 
 import collections
-import hashlib
 import os
 import posixpath
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +26,6 @@ from morphid.workers.posture import FilterResult
 from morphid.workers.sampling import accepted_draws, take_accepted
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession
-from morphid.workers.urdf import urdf_xml
 
 TASK_RETRIES = 3  # retries after a worker dies mid-task
 WORKER_NICENESS = 10  # physics is batch work: a coordinator or API sharing the machine goes first
@@ -41,7 +38,7 @@ def worker_session() -> PhysicsSession:
     global _session
     if _session is None:
         os.nice(WORKER_NICENESS)
-        _session = PhysicsSession(Path(tempfile.gettempdir()) / f"morphid-urdf-{os.getpid()}")
+        _session = PhysicsSession()
     return _session
 
 
@@ -112,7 +109,8 @@ def rollout_shard(
     dropped = 0
     while len(rows) < plan.robots:
         draw, result = next(candidates, None) or next(replacements)
-        recording = babble_robot(session.load(result.code), result.posture, settings, sampled.seed, (plan.index, draw))
+        robot = session.load(result.code)
+        recording = babble_robot(robot, result.posture, settings, sampled.seed, (plan.index, draw))
         if recording.dropped:
             dropped += 1
             continue
@@ -124,7 +122,7 @@ def rollout_shard(
         labels = result.code.labels
         rows.append(RobotRow(
             index, code, labels.leg, labels.joints, result.posture.angles, result.posture.base_position,
-            result.posture.base_orientation, hashlib.sha256(urdf_xml(result.code).encode()).hexdigest(),
+            result.posture.base_orientation, robot.urdf_sha256,
             result.simulated, recording.aborted_trials,
         ))
         if progress is not None:

@@ -148,19 +148,24 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def write_urdf(code: RobotCode, out_dir: str | Path) -> Path:
+def urdf_sha256(xml: str) -> str:
+    return hashlib.sha256(xml.encode()).hexdigest()
+
+
+def write_urdf(code: RobotCode, out_dir: str | Path, xml: str | None = None) -> Path:
     """Write the robot's URDF (and the shared body mesh) into out_dir; returns the URDF path.
 
     The file name carries a hash of the content, so a changed robot never reuses a path
     that PyBullet may have cached; an existing file with the right name is left as is.
+    A caller that already built the XML passes it, so it is not built twice.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     mesh = out / BODY_MESH_NAME
     if not mesh.exists() or mesh.read_text() != body_mesh_obj():
         _write_atomic(mesh, body_mesh_obj())
-    xml = urdf_xml(code)
-    path = out / f"{code}.{hashlib.sha256(xml.encode()).hexdigest()[:12]}.urdf"
+    xml = xml if xml is not None else urdf_xml(code)
+    path = out / f"{code}.{urdf_sha256(xml)[:12]}.urdf"
     if not path.exists():
         _write_atomic(path, xml)
     return path
