@@ -24,7 +24,7 @@ from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, ve
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.jobs import GenerateJob, JobState, RolloutJob, SampleJob, TrainJob
 from morphid.services.settings import Settings
-from morphid.services.store import JobRow, JobStore, utcnow
+from morphid.services.store import JobRow, JobStore, ShardRow, utcnow
 from morphid.services.train_task import train_config, train_task
 from morphid.workers.generate import commit, submit_shard
 from morphid.workers.progress import ProgressBoard
@@ -108,8 +108,9 @@ class Dispatcher:
         self._submit()
         self._collect()
         for job in self.store.running():
-            self._update_progress(job)
-            self._finish_if_complete(job)
+            shards = self.store.shards(job.id)
+            self._update_progress(job, shards)
+            self._finish_if_complete(job, shards)
 
     def _plan(self, job: JobRow) -> None:
         spec = SPECS[job.kind].model_validate(job.spec)
@@ -169,7 +170,9 @@ class Dispatcher:
         if not self._inflight:
             time.sleep(self.settings.dispatch_interval_s)
             return
-        done, _ = ray.wait(list(self._inflight), num_returns=len(self._inflight), timeout=self.settings.dispatch_interval_s)
+        refs = list(self._inflight)
+        first, _ = ray.wait(refs, num_returns=1, timeout=self.settings.dispatch_interval_s)  # wakes when a shard ends
+        done, _ = ray.wait(refs, num_returns=len(refs), timeout=0) if first else ([], None)
         for ref in done:
             running = self._inflight.pop(ref)
             job = self.store.get(running.job_id)
@@ -198,11 +201,10 @@ class Dispatcher:
     def _train_config(self, spec: TrainJob):
         return train_config(spec.dataset_id, spec.training, self.settings.datasets_dir, self.settings.models_dir)
 
-    def _update_progress(self, job: JobRow) -> None:
+    def _update_progress(self, job: JobRow, shards: list[ShardRow]) -> None:
         if job.kind == "train":
             self._update_epochs(job)
             return
-        shards = self.store.shards(job.id)
         robots = sum(s.robots for s in shards if s.state == "done")
         if job.id in self._boards:
             try:
@@ -223,8 +225,7 @@ class Dispatcher:
 
     # --- endings ------------------------------------------------------------------------
 
-    def _finish_if_complete(self, job: JobRow) -> None:
-        shards = self.store.shards(job.id)
+    def _finish_if_complete(self, job: JobRow, shards: list[ShardRow]) -> None:
         if not shards or any(s.state != "done" for s in shards):
             return
         try:
@@ -235,7 +236,7 @@ class Dispatcher:
             return
         self._end(job, JobState.SUCCEEDED, result=result)
 
-    def _finalize(self, job: JobRow, shards) -> dict[str, Any]:
+    def _finalize(self, job: JobRow, shards: list[ShardRow]) -> dict[str, Any]:
         spec = SPECS[job.kind].model_validate(job.spec)
         if isinstance(spec, TrainJob):
             return shards[0].result
