@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import time
 from typing import AsyncIterator
 
+import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -95,12 +97,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.home.mkdir(parents=True, exist_ok=True)
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         app.state.store = JobStore(settings.db_url)
         app.state.registry = ModelRegistry(settings.models_dir)
         app.state.model_cache = ModelCache(app.state.registry)
         ensure_ray(settings.ray_address, settings.ray_num_cpus)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
         app.state.dispatcher.start()
+        gc.freeze()  # what start-up built (torch, Ray, pydantic) lives on; full collections skip it
         log.info("morphid coordinator ready, home %s", settings.home)
         yield
         app.state.dispatcher.stop()
