@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from morphid.schemas.morphology import LEG_PAIRS, joint_distance
-from morphid.trainer.metrics import Metrics, combine_windows, leg_confusion, score
+from morphid.trainer.metrics import Metrics, combine_windows, leg_confusion, robot_probabilities, score
 from morphid.trainer.splits import held_out, split_robots
 
 
@@ -67,6 +67,10 @@ def test_combining_windows_sums_the_evidence():
     ids, predicted = combine_windows([leg, joint], np.array([7, 7, 7, 3]))
     assert ids.tolist() == [3, 7]
     assert predicted.tolist() == [[0, 1], [1, 1]]
+    leg_p, joint_p = robot_probabilities([leg[:3], joint[:3]])  # robot 7 alone, as a predict request
+    assert [leg_p.argmax(), joint_p.argmax()] == predicted[1].tolist()
+    expected = 0.6 * 0.6 * 0.05 / (0.6 * 0.6 * 0.05 + 0.4 * 0.4 * 0.95)  # the product of experts, renormalised
+    assert leg_p.sum() == pytest.approx(1) and leg_p[0] == pytest.approx(expected)
 
 
 def test_split_is_by_code_deterministic_and_disjoint():

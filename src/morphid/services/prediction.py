@@ -23,6 +23,7 @@ from morphid.schemas.predict import (
     VerifyRequest,
     VerifyResponse,
 )
+from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
 
@@ -95,17 +96,6 @@ def _array(name: str, value: list, ndim: int) -> np.ndarray:
     return array
 
 
-def combined_probabilities(log_probs: list[np.ndarray]) -> list[np.ndarray]:
-    """Per head, the windows' product of experts as a probability vector."""
-    out = []
-    for head in log_probs:
-        total = head.astype(np.float64).sum(axis=0)
-        total -= total.max()
-        p = np.exp(total)
-        out.append(p / p.sum())
-    return out
-
-
 def _head(name: str, p: np.ndarray, top_k: int) -> HeadPrediction:
     order = np.argsort(-p, kind="stable")[:top_k]
     best = int(order[0])
@@ -115,7 +105,7 @@ def _head(name: str, p: np.ndarray, top_k: int) -> HeadPrediction:
 
 def predict(model: RegisteredModel, predictor: Predictor, request: PredictRequest) -> PredictResponse:
     features = recording_features(request, predictor.window)
-    probabilities = combined_probabilities(predictor.log_probs(features))
+    probabilities = robot_probabilities(predictor.log_probs(features))
     heads = [_head(name, p, request.top_k) for name, p in zip(HEAD_NAMES, probabilities)]
     labels = Labels(heads[0].value, tuple(h.value for h in heads[1:]))  # type: ignore[arg-type]
     code = RobotCode.from_labels(labels)
@@ -141,7 +131,7 @@ def verify(model: RegisteredModel, predictor: Predictor, request: VerifyRequest)
     except InvalidCodeError as e:
         raise RecordingError(f"expected_code: {e}") from None
     features = recording_features(request, predictor.window)
-    probabilities = combined_probabilities(predictor.log_probs(features))
+    probabilities = robot_probabilities(predictor.log_probs(features))
     want = (expected.labels.leg, *expected.labels.joints)
     got = tuple(int(p.argmax()) for p in probabilities)
     disagreements = [

@@ -98,5 +98,16 @@ def combine_windows(log_probs: Sequence[np.ndarray], groups: np.ndarray) -> tupl
     return ids, predicted
 
 
+def robot_probabilities(log_probs: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """One robot's windows (7 arrays (K, classes)) combined as combine_windows does, kept
+    as a probability vector per head (renormalised) so callers can report top-k."""
+    out = []
+    for head in log_probs:
+        total = head.astype(np.float64).sum(axis=0)
+        p = np.exp(total - total.max())
+        out.append(p / p.sum())
+    return out
+
+
 def _floats(values: np.ndarray) -> tuple[float, ...]:
     return tuple(float(v) for v in values)

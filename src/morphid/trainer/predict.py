@@ -17,7 +17,7 @@ import torch
 from morphid.schemas.constants import NUM_FEATURES
 from morphid.schemas.features import trial_features
 from morphid.schemas.morphology import Labels, RobotCode
-from morphid.trainer.metrics import combine_windows
+from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.models import MIN_WINDOW, MorphologyClassifier, build_model
 from morphid.trainer.registry import MODEL_FILE, ModelCard
 
@@ -94,10 +94,10 @@ class Predictor:
     def predict_robot(self, features: np.ndarray) -> RobotPrediction:
         """One robot from its windows (K, T, 30), combined."""
         log_probs = self.log_probs(features)
-        _, predicted = combine_windows(log_probs, np.zeros(len(features), dtype=np.int64))
-        leg, *joints = (int(v) for v in predicted[0])
+        predicted = [int(p.argmax()) for p in robot_probabilities(log_probs)]
+        leg, *joints = predicted
         labels = Labels(leg, tuple(joints))  # type: ignore[arg-type]
-        confidence = tuple(float(np.exp(head[:, c]).mean()) for head, c in zip(log_probs, predicted[0]))
+        confidence = tuple(float(np.exp(head[:, c]).mean()) for head, c in zip(log_probs, predicted))
         return RobotPrediction(str(RobotCode.from_labels(labels)), labels, confidence, len(features))
 
     def predict_trials(self, targets: np.ndarray, base_position: np.ndarray, base_orientation: np.ndarray,
