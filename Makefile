@@ -18,8 +18,7 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# The two-node Ray cluster test (deploy/local-cluster.sh), run on its own: inside the full
-# suite on a 2-core machine its coordinator has been sent SIGTERM by Ray (docs/deploy.md).
+# Only the two-node Ray cluster test (deploy/local-cluster.sh); `make test` runs it too.
 test-cluster: $(STAMP)
 	$(BIN)/python -m pytest -q -m cluster
 
