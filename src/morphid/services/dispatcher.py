@@ -211,9 +211,11 @@ class Dispatcher:
                 robots = max(robots, ray.get(self._boards[job.id].robots_done.remote(), timeout=2))
             except ray.exceptions.GetTimeoutError:
                 pass
+        robots = min(robots, job.robots_total)
+        if robots == job.robots_done:
+            return  # the rate is robots over time at the last robot; no write until the next
         elapsed = (utcnow() - _aware(job.started_at)).total_seconds()
-        self.store.set_job(job.id, robots_done=min(robots, job.robots_total),
-                           robots_per_s=robots / elapsed if elapsed > 0 and robots else None)
+        self.store.set_job(job.id, robots_done=robots, robots_per_s=robots / elapsed if elapsed > 0 else None)
 
     def _update_epochs(self, job: JobRow) -> None:
         if job.id not in self._boards:
