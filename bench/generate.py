@@ -1,6 +1,6 @@
 """Generation throughput: bare physics loop vs the Ray pipeline on the same robots.
 
-    .venv/bin/python bench/generate.py [--robots 24] [--shard-size 3] [--workers 2]
+    .venv/bin/python bench/generate.py [--robots 24] [--shard-size 3] [--workers 2] [--rounds 1]
 
 The bare loop runs the same sampling and babbling code, shard by shard, in plain worker
 processes (a process pool: no Ray, no writing, no progress). Run with W processes it is
@@ -8,6 +8,8 @@ the ideal on W cores: what the machine's cores give when nothing but physics run
 pipeline runs the job through run_generation (sample -> rollout tasks, Parquet shards,
 commit) with 1 and W shards in flight on one local Ray with W CPUs. W times the
 one-process rate is printed too: the ideal of a machine whose cores scale perfectly.
+Each round runs every pair that is compared back to back, because the same work drifts by
+~10% over minutes on a shared machine; rates are over the summed times of all rounds.
 """
 
 from __future__ import annotations
@@ -55,10 +57,15 @@ def bare_loop(spec: GenerateSpec, processes: int) -> float:
         return time.perf_counter() - start
 
 
-def pipeline(spec: GenerateSpec, in_flight: int, root: Path) -> tuple[float, int]:
+def pipeline(spec: GenerateSpec, workers: int, in_flight: int, root: Path) -> tuple[float, int]:
+    """(seconds, bytes written) for run_generation on a fresh local Ray with `workers` CPUs."""
+    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    ray.get([ray.remote(lambda: None).remote() for _ in range(workers)])  # workers up
     start = time.perf_counter()
     info = run_generation(spec, str(root), root.name, max_in_flight=in_flight)
-    return time.perf_counter() - start, sum(s.bytes for s in info.shards)
+    elapsed = time.perf_counter() - start
+    ray.shutdown()
+    return elapsed, sum(s.bytes for s in info.shards)
 
 
 def main() -> None:
@@ -67,17 +74,25 @@ def main() -> None:
     parser.add_argument("--shard-size", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=1, help="each round: bare 1, pipeline 1, bare W, pipeline W")
     args = parser.parse_args()
+    if args.rounds < 1 or args.workers < 1:
+        parser.error("--rounds and --workers must be at least 1")
     spec, w = GenerateSpec(robots=args.robots, seed=args.seed, shard_size=args.shard_size), args.workers
 
-    bare_one_s, bare_many_s = bare_loop(spec, 1), bare_loop(spec, w)
-    ray.init(num_cpus=w, include_dashboard=False, log_to_driver=False)
-    ray.get([ray.remote(lambda: None).remote() for _ in range(w)])  # workers up
+    seconds = {"bare 1": 0.0, "pipeline 1": 0.0, f"bare {w}": 0.0, f"pipeline {w}": 0.0}
     with tempfile.TemporaryDirectory() as tmp:
-        one_s, _ = pipeline(spec, 1, Path(tmp) / "one")
-        many_s, size = pipeline(spec, w, Path(tmp) / "many")
-    bare_one, bare_many, one, many = (args.robots / s for s in (bare_one_s, bare_many_s, one_s, many_s))
-    print(f"robots: {args.robots} ({args.shard_size} per shard), trials x steps: {spec.babbling.trials} x {spec.babbling.steps}")
+        for round_ in range(args.rounds):  # each pair compared runs back to back: the machine drifts
+            seconds["bare 1"] += bare_loop(spec, 1)
+            seconds["pipeline 1"] += pipeline(spec, w, 1, Path(tmp) / f"one-{round_}")[0]
+            seconds[f"bare {w}"] += bare_loop(spec, w)
+            elapsed, size = pipeline(spec, w, w, Path(tmp) / f"many-{round_}")
+            seconds[f"pipeline {w}"] += elapsed
+    robots = args.robots * args.rounds
+    bare_one, one, bare_many, many = (robots / s for s in seconds.values())
+    bare_one_s, one_s, bare_many_s, many_s = seconds.values()
+    print(f"robots: {args.robots} ({args.shard_size} per shard) x {args.rounds} rounds, "
+          f"trials x steps: {spec.babbling.trials} x {spec.babbling.steps}")
     print(f"bare loop, 1 process:          {bare_one:.3f} robots/s ({bare_one_s:.1f} s)")
     print(f"bare loop, {w} processes:        {bare_many:.3f} robots/s ({bare_many_s:.1f} s), {bare_many / bare_one:.2f}x")
     print(f"pipeline, 1 worker:            {one:.3f} robots/s ({one_s:.1f} s), {one / bare_one:.3f} of ideal (bare, 1 process)")
