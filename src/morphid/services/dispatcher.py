@@ -206,24 +206,26 @@ class Dispatcher:
             self._update_epochs(job)
             return
         robots = sum(s.robots for s in shards if s.state == "done")
-        if job.id in self._boards:
-            try:
-                robots = max(robots, ray.get(self._boards[job.id].robots_done.remote(), timeout=2))
-            except ray.exceptions.GetTimeoutError:
-                pass
-        robots = min(robots, job.robots_total)
+        robots = min(max(robots, self._board_count(job.id) or 0), job.robots_total)
         if robots == job.robots_done:
             return  # the rate is robots over time at the last robot; no write until the next
         elapsed = (utcnow() - _aware(job.started_at)).total_seconds()
         self.store.set_job(job.id, robots_done=robots, robots_per_s=robots / elapsed if elapsed > 0 else None)
 
     def _update_epochs(self, job: JobRow) -> None:
-        if job.id not in self._boards:
-            return
+        epochs = self._board_count(job.id)
+        if epochs is not None and epochs != job.epochs_done:
+            self.store.set_job(job.id, epochs_done=epochs)
+
+    def _board_count(self, job_id: str) -> int | None:
+        """What the job's running tasks last reported (robots, or a train task's epochs);
+        None when the job has no board or it did not answer in time."""
+        if job_id not in self._boards:
+            return None
         try:
-            self.store.set_job(job.id, epochs_done=ray.get(self._boards[job.id].robots_done.remote(), timeout=2))
+            return ray.get(self._boards[job_id].robots_done.remote(), timeout=2)
         except ray.exceptions.GetTimeoutError:
-            pass
+            return None
 
     # --- endings ------------------------------------------------------------------------
 
