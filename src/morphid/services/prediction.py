@@ -65,11 +65,11 @@ def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
     else:
         windows = []
         for i, trial in enumerate(recording.trials):
+            quaternion = trial.base_orientation is not None
+            features_of = trial_features if quaternion else trial_features_from_euler
+            names = ("targets", "base_position", "base_orientation" if quaternion else "base_euler", "joint_positions")
             try:
-                if trial.base_orientation is not None:
-                    windows.append(trial_features(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in ("targets", "base_position", "base_orientation", "joint_positions"))))
-                else:
-                    windows.append(trial_features_from_euler(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in ("targets", "base_position", "base_euler", "joint_positions"))))
+                windows.append(features_of(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in names)))
             except ValueError as e:
                 raise RecordingError(f"trials[{i}]: {e}") from None
         if len({w.shape for w in windows}) > 1:
