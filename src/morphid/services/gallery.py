@@ -52,12 +52,12 @@ def render_gallery(codes: Sequence[str], dataset: Dataset, path: Path, count: in
     return path
 
 
-def gallery_hook(dataset: Dataset, count: int = GALLERY_SIZE) -> Callable[[Evaluation, Path], Mapping[str, str]]:
+def gallery_hook(dataset: Dataset, count: int | None = None) -> Callable[[Evaluation, Path], Mapping[str, str]]:
     """run_training's extend_report: the gallery of the robots the model got fully right
-    goes into the report folder, and the report links it."""
+    goes into the report folder, and the report links it (count None: GALLERY_SIZE)."""
 
     def add(evaluation: Evaluation, folder: Path) -> dict[str, str]:
-        path = render_gallery(evaluation.correct_codes, dataset, folder / GALLERY_FILE, count)
+        path = render_gallery(evaluation.correct_codes, dataset, folder / GALLERY_FILE, GALLERY_SIZE if count is None else count)
         return {"gallery": path.name} if path is not None else {}
 
     return add

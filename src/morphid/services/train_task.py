@@ -11,7 +11,7 @@ import ray
 from morphid.trainer.config import TrainConfig
 
 
-def train_job(config: TrainConfig, board: Any | None = None, gallery: int = 9) -> dict[str, Any]:
+def train_job(config: TrainConfig, board: Any | None = None) -> dict[str, Any]:
     from morphid.services.gallery import gallery_hook
     from morphid.trainer.dataset import Dataset
     from morphid.trainer.training import run_training
@@ -20,7 +20,7 @@ def train_job(config: TrainConfig, board: Any | None = None, gallery: int = 9) -
         if board is not None:
             board.report.remote(0, epoch)
 
-    registered = run_training(config, progress, extend_report=gallery_hook(Dataset.open(config.dataset), gallery))
+    registered = run_training(config, progress, extend_report=gallery_hook(Dataset.open(config.dataset)))
     return {"model": registered.name, "version": registered.version, "path": str(registered.path),
             "metrics": registered.card.metrics.get("test_robots"), "report": str(registered.path / "report.md")}
 
