@@ -49,7 +49,8 @@ class EmbeddedServer:
         self.thread.join(timeout=60)
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
     import socket
 
     with socket.socket() as s:
@@ -90,7 +91,7 @@ def _predict_held_out(client: Client, dataset: Dataset, model: str, codes: list[
 
 def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
     home = home.resolve()
-    settings = Settings(home=home, port=_free_port(), api_token=None)
+    settings = Settings(home=home, port=free_port(), api_token=None)
     with EmbeddedServer(settings) as server:
         client = Client(server.url)
         print(f"coordinator on {server.url}, home {home}")
@@ -108,10 +109,11 @@ def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
         model = ModelRegistry(settings.models_dir).get(trained["result"]["model"], trained["result"]["version"])
         _print_metrics(trained["result"]["metrics"])
         dataset = Dataset.open(settings.datasets_dir / result["dataset_id"])
-        _predict_held_out(client, dataset, model.name, sorted(model.split().test)[:SHOWN_ROBOTS])
+        held_out = sorted(model.split().test)
+        _predict_held_out(client, dataset, model.name, held_out[:SHOWN_ROBOTS])
         render = home / "demo" / "robot.png"
         render.parent.mkdir(parents=True, exist_ok=True)
-        render.write_bytes(client.download(f"/v1/robots/{sorted(model.split().test)[0]}/image.png"))
+        render.write_bytes(client.download(f"/v1/robots/{held_out[0]}/image.png"))
     print("\nwhere to look:")
     print(f"  report      {model.path / 'report.md'}")
     for png in sorted(model.path.glob("*.png")):
