@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import statistics
 import sys
 import tempfile
 import time
@@ -21,6 +20,7 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.latency import percentiles_ms  # noqa: E402
 from tests.server import Server  # noqa: E402
 
 from morphid.schemas.generation import GenerateSpec  # noqa: E402
@@ -40,11 +40,6 @@ def make_registry(home: Path) -> tuple[str, Path]:
     run_generation(GenerateSpec(robots=6, seed=3, shard_size=3), str(root), "bench")
     run_training(TrainConfig(dataset=str(root), registry=str(home / "models"), name="bench-om", epochs=2, patience=None))
     return "bench-om", root
-
-
-def percentiles(samples: list[float]) -> tuple[float, float]:
-    ordered = sorted(samples)
-    return statistics.median(ordered) * 1000, ordered[int(0.99 * (len(ordered) - 1))] * 1000
 
 
 def in_process(cache: ModelCache, model: str, body: dict, requests: int) -> list[float]:
@@ -98,12 +93,12 @@ def main() -> None:
             print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {args.requests} requests each")
             for windows, body in bodies.items():
                 local = in_process(cache, model, body, args.requests)
-                p50, p99 = percentiles(local)
+                p50, p99 = percentiles_ms(local)
                 local_rate = len(local) / sum(local)
                 print(f"{windows:>2} trial(s) in-process:          p50 {p50:7.1f} ms  p99 {p99:7.1f} ms  {local_rate:7.1f} req/s")
                 for concurrency in (1, 8, 32):
                     remote, rate = asyncio.run(over_http(server.url, model, body, args.requests, concurrency))
-                    p50, p99 = percentiles(remote)
+                    p50, p99 = percentiles_ms(remote)
                     print(f"{windows:>2} trial(s) HTTP, concurrency {concurrency:>2}: p50 {p50:7.1f} ms  p99 {p99:7.1f} ms  "
                           f"{rate:7.1f} req/s  ({rate / local_rate:.2f} of in-process)")
         finally:

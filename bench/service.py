@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import statistics
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ import httpx
 import ray
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.latency import percentiles_ms  # noqa: E402
 from tests.server import Server  # noqa: E402
 
 from morphid.schemas.generation import GenerateSpec, plan_shards  # noqa: E402
@@ -91,8 +91,8 @@ def poll_latencies(url: str, client: Client, done_job: str, busy_spec: dict, cou
 
 
 def _quantiles(latencies: list[float]) -> str:
-    p50, p99 = statistics.median(latencies), latencies[int(0.99 * (len(latencies) - 1))]
-    return f"p50 {p50 * 1000:.1f} ms, p99 {p99 * 1000:.1f} ms"
+    p50, p99 = percentiles_ms(latencies)
+    return f"p50 {p50:.1f} ms, p99 {p99:.1f} ms"
 
 
 def main() -> None:
