@@ -44,3 +44,28 @@ def walk_cycle(robot: SimRobot, rest: np.ndarray, parameters: np.ndarray, on_sub
         if on_substep is not None:
             on_substep(sub)
     return cycle
+
+
+def rest_from_targets(targets: np.ndarray) -> np.ndarray | None:
+    """The normalised rest posture (12,) a babbling trial's targets (T, 12) oscillate about.
+
+    Within a gait cycle each target is theta + alpha sin(wt) + beta cos(wt), linear in
+    (theta, alpha, beta): a least-squares fit per cycle and joint over the samples that are
+    not clipped at +-1, then the median over cycles. The commands carry no sensor noise,
+    so this recovers the posture a trial starts from exactly. None when a joint is clipped
+    in every cycle or the trial is not whole gait cycles.
+    """
+    steps, remainder = divmod(len(targets), SUBSTEPS_PER_STEP)
+    if steps == 0 or remainder:
+        return None
+    cycles = np.asarray(targets, np.float64).reshape(steps, SUBSTEPS_PER_STEP, -1).transpose(0, 2, 1)  # (S, 12, 16)
+    design = np.stack([np.ones_like(_SUBSTEP_ANGLES), np.sin(_SUBSTEP_ANGLES), np.cos(_SUBSTEP_ANGLES)], axis=1)  # (16, 3)
+    weight = (np.abs(cycles) < 1.0 - 1e-6).astype(np.float64)
+    normal = np.einsum("sjt,ta,tb->sjab", weight, design, design)
+    usable = weight.sum(axis=-1) >= design.shape[1] + 1
+    normal[~usable] = np.eye(design.shape[1])
+    solved = np.linalg.solve(normal, np.einsum("sjt,sjt,ta->sja", weight, cycles, design)[..., None])[..., 0, 0]
+    theta = np.where(usable, solved, np.nan)
+    if np.isnan(theta).all(axis=0).any():
+        return None
+    return np.nanmedian(theta, axis=0)

@@ -20,20 +20,15 @@ from lxml import etree
 from morphid.schemas.constants import (
     BODY_INERTIA,
     BODY_MASS_KG,
-    FOOT_RADIUS_M,
-    LEG_BAR_WIDTH_M,
     LEG_COM_M,
-    LEG_EXTENT_M,
     LEG_INERTIA,
     LEG_MASS_KG,
     MODULE_COM_M,
-    MODULE_EXTENT_M,
     MODULE_INERTIA,
     MODULE_MASS_KG,
     MOTOR_FORCE_NM,
     MOTOR_MAX_VELOCITY_RAD_S,
     MOUNT_COM_M,
-    MOUNT_EXTENT_M,
     MOUNT_INERTIA,
     MOUNT_MASS_KG,
     NUM_LEGS,
@@ -42,6 +37,7 @@ from morphid.schemas.constants import (
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import BODY_MESH_NAME, body_mesh_obj
 from morphid.workers.kinematics import foot_origin, leg_origins, translation
+from morphid.workers.leg_shapes import LEG_SHAPES, Box, Shape
 
 BASE_LINK = "base"
 FRAME_MASS_KG = 1e-6  # the foot frame link; PyBullet gives a link without inertia 1 kg
@@ -71,9 +67,11 @@ def _inertial(mass: float, com: tuple[float, float, float], inertia: tuple[float
     return ud.Inertial(origin=translation(*com), mass=mass, inertia=tensor)
 
 
-def _box(extent: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, ud.Geometry]:
-    lo, hi = np.array([e[0] for e in extent]), np.array([e[1] for e in extent])
-    return translation(*(lo + hi) / 2), ud.Geometry(box=ud.Box(size=hi - lo))
+def _geometry(shape: Shape) -> tuple[np.ndarray, ud.Geometry]:
+    """(origin, geometry) of one shape of leg_shapes in its link frame."""
+    if isinstance(shape, Box):
+        return translation(*shape.centre), ud.Geometry(box=ud.Box(size=2 * np.asarray(shape.half_extent)))
+    return translation(*shape.centre), ud.Geometry(sphere=ud.Sphere(radius=shape.radius))
 
 
 def _shapes(name: str, parts: list[tuple[np.ndarray, ud.Geometry]], material: ud.Material) -> dict:
@@ -83,14 +81,8 @@ def _shapes(name: str, parts: list[tuple[np.ndarray, ud.Geometry]], material: ud
     }
 
 
-def _leg_link_parts() -> list[tuple[np.ndarray, ud.Geometry]]:
-    """The L-shaped distal link: a bar along x, a bar down along -y, a sphere foot."""
-    (x0, x1), (y0, y1), z = LEG_EXTENT_M
-    w = LEG_BAR_WIDTH_M
-    along = _box(((x0, x1), (y1 - w, y1), z))
-    down = _box(((x1 - w, x1), (y0 + FOOT_RADIUS_M, y1 - w), z))
-    foot = (foot_origin(), ud.Geometry(sphere=ud.Sphere(radius=FOOT_RADIUS_M)))
-    return [along, down, foot]
+def _parts(link: str) -> list[tuple[np.ndarray, ud.Geometry]]:
+    return [_geometry(shape) for shape in LEG_SHAPES[link]]
 
 
 def _revolute(name: str, parent: str, child: str, origin: np.ndarray) -> ud.Joint:
@@ -103,10 +95,10 @@ def _leg(k: int, leg: LegCode) -> tuple[list[ud.Link], list[ud.Joint]]:
     p = f"leg{k}"
     colour = _LEG_MATERIALS[k - 1]
     links = [
-        ud.Link(f"{p}_mount", inertial=_inertial(MOUNT_MASS_KG, MOUNT_COM_M, MOUNT_INERTIA), **_shapes(f"{p}_mount", [_box(MOUNT_EXTENT_M)], _DARK)),
-        ud.Link(f"{p}_module1", inertial=_inertial(MODULE_MASS_KG, MODULE_COM_M, MODULE_INERTIA), **_shapes(f"{p}_module1", [_box(MODULE_EXTENT_M)], colour)),
-        ud.Link(f"{p}_module2", inertial=_inertial(MODULE_MASS_KG, MODULE_COM_M, MODULE_INERTIA), **_shapes(f"{p}_module2", [_box(MODULE_EXTENT_M)], colour)),
-        ud.Link(f"{p}_link", inertial=_inertial(LEG_MASS_KG, LEG_COM_M, LEG_INERTIA), **_shapes(f"{p}_link", _leg_link_parts(), _GREY)),
+        ud.Link(f"{p}_mount", inertial=_inertial(MOUNT_MASS_KG, MOUNT_COM_M, MOUNT_INERTIA), **_shapes(f"{p}_mount", _parts("mount"), _DARK)),
+        ud.Link(f"{p}_module1", inertial=_inertial(MODULE_MASS_KG, MODULE_COM_M, MODULE_INERTIA), **_shapes(f"{p}_module1", _parts("module1"), colour)),
+        ud.Link(f"{p}_module2", inertial=_inertial(MODULE_MASS_KG, MODULE_COM_M, MODULE_INERTIA), **_shapes(f"{p}_module2", _parts("module2"), colour)),
+        ud.Link(f"{p}_link", inertial=_inertial(LEG_MASS_KG, LEG_COM_M, LEG_INERTIA), **_shapes(f"{p}_link", _parts("link"), _GREY)),
         ud.Link(f"{p}_foot", inertial=_inertial(FRAME_MASS_KG, (0.0, 0.0, 0.0), (1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0))),
     ]
     joints = [

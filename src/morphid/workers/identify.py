@@ -1,0 +1,142 @@
+"""identify: a robot's exact configuration from its recording, with no trained model.
+
+Two stages, each doing what it is good at. The kinematic stage (contact_scoring) ranks
+all 10,368 candidates of each right leg by how their geometry meets the ground over every
+frame, which finds the true leg first almost always but cannot prove it. The replay stage
+(replay) proves it: it simulates the best combinations of the two legs' candidates and
+certifies the first whose replay matches the recording within what its noise explains.
+Replay alone cannot search (the error landscape is rugged); kinematics alone cannot
+certify. An optional prior (a classifier's per-head log-probabilities) reorders the
+combinations before they are replayed.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphid.schemas.constants import NUM_JOINT_CODES, RIGHT_FACES
+from morphid.schemas.morphology import LEG_PAIRS, LegCode, RobotCode
+from morphid.schemas.noise import NoiseModel
+from morphid.workers.contact_scoring import LegScores, base_z_rows, height_noise_m, right_leg_heights, score_heights
+from morphid.workers.replay import Trial, certify_threshold, replay_error
+from morphid.workers.sim import PhysicsSession
+
+REPORTED_PER_LEG = 5
+COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
+DEFAULT_MAX_REPLAYS = 8
+DEFAULT_REPLAY_SUBSTEPS = 8  # half a gait cycle: contacts make the replay chaotic after ~10 sub-steps
+_CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
+
+
+@dataclass(frozen=True)
+class Prior:
+    """Log-probabilities of a classifier's heads: leg pattern (30) and six joints (6, 12)."""
+
+    leg: np.ndarray  # (30,)
+    joints: np.ndarray  # (6, 12)
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    noise: NoiseModel = field(default_factory=NoiseModel)
+    ground_m: float | None = 0.0  # None: the ground's height is unknown and fitted
+    max_replays: int = DEFAULT_MAX_REPLAYS
+    replay_substeps: int = DEFAULT_REPLAY_SUBSTEPS
+    prior: Prior | None = None
+
+
+@dataclass(frozen=True)
+class LegCandidate:
+    leg: LegCode
+    score: float  # negative log-likelihood of the kinematic stage, lower is better
+    ground_m: float  # the ground height it was scored at
+
+
+@dataclass(frozen=True)
+class Identification:
+    code: RobotCode
+    certified: bool
+    replay_error: float  # normalised; certified when <= threshold
+    threshold: float
+    replays: int
+    stopped: str  # "certified" or "replay_budget"
+    legs: tuple[list[LegCandidate], list[LegCandidate]]  # the best REPORTED_PER_LEG of legs 1 and 2
+    kinematic_s: float
+    replay_s: float
+
+    @property
+    def seconds(self) -> float:
+        return self.kinematic_s + self.replay_s
+
+
+def leg_scores(trials: list[Trial], noise: NoiseModel, ground_m: float | None) -> tuple[LegScores, LegScores]:
+    """The kinematic stage for legs 1 and 2, each pooled with its mirror and every trial."""
+    z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
+    sigma = height_noise_m(noise)
+    scores = []
+    for leg in (0, 1):
+        heights = np.concatenate([right_leg_heights(z, t.joint_positions, leg).reshape(-1, *_CODE_SHAPE) for z, t in zip(z_rows, trials)])
+        scores.append(score_heights(heights, sigma, ground_m))
+    return scores[0], scores[1]
+
+
+def _best(scores: LegScores, count: int) -> list[LegCandidate]:
+    flat = scores.nll.ravel()
+    order = np.argsort(flat, kind="stable")[:count]
+    out = []
+    for index in order:
+        f, c1, c2, c3 = np.unravel_index(index, _CODE_SHAPE)
+        out.append(LegCandidate(LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3)), float(flat[index]), float(scores.ground_m.ravel()[index])))
+    return out
+
+
+def _prior_cost(prior: Prior | None, leg1: LegCode, leg2: LegCode) -> float:
+    if prior is None:
+        return 0.0
+    joints = (*leg1.joints, *leg2.joints)
+    return -float(prior.leg[LEG_PAIRS.index((leg1.face, leg2.face))] + sum(prior.joints[h, c] for h, c in enumerate(joints)))
+
+
+def ranked_codes(leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prior | None):
+    """Valid codes (legs on distinct faces) from the two legs' candidates, best total first."""
+    pairs = []
+    for a in leg1:
+        for b in leg2:
+            if a.leg.face != b.leg.face:
+                pairs.append((a.score + b.score + _prior_cost(prior, a.leg, b.leg), a.leg, b.leg))
+    for total, a, b in heapq.nsmallest(len(pairs), pairs, key=lambda p: p[0]):
+        yield RobotCode.from_right_legs(a, b)
+
+
+def identify(session: PhysicsSession, trials: list[Trial], options: IdentifyOptions = IdentifyOptions()) -> Identification:
+    """The configuration that best explains `trials` (one robot), certified where replay
+    confirms it; stops at the first certified code or after options.max_replays."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    start = time.process_time()
+    scores1, scores2 = leg_scores(trials, options.noise, options.ground_m)
+    leg1, leg2 = _best(scores1, COMBINED_PER_LEG), _best(scores2, COMBINED_PER_LEG)
+    kinematic_s = time.process_time() - start
+    threshold = certify_threshold(options.noise)
+    best: tuple[float, RobotCode] | None = None
+    replays = 0
+    for code in ranked_codes(leg1, leg2, options.prior):
+        if replays >= options.max_replays:
+            break
+        error = replay_error(session, code, trials[0], options.replay_substeps, options.noise)
+        replays += 1
+        if best is None or error < best[0]:
+            best = (error, code)
+        if error <= threshold:
+            break
+    assert best is not None  # 24 x 24 candidates always hold a pair on distinct faces
+    error, code = best
+    certified = error <= threshold
+    return Identification(
+        code, certified, error, threshold, replays, "certified" if certified else "replay_budget",
+        (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start - kinematic_s,
+    )
