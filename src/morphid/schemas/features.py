@@ -56,6 +56,22 @@ def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+def quaternion_from_euler(euler: np.ndarray) -> np.ndarray:
+    """Quaternions (..., 4) x y z w of roll, pitch, yaw (..., 3): the inverse of
+    euler_from_quaternion (PyBullet's getQuaternionFromEuler)."""
+    euler = _as_finite("euler", euler)
+    if euler.shape[-1:] != (EULER_DIM,):
+        raise ValueError(f"euler must have shape (..., {EULER_DIM}), got {euler.shape}")
+    cr, cp, cy = np.moveaxis(np.cos(euler / 2), -1, 0)
+    sr, sp, sy = np.moveaxis(np.sin(euler / 2), -1, 0)
+    return np.stack([
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ], axis=-1)
+
+
 def trial_features(
     targets: np.ndarray,
     base_position: np.ndarray,

@@ -56,9 +56,11 @@ def add_noise(
     base_orientation: np.ndarray,
     joint_positions: np.ndarray,
     noise: NoiseModel,
-    rng: np.random.Generator,
+    rng: np.random.Generator | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noisy copies of a recording's measured arrays; the commanded targets carry none."""
+    if noise.is_exact:
+        return base_position.copy(), base_orientation.copy(), joint_positions.copy()
     position = base_position + rng.normal(0.0, noise.position_std_m, base_position.shape).astype(base_position.dtype)
     orientation = perturb_quaternions(base_orientation, noise.orientation_std_rad, rng)
     joints = joint_positions + rng.normal(0.0, noise.joint_std_rad, joint_positions.shape).astype(joint_positions.dtype)

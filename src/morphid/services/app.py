@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from morphid import __version__
-from morphid.services.api import datasets, health, jobs, models, robots
+from morphid.services.api import datasets, health, identify, jobs, models, robots
 from morphid.services.dispatcher import Dispatcher
 from morphid.services.prediction import ModelCache
 from morphid.services.metrics import LATENCY, REQUESTS
@@ -112,7 +112,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
                   description="Dataset generation, training and prediction for the reconfigurable quadruped family.")
     app.state.settings = settings
-    for router in (jobs.router, datasets.router, models.router, robots.router, health.router):
+    for router in (jobs.router, datasets.router, models.router, identify.router, robots.router, health.router):
         app.include_router(router)
 
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)

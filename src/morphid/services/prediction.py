@@ -61,7 +61,7 @@ class ModelCache:
 def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
     """(K, T, 30) float32 windows of one robot, T checked against the model's window."""
     if recording.features is not None:
-        features = _array("features", recording.features, 3)
+        features = recording_array("features", recording.features, 3)
     else:
         windows = []
         for i, trial in enumerate(recording.trials):
@@ -69,7 +69,7 @@ def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
             features_of = trial_features if quaternion else trial_features_from_euler
             names = ("targets", "base_position", "base_orientation" if quaternion else "base_euler", "joint_positions")
             try:
-                windows.append(features_of(*(_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in names)))
+                windows.append(features_of(*(recording_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in names)))
             except ValueError as e:
                 raise RecordingError(f"trials[{i}]: {e}") from None
         if len({w.shape for w in windows}) > 1:
@@ -84,7 +84,8 @@ def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
     return features
 
 
-def _array(name: str, value: list, ndim: int) -> np.ndarray:
+def recording_array(name: str, value: list, ndim: int) -> np.ndarray:
+    """A request field as a float32 array of `ndim` dimensions, or RecordingError naming it."""
     try:
         array = np.asarray(value, dtype=np.float32)
     except (ValueError, TypeError):

@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import heapq
 import time
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
 from morphid.schemas.constants import NUM_JOINT_CODES, RIGHT_FACES
+from morphid.schemas.identify import IdentifyResponse, IdentifySettings, LegCandidateOut
 from morphid.schemas.morphology import LEG_PAIRS, LegCode, RobotCode
 from morphid.schemas.noise import NoiseModel
 from morphid.workers.contact_scoring import LegScores, base_z_rows, height_noise_m, right_leg_heights, score_heights
@@ -27,8 +29,6 @@ from morphid.workers.sim import PhysicsSession
 
 REPORTED_PER_LEG = 5
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
-DEFAULT_MAX_REPLAYS = 8
-DEFAULT_REPLAY_SUBSTEPS = 8  # half a gait cycle: contacts make the replay chaotic after ~10 sub-steps
 _CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
 
 
@@ -38,15 +38,6 @@ class Prior:
 
     leg: np.ndarray  # (30,)
     joints: np.ndarray  # (6, 12)
-
-
-@dataclass(frozen=True)
-class IdentifyOptions:
-    noise: NoiseModel = field(default_factory=NoiseModel)
-    ground_m: float | None = 0.0  # None: the ground's height is unknown and fitted
-    max_replays: int = DEFAULT_MAX_REPLAYS
-    replay_substeps: int = DEFAULT_REPLAY_SUBSTEPS
-    prior: Prior | None = None
 
 
 @dataclass(frozen=True)
@@ -71,6 +62,14 @@ class Identification:
     @property
     def seconds(self) -> float:
         return self.kinematic_s + self.replay_s
+
+    def response(self, trials: int, model: str | None = None) -> IdentifyResponse:
+        legs = [[LegCandidateOut(face=c.leg.face, c1=c.leg.c1, c2=c.leg.c2, c3=c.leg.c3, score=c.score) for c in leg] for leg in self.legs]
+        return IdentifyResponse(
+            code=str(self.code), certified=self.certified, replay_error=self.replay_error, threshold=self.threshold,
+            replays=self.replays, stopped=self.stopped, legs=legs, trials=trials, seconds=self.seconds,
+            kinematic_s=self.kinematic_s, replay_s=self.replay_s, model=model,
+        )
 
 
 def leg_scores(trials: list[Trial], noise: NoiseModel, ground_m: float | None) -> tuple[LegScores, LegScores]:
@@ -101,33 +100,34 @@ def _prior_cost(prior: Prior | None, leg1: LegCode, leg2: LegCode) -> float:
     return -float(prior.leg[LEG_PAIRS.index((leg1.face, leg2.face))] + sum(prior.joints[h, c] for h, c in enumerate(joints)))
 
 
-def ranked_codes(leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prior | None):
-    """Valid codes (legs on distinct faces) from the two legs' candidates, best total first."""
-    pairs = []
-    for a in leg1:
-        for b in leg2:
-            if a.leg.face != b.leg.face:
-                pairs.append((a.score + b.score + _prior_cost(prior, a.leg, b.leg), a.leg, b.leg))
-    for total, a, b in heapq.nsmallest(len(pairs), pairs, key=lambda p: p[0]):
-        yield RobotCode.from_right_legs(a, b)
+def ranked_codes(leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prior | None) -> Iterator[tuple[RobotCode, float]]:
+    """Valid codes (legs on distinct faces) from the two legs' candidates, best total first,
+    each with the ground height its legs were scored at."""
+    pairs = [
+        (a.score + b.score + _prior_cost(prior, a.leg, b.leg), a, b)
+        for a in leg1 for b in leg2 if a.leg.face != b.leg.face
+    ]
+    for _, a, b in heapq.nsmallest(len(pairs), pairs, key=lambda p: p[0]):
+        yield RobotCode.from_right_legs(a.leg, b.leg), (a.ground_m + b.ground_m) / 2
 
 
-def identify(session: PhysicsSession, trials: list[Trial], options: IdentifyOptions = IdentifyOptions()) -> Identification:
+def identify(session: PhysicsSession, trials: list[Trial], settings: IdentifySettings = IdentifySettings(),
+             prior: Prior | None = None) -> Identification:
     """The configuration that best explains `trials` (one robot), certified where replay
-    confirms it; stops at the first certified code or after options.max_replays."""
+    confirms it; stops at the first certified code or after settings.max_replays."""
     if not trials:
         raise ValueError("identify needs at least one trial")
     start = time.process_time()
-    scores1, scores2 = leg_scores(trials, options.noise, options.ground_m)
+    scores1, scores2 = leg_scores(trials, settings.noise, settings.ground_height_m)
     leg1, leg2 = _best(scores1, COMBINED_PER_LEG), _best(scores2, COMBINED_PER_LEG)
     kinematic_s = time.process_time() - start
-    threshold = certify_threshold(options.noise)
+    threshold = certify_threshold(settings.noise)
     best: tuple[float, RobotCode] | None = None
     replays = 0
-    for code in ranked_codes(leg1, leg2, options.prior):
-        if replays >= options.max_replays:
+    for code, ground_m in ranked_codes(leg1, leg2, prior):
+        if replays >= settings.max_replays:
             break
-        error = replay_error(session, code, trials[0], options.replay_substeps, options.noise)
+        error = replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise)
         replays += 1
         if best is None or error < best[0]:
             best = (error, code)

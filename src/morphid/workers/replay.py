@@ -41,6 +41,10 @@ class Trial:
     def substeps(self) -> int:
         return len(self.targets)
 
+    def lowered(self, height_m: float) -> Trial:
+        """The same trial in a frame whose ground is at z = 0 (the simulator's)."""
+        return Trial(self.targets, self.base_position - np.array([0.0, 0.0, height_m]), self.base_orientation, self.joint_positions)
+
 
 def certify_threshold(noise: NoiseModel) -> float:
     return CERTIFY_THRESHOLD if noise.is_exact else NOISE_THRESHOLD

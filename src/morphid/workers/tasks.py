@@ -21,8 +21,11 @@ import ray
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_format import DATA_DIR, ShardInfo, TrialRecord, shard_name
 from morphid.schemas.generation import ShardPlan
+from morphid.schemas.identify import IdentifySettings
 from morphid.workers.babbling import babble_robot
+from morphid.workers.identify import Identification, Prior, identify
 from morphid.workers.posture import FilterResult
+from morphid.workers.replay import Trial
 from morphid.workers.sampling import accepted_draws, take_accepted
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession
@@ -143,3 +146,12 @@ def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:
 
 sample_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(sample_shard)
 rollout_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(rollout_shard)
+
+
+def identify_trials(trials: list[Trial], settings: IdentifySettings, prior: Prior | None = None) -> Identification:
+    return identify(worker_session(), trials, settings, prior)
+
+
+# Interactive: a request waits on it, so it takes no CPU slot that queued shards could hold
+# (it would otherwise wait behind a whole generation job).
+identify_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(identify_trials)

@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from morphid.schemas.features import FEATURE_NAMES
 from morphid.schemas.predict import PredictRequest, PredictResponse, VerifyRequest, VerifyResponse
-from morphid.services.api.deps import field_error
+from morphid.services.api.deps import field_error, require_token
 from morphid.services.metrics import PREDICTIONS, PREDICT_SECONDS
 from morphid.services.prediction import ModelCache, RecordingError, predict, verify
 from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
@@ -73,13 +73,13 @@ async def _serve(kind: str, name: str, body, handler, models: ModelCache):
     return response
 
 
-@router.post("/{name}/predict", response_model=PredictResponse)
+@router.post("/{name}/predict", response_model=PredictResponse, dependencies=[Depends(require_token)])
 async def predict_robot(name: str, body: PredictRequest, models: ModelCache = Depends(cache)) -> PredictResponse:
     """The robot's whole configuration from its recording; several trials are combined."""
     return await _serve("predict", name, body, predict, models)
 
 
-@router.post("/{name}/verify", response_model=VerifyResponse)
+@router.post("/{name}/verify", response_model=VerifyResponse, dependencies=[Depends(require_token)])
 async def verify_robot(name: str, body: VerifyRequest, models: ModelCache = Depends(cache)) -> VerifyResponse:
     """Whether the recording still comes from the expected configuration, and which heads disagree."""
     return await _serve("verify", name, body, verify, models)

@@ -10,10 +10,10 @@ import sys
 from typing import Callable, Sequence
 
 from morphid import __version__
-from morphid.services.cli import demo, generate, jobs, predict, robot, train
+from morphid.services.cli import demo, generate, identify, jobs, predict, robot, train
 from morphid.services.cli.errors import UsageError
 
-COMMAND_GROUPS = (robot, generate, jobs, train, predict, demo)
+COMMAND_GROUPS = (robot, generate, jobs, train, predict, identify, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from pathlib import Path
 from morphid.services.cli.errors import UsageError, validation_message
 
 
-def _requests(path: Path) -> list[tuple[str | None, dict]]:
+def recording_requests(path: Path) -> list[tuple[str | None, dict]]:
     """(true code if known, request body) per robot in the file."""
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
@@ -48,7 +48,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     name, _, version = args.model.partition(":")
     try:
         model, predictor = ModelCache(ModelRegistry(home / "models")).get(name, int(version) if version else None)
-        for true_code, body in _requests(args.recording):
+        for true_code, body in recording_requests(args.recording):
             answer = predict(model, predictor, PredictRequest(**body, top_k=args.top_k))
             out = answer.model_dump(exclude_none=True)
             if true_code is not None:

@@ -1,0 +1,172 @@
+"""identify on robots generated here: exact and certified without a model, a changed joint
+refused, noise and an unknown ground handled, the endpoint and the CLI guarded."""
+
+import json
+import math
+
+import httpx
+import numpy as np
+import pytest
+
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.dataset_format import TrialRecord
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.schemas.noise import NoiseModel, add_noise
+from morphid.services.cli import main
+from morphid.services.recordings import recording_json
+from morphid.workers.babbling import babble_robot
+from morphid.workers.gait import rest_from_targets
+from morphid.workers.identify import identify
+from morphid.workers.replay import Trial, certify_threshold, replay_error
+from morphid.workers.sampling import take_accepted
+from morphid.workers.shard_writer import write_shard
+from morphid.workers.sim import PhysicsSession
+from tests.server import Server
+
+TOKEN = "identify-token"
+SEED = 23
+ROBOTS = 3
+
+
+@pytest.fixture(scope="module")
+def session():
+    with PhysicsSession() as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def robots(session):
+    """(code, [trial]) of a few robots that stand, babbled one trial of 2 gait cycles each."""
+    accepted, _ = take_accepted(session, ROBOTS, SEED)
+    settings = BabblingSettings(trials=1, steps=2)
+    out = []
+    for draw, result in accepted:
+        recording = babble_robot(session.load(result.code), result.posture, settings, SEED, (0, draw))
+        assert not recording.dropped
+        trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
+        out.append((result.code, trials, result.posture))
+    return out
+
+
+def _arrays(trials):
+    return {name: np.stack([getattr(t, name) for t in trials]) for name in ("targets", "base_position", "base_orientation", "joint_positions")}
+
+
+def test_true_code_is_identified_and_certified(session, robots):
+    for code, trials, _ in robots:
+        result = identify(session, trials)
+        assert str(result.code) == str(code)
+        assert result.certified and result.stopped == "certified" and result.replay_error <= result.threshold
+        assert [str(c.leg) for c in result.legs[0][:1]] == [str(code.legs[0])]
+        assert len(result.legs[0]) == len(result.legs[1]) == 5
+
+
+def test_the_rest_posture_comes_back_from_the_targets(robots):
+    for _, trials, posture in robots:
+        rest = rest_from_targets(trials[0].targets)
+        assert np.allclose(rest, posture.normalised, atol=1e-6)
+
+
+def test_a_changed_joint_does_not_replay_and_is_not_the_answer(session, robots):
+    code, trials, _ = robots[0]
+    leg1 = code.legs[0]
+    changed = RobotCode.from_right_legs(LegCode(leg1.face, leg1.c1, (leg1.c2 + 1) % 12, leg1.c3), code.legs[1])
+    noise = NoiseModel()
+    assert replay_error(session, changed, trials[0], 8, noise) > 10 * certify_threshold(noise)
+    assert replay_error(session, code, trials[0], 8, noise) < certify_threshold(noise)
+
+
+def _observed(trials, noise, rng, lift_m=0.0):
+    out = []
+    for t in trials:
+        position, orientation, joints = add_noise(t.base_position, t.base_orientation, t.joint_positions, noise, rng)
+        out.append(Trial(t.targets, position + np.array([0.0, 0.0, lift_m]), orientation, joints))
+    return out
+
+
+def test_camera_and_encoder_noise(session, robots):
+    noise = NoiseModel.camera_and_encoders()
+    rng = np.random.default_rng(0)
+    for code, trials, _ in robots:
+        result = identify(session, _observed(trials, noise, rng), IdentifySettings(noise=noise))
+        assert str(result.code) == str(code)
+
+
+def test_an_unknown_ground_is_fitted(session, robots):
+    for code, trials, _ in robots:
+        result = identify(session, _observed(trials, NoiseModel(), None, lift_m=0.37), IdentifySettings(ground_height_m=None))
+        assert str(result.code) == str(code)
+        assert abs(result.legs[0][0].ground_m - 0.37) < 0.005
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("identify-home"), MORPHID_API_TOKEN=TOKEN).start()
+    yield s
+    s.stop()
+
+
+def _post(server, body, token=TOKEN, content=None):
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    if content is not None:
+        return httpx.post(f"{server.url}/v1/identify", content=content, headers={**headers, "Content-Type": "application/json"}, timeout=120)
+    return httpx.post(f"{server.url}/v1/identify", json=body, headers=headers, timeout=120)
+
+
+def test_endpoint_identifies_a_single_trial_body(server, robots):
+    code, trials, _ = robots[1]
+    answer = _post(server, recording_json(_arrays(trials[:1])))
+    assert answer.status_code == 200, answer.text
+    body = answer.json()
+    assert body["code"] == str(code) and body["certified"] and body["trials"] == 1
+    assert len(body["legs"]) == 2 and len(body["legs"][0]) == 5 and body["seconds"] > 0
+
+
+def test_endpoint_needs_the_token(server, robots):
+    body = recording_json(_arrays(robots[0][1]))
+    assert _post(server, body, token=None).status_code == 401
+    assert _post(server, body, token="wrong").status_code == 401
+
+
+@pytest.mark.parametrize("mutate, fragment", [
+    (lambda b: b["trials"][0]["base_position"].pop(), "base_position must have shape"),
+    (lambda b: b["trials"][0]["joint_positions"][3].append(0.0), "ragged"),
+    (lambda b: b["trials"][0]["targets"].__setitem__(0, [1e39] * 12), "NaN or inf"),
+    (lambda b: b["trials"][0]["base_orientation"].__setitem__(0, [0.0] * 4), "zero-length quaternion"),
+    (lambda b: b.update(noise={"position_std_m": -1}), "noise"),
+    (lambda b: b.update(features=[[[0.0] * 30]]), "exactly one of trials or features"),
+    (lambda b: b.update(model="no-such-model"), "no-such-model"),
+])
+def test_malformed_requests_get_4xx_naming_the_problem(server, robots, mutate, fragment):
+    body = recording_json(_arrays(robots[0][1]))
+    mutate(body)
+    answer = _post(server, body)
+    assert 400 <= answer.status_code < 500, answer.text
+    assert fragment in answer.text
+
+
+def test_nan_in_the_body_is_a_422(server, robots):
+    body = recording_json(_arrays(robots[0][1]))
+    body["trials"][0]["targets"][0][0] = math.nan
+    answer = _post(server, None, content=json.dumps(body))
+    assert answer.status_code == 422, answer.text
+
+
+def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path, capsys):
+    code, trials, _ = robots[2]
+    arrays = _arrays(trials)
+    records = [TrialRecord(str(code), 0, k, np.zeros((2, 10), np.float32), *(arrays[n][k].astype(np.float32) for n in arrays)) for k in range(len(trials))]
+    rows = write_shard(records, tmp_path / "data" / "shard-00000.parquet")
+    assert main(["identify", str(tmp_path / "data" / rows.name)]) == 0
+    line = json.loads(capsys.readouterr().out.strip())
+    assert line["code"] == line["true_code"] == str(code) and line["certified"]
+
+    (tmp_path / "one.json").write_text(json.dumps(recording_json(arrays)))
+    assert main(["identify", str(tmp_path / "one.json"), "--ground", "unknown"]) == 0
+    assert json.loads(capsys.readouterr().out.strip())["code"] == str(code)
+
+    (tmp_path / "bad.json").write_text('{"trials": [{"targets": [[0.0]]}]}')
+    assert main(["identify", str(tmp_path / "bad.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "base_position" in err[0]
