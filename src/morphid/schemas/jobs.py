@@ -10,10 +10,12 @@ import enum
 from datetime import datetime
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.generation import DEFAULT_SHARD_SIZE, MAX_ROBOTS_PER_JOB, MAX_SHARD_SIZE, GenerateSpec
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import InvalidCodeError, RobotCode
 
 DATASET_ID_REGEX = r"^[a-z0-9][a-z0-9._-]{0,63}$"
 
@@ -64,7 +66,45 @@ class TrainJob(_Spec):
     training: dict[str, Any] = Field(default_factory=dict, examples=[{"architecture": "om", "epochs": 30}])
 
 
-JobSpec = Annotated[Union[SampleJob, RolloutJob, GenerateJob, TrainJob], Field(discriminator="kind")]
+class IdentifyJob(_Spec):
+    """Identify a committed dataset's robots with no trained model (kinematic ranking, then
+    physics replays that certify), one Ray task per dataset shard. Writes each robot's
+    result and the paper's metrics of identified against true codes."""
+
+    kind: Literal["identify"]
+    dataset_id: str = Field(pattern=DATASET_ID_REGEX)
+    robots: list[str] | None = Field(None, min_length=1, max_length=MAX_ROBOTS_PER_JOB,
+                                     description="codes of the dataset's robots to identify; default: all of them")
+    max_robots: int | None = Field(None, ge=1, le=MAX_ROBOTS_PER_JOB, description="only the first N (by robot index) of those")
+    trials_per_robot: int | None = Field(None, ge=1, le=1000, description="the first K recorded trials of each robot; default: all")
+    model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
+    version: int | None = Field(None, ge=1, description="of `model`; default: its latest when the job starts")
+    identify: IdentifySettings = Field(default_factory=IdentifySettings)
+
+    @field_validator("robots")
+    @classmethod
+    def _codes(cls, codes: list[str] | None) -> list[str] | None:
+        """Each a code of the family, written canonically; repeats are dropped."""
+        if codes is None:
+            return None
+        out: list[str] = []
+        for i, text in enumerate(codes):
+            try:
+                code = str(RobotCode.parse(text))
+            except InvalidCodeError as e:
+                raise ValueError(f"robots[{i}] {text!r} is not a code of the family: {e}") from None
+            if code not in out:
+                out.append(code)
+        return out
+
+    @model_validator(mode="after")
+    def _version_needs_model(self) -> IdentifyJob:
+        if self.version is not None and self.model is None:
+            raise ValueError("version is given without a model")
+        return self
+
+
+JobSpec = Annotated[Union[SampleJob, RolloutJob, GenerateJob, TrainJob, IdentifyJob], Field(discriminator="kind")]
 
 
 class JobState(str, enum.Enum):

@@ -22,17 +22,19 @@ import ray
 
 from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, verify_shard
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
-from morphid.schemas.jobs import GenerateJob, JobState, RolloutJob, SampleJob, TrainJob
+from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobState, RolloutJob, SampleJob, TrainJob
+from morphid.services.identify_task import IdentifyPlan, finalize_identify, identify_shard_task, plan_identify, shard_file_intact
 from morphid.services.settings import Settings
 from morphid.services.store import JobRow, JobStore, ShardRow, utcnow
 from morphid.services.train_task import train_config, train_task
+from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import commit, submit_shard
 from morphid.workers.progress import ProgressBoard
 from morphid.workers.shard_codec import result_from_json, result_to_json, sampled_from_json, sampled_to_json
 from morphid.workers.tasks import rollout_task, sample_task
 
 log = logging.getLogger("morphid.dispatcher")
-SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob, "train": TrainJob}
+SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob, "train": TrainJob, "identify": IdentifyJob}
 DATASET_KINDS = ("generate", "rollout")
 
 
@@ -46,11 +48,17 @@ def dataset_root(settings: Settings, dataset_id: str) -> Path:
     return settings.datasets_dir / dataset_id
 
 
+def results_root(settings: Settings, job_id: str) -> Path:
+    """Where an identify job writes: one file per shard, then results.parquet and metrics.json."""
+    return settings.results_dir / job_id
+
+
 class Dispatcher:
     def __init__(self, store: JobStore, settings: Settings) -> None:
         self.store, self.settings = store, settings
         self._inflight: dict[ray.ObjectRef, _Running] = {}
         self._boards: dict[str, Any] = {}
+        self._identify_plans: dict[str, IdentifyPlan] = {}  # rebuilt from the dataset after a restart
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -72,12 +80,20 @@ class Dispatcher:
         requeued = self.store.requeue_running_shards()
         for job in self.store.running():
             for shard in self.store.shards(job.id):
-                if shard.state == "done" and job.kind in DATASET_KINDS and not self._shard_on_disk(job, shard.result):
+                if shard.state == "done" and not self._output_intact(job, shard.result):
                     self.store.set_shard(job.id, shard.index, state="queued", result=None)
                     requeued += 1
             self._count_done(job.id)
         if requeued:
             log.info("reconciled: %d shards back in the queue", requeued)
+
+    def _output_intact(self, job: JobRow, result: dict | None) -> bool:
+        """Whether a done shard's file is still on disk as recorded (kinds that write one)."""
+        if job.kind in DATASET_KINDS:
+            return self._shard_on_disk(job, result)
+        if job.kind == "identify":
+            return shard_file_intact(results_root(self.settings, job.id), result)
+        return True
 
     def _shard_on_disk(self, job: JobRow, result: dict | None) -> bool:
         if not result:
@@ -118,6 +134,15 @@ class Dispatcher:
             self.store.add_shards(job.id, [(0, 0, 0)], 0)
             self.store.set_job(job.id, epochs_total=self._train_config(spec).epochs)
             return
+        if isinstance(spec, IdentifyJob):
+            try:
+                plan = self._identify_plan(job)
+            except Exception as error:  # the dataset or model went away since submission
+                log.exception("identify job %s could not be planned", job.id)
+                self._end(job, JobState.FAILED, error=f"{type(error).__name__}: {error}")
+                return
+            self.store.add_shards(job.id, [(s.index, s.robots[0], len(s.robots)) for s in plan.shards], plan.robots)
+            return
         if isinstance(spec, RolloutJob):
             sample = self.store.get(spec.sample_job)
             shards = [(s.index, s.first_robot, s.robots) for s in self.store.shards(sample.id)]
@@ -144,7 +169,12 @@ class Dispatcher:
                     return
                 if shard.state == "done" or (job.id, shard.index) in busy:
                     continue
-                ref = self._shard_task(job, ShardPlan(shard.index, shard.first_robot, shard.robots))
+                try:
+                    ref = self._shard_task(job, ShardPlan(shard.index, shard.first_robot, shard.robots))
+                except Exception as error:  # e.g. an identify job's dataset deleted while it ran
+                    log.exception("job %s: shard %d could not be submitted", job.id, shard.index)
+                    self._end(job, JobState.FAILED, error=f"shard {shard.index}: {type(error).__name__}: {error}")
+                    break
                 self._inflight[ref] = _Running(job.id, shard.index)
                 self.store.set_shard(job.id, shard.index, state="running", attempts=shard.attempts + 1)
                 free -= 1
@@ -163,6 +193,13 @@ class Dispatcher:
             return train_task.remote(self._train_config(spec), self._board(job.id))
         if isinstance(spec, GenerateJob):
             return submit_shard(plan, spec.generation(), root, self._board(job.id))
+        if isinstance(spec, IdentifyJob):
+            identify_plan = self._identify_plan(job)
+            shard = next(s for s in identify_plan.shards if s.index == plan.index)
+            model = identify_plan.model
+            out = results_root(self.settings, job.id) / shard.name
+            return identify_shard_task.remote(str(dataset_root(self.settings, spec.dataset_id)), shard, spec,
+                                              (str(model.path), model.version) if model else None, str(out), self._board(job.id))
         sampled = next(s for s in self.store.shards(spec.sample_job) if s.index == plan.index)
         return rollout_task.remote(sampled_from_json(sampled.result), spec.babbling, root, self._board(job.id))
 
@@ -181,7 +218,7 @@ class Dispatcher:
             except Exception as error:  # a task that raised (worker deaths are retried by Ray)
                 self._shard_failed(job, running.shard, error)
                 continue
-            result = {"sample": sampled_to_json, "train": dict}.get(job.kind, result_to_json)(value)
+            result = {"sample": sampled_to_json, "train": dict, "identify": dict}.get(job.kind, result_to_json)(value)
             self.store.set_shard(job.id, running.shard, state="done", result=result, error=None)
             self._count_done(job.id)
 
@@ -197,6 +234,15 @@ class Dispatcher:
         shards = self.store.shards(job_id)
         done = [s for s in shards if s.state == "done"]
         self.store.set_job(job_id, shards_done=len(done))
+
+    def _identify_plan(self, job: JobRow) -> IdentifyPlan:
+        """The job's shards and their robots, from the committed dataset (deterministic, so
+        a restarted coordinator plans the same shards); the model version is pinned here."""
+        if job.id not in self._identify_plans:
+            spec = IdentifyJob.model_validate(job.spec)
+            dataset = Dataset.open(dataset_root(self.settings, spec.dataset_id))
+            self._identify_plans[job.id] = plan_identify(dataset, spec, self.settings.models_dir)
+        return self._identify_plans[job.id]
 
     def _train_config(self, spec: TrainJob):
         return train_config(spec.dataset_id, spec.training, self.settings.datasets_dir, self.settings.models_dir)
@@ -246,6 +292,8 @@ class Dispatcher:
             return shards[0].result
         if isinstance(spec, SampleJob):
             return self._write_samples(job, [sampled_from_json(s.result) for s in shards])
+        if isinstance(spec, IdentifyJob):
+            return finalize_identify(self.settings.home, results_root(self.settings, job.id), spec, [s.result for s in shards])
         results = [result_from_json(s.result) for s in shards]
         if isinstance(spec, RolloutJob):
             sample = SampleJob.model_validate(self.store.get(spec.sample_job).spec)
@@ -279,9 +327,12 @@ class Dispatcher:
                 del self._inflight[ref]
         if job.dataset_id:
             shutil.rmtree(dataset_root(self.settings, job.dataset_id), ignore_errors=True)  # never committed
+        if job.kind == "identify":
+            shutil.rmtree(results_root(self.settings, job.id), ignore_errors=True)  # partial results
         self._end(job, JobState.CANCELLED)
 
     def _end(self, job: JobRow, state: JobState, **values: Any) -> None:
+        self._identify_plans.pop(job.id, None)
         board = self._boards.pop(job.id, None)
         if board is not None:
             ray.kill(board)

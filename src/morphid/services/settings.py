@@ -45,3 +45,8 @@ class Settings(BaseSettings):
     @property
     def samples_dir(self) -> Path:
         return self.home / "samples"
+
+    @property
+    def results_dir(self) -> Path:
+        """results/<job id>/: what identify jobs write"""
+        return self.home / "results"

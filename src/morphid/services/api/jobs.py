@@ -2,24 +2,29 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Response, status
 from pydantic import ValidationError
 
 from morphid.schemas.dataset_format import INFO_PATH
-from morphid.schemas.jobs import GenerateJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
+from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
 from morphid.services.api.deps import field_error, require_token, settings, store
 from morphid.services.dispatcher import dataset_root
+from morphid.services.identify_task import IdentifyPlanError, chosen_robots, resolve_model
 from morphid.services.metrics import JOBS_SUBMITTED
 from morphid.services.settings import Settings
 from morphid.services.store import IdempotencyConflict, JobStore, view
 from morphid.services.train_task import train_config
+from morphid.trainer.dataset import Dataset
+from morphid.trainer.registry import ModelNotFoundError
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
 
 def _check_limits(spec, config: Settings) -> None:
     robots = getattr(spec, "robots", None)
-    if robots is not None and robots > config.max_robots_per_job:
+    if isinstance(robots, int) and robots > config.max_robots_per_job:
         raise field_error("robots", f"{robots} robots is over this server's limit of {config.max_robots_per_job} per job", 413)
     babbling = getattr(spec, "babbling", None)
     if babbling is not None and babbling.trials > config.max_trials_per_robot:
@@ -51,6 +56,30 @@ def _check_training(spec, config: Settings) -> None:
                              for err in e.errors(include_url=False, include_context=False)]) from None
 
 
+def _check_identify(spec, config: Settings) -> None:
+    """The dataset, the chosen robots and the model exist, before anything is queued."""
+    if not isinstance(spec, IdentifyJob):
+        return
+    root = dataset_root(config, spec.dataset_id)
+    if not (root / INFO_PATH).exists():
+        raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
+    try:
+        dataset = Dataset.open(root)
+        robots = len(chosen_robots(dataset, spec))
+    except IdentifyPlanError as e:
+        raise field_error(e.field, str(e)) from None
+    except (ValueError, OSError) as e:  # a dataset this morphid cannot read
+        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} cannot be read: {type(e).__name__}") from None
+    if robots > config.max_robots_per_job:
+        raise field_error("robots", f"{robots} robots is over this server's limit of {config.max_robots_per_job} per job", 413)
+    try:
+        resolve_model(spec, dataset, config.models_dir)
+    except IdentifyPlanError as e:
+        raise field_error(e.field, str(e)) from None
+    except (ModelNotFoundError, ValueError) as e:  # no such model, or a name no model can have
+        raise field_error("model", str(e).strip("'\"").replace(f" in {config.models_dir}", " on this server")) from None
+
+
 def _check_sample_job(spec, jobs: JobStore) -> None:
     if isinstance(spec, RolloutJob):
         sample = jobs.get(spec.sample_job)
@@ -64,7 +93,7 @@ def _check_sample_job(spec, jobs: JobStore) -> None:
                         413: {"description": "body or job over this server's limits"}})
 def submit_job(
     response: Response,
-    spec: JobSpec = Body(..., examples=[{"kind": "generate", "robots": 20, "seed": 1}]),
+    spec: Annotated[JobSpec, Body(examples=[{"kind": "generate", "robots": 20, "seed": 1}])],
     idempotency_key: str | None = Header(None, max_length=200),
     jobs: JobStore = Depends(store),
     config: Settings = Depends(settings),
@@ -77,6 +106,7 @@ def submit_job(
         if existing is None:
             _check_sample_job(spec, jobs)
             _check_training(spec, config)
+            _check_identify(spec, config)
             job, created = jobs.submit(spec.kind, normalised, _dataset_id(spec, jobs, config), idempotency_key)
         else:
             job, created = existing, False

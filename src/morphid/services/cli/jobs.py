@@ -62,6 +62,11 @@ def wait_with_bar(client, job: dict) -> dict:
 
 def _print(view: dict) -> None:
     print(json.dumps(view, indent=2))
+    if view.get("kind") == "identify" and view.get("state") == "succeeded" and view.get("result"):
+        result, m = view["result"], view["result"]["metrics"]
+        print(f"identified {result['robots']} robots of {result['dataset_id']}: exact {m['exact_rate']:.3f}, "
+              f"Tot-Acc {m['tot_acc']:.3f}, certified {m['certified_rate']:.3f} ({m['wrong_certified']} wrong), "
+              f"p50 {m['seconds_p50']:.2f} CPU s; results in <home>/{result['results']}", file=sys.stderr)
 
 
 def _run(call) -> int:

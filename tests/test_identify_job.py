@@ -1,0 +1,109 @@
+"""identify jobs: a real coordinator identifies a dataset's robots with no trained model."""
+
+import json
+import subprocess
+
+import httpx
+import pyarrow.parquet as pq
+import pytest
+
+from morphid.services.client import Client
+from morphid.trainer.dataset import Dataset
+from tests.server import MORPHID, Server
+
+TINY = {"kind": "generate", "robots": 2, "seed": 5, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("home")).start()
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def client(server):
+    return Client(server.url)
+
+
+@pytest.fixture(scope="module")
+def dataset_id(client):
+    job = client.wait(client.submit(TINY)["id"], timeout_s=300, poll_s=0.5)
+    assert job["state"] == "succeeded", job
+    return job["result"]["dataset_id"]
+
+
+def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id):
+    final = client.wait(client.submit({"kind": "identify", "dataset_id": dataset_id})["id"], timeout_s=300, poll_s=0.5)
+    assert final["state"] == "succeeded", final
+    assert final["progress"]["robots_done"] == final["progress"]["robots_total"] == 2
+    assert final["progress"]["shards_done"] == final["progress"]["shards_total"] == 2  # one per dataset shard
+    result = final["result"]
+    assert result["results"] == f"results/{final['id']}/results.parquet"  # relative to the home
+    table = pq.read_table(server.home / result["results"]).to_pandas()
+    assert len(table) == 2 and list(table.robot_index) == [0, 1]
+    assert (table.identified_code == table.code).all() and table.certified.all() and table.correct.all()
+    assert (table.replay_error <= table.threshold).all() and (table.stopped == "certified").all()
+    legs = json.loads(table.legs_top5[0])
+    assert len(legs) == 2 and all(len(leg) == 5 for leg in legs)
+    metrics = result["metrics"]
+    assert metrics["count"] == 2 and metrics["exact_rate"] == 1.0 and metrics["tot_acc"] == 1.0
+    assert metrics["certified_rate"] == 1.0 and metrics["wrong_certified"] == 0 and metrics["seconds_p50"] > 0
+    written = json.loads((server.home / result["metrics_file"]).read_text())
+    assert written["metrics"] == metrics
+
+
+def test_cli_identifies_a_chosen_robot(server, dataset_id):
+    code = Dataset.open(server.home / "datasets" / dataset_id).robots().column("code")[1].as_py()
+    spec = {"kind": "identify", "dataset_id": dataset_id, "robots": [code], "trials_per_robot": 1}
+    done = subprocess.run([MORPHID, "jobs", "--server", server.url, "submit", json.dumps(spec), "--wait"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    job = json.loads(done.stdout)
+    assert job["state"] == "succeeded" and job["progress"]["shards_total"] == 1 and job["result"]["robots"] == 1
+    assert "identified 1 robots" in done.stderr and "exact 1.000" in done.stderr
+    table = pq.read_table(server.home / job["result"]["results"])
+    assert table.column("identified_code").to_pylist() == [code]
+
+
+@pytest.mark.parametrize(
+    "spec, field, says",
+    [
+        ({"dataset_id": "no-such-dataset"}, "dataset_id", "no committed dataset"),
+        ({"robots": ["1_2_3"]}, "robots", "1_2_3"),
+        ({"robots": ["10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1"]}, "robots", "not robots of dataset"),
+        ({"model": "no-such-model"}, "model", "no-such-model"),
+        ({"version": 2}, "", "without a model"),
+        ({"identify": {"max_replays": 0}}, "max_replays", "max_replays"),
+    ],
+)
+def test_bad_identify_jobs_are_422_naming_the_problem(server, dataset_id, spec, field, says):
+    response = httpx.post(f"{server.url}/v1/jobs", json={"kind": "identify", "dataset_id": dataset_id, **spec})
+    assert response.status_code == 422, response.text
+    assert field in json.dumps(response.json()["detail"][0]["loc"]) and says in response.text
+    assert str(server.home) not in response.text  # no server paths
+
+
+def test_a_classifier_becomes_a_prior_the_identifier_accepts(server, dataset_id):
+    """The prior path without a trained model: an untrained classifier's heads as log-probabilities."""
+    import numpy as np
+
+    from morphid.schemas.dataset_format import column_array
+    from morphid.services.identify_task import RAW_COLUMNS, _prior
+    from morphid.trainer.models import build_model
+    from morphid.trainer.predict import Predictor
+    from morphid.workers.identify import identify
+    from morphid.workers.replay import Trial
+    from morphid.workers.sim import PhysicsSession
+
+    dataset = Dataset.open(server.home / "datasets" / dataset_id)
+    table = dataset.trials(["code", *RAW_COLUMNS]).slice(0, 1)
+    arrays = {name: column_array(table, name).astype(np.float64) for name in RAW_COLUMNS}
+    window = arrays["targets"].shape[1]
+    predictor = Predictor(build_model("om", 8, window, np.zeros(30), np.ones(30)), window)
+    prior = _prior(predictor, arrays)
+    assert prior.leg.shape == (30,) and prior.joints.shape == (6, 12)
+    assert np.allclose(np.exp(prior.leg).sum(), 1) and np.allclose(np.exp(prior.joints).sum(axis=1), 1)
+    trials = [Trial(*(arrays[name][0] for name in RAW_COLUMNS))]
+    result = identify(PhysicsSession(), trials, prior=prior)
+    assert str(result.code) == table.column("code")[0].as_py() and result.certified
