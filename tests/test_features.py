@@ -152,3 +152,26 @@ def test_nan_and_inf_are_rejected() -> None:
     orientation[0, 0] = np.inf
     with pytest.raises(ValueError, match="base_orientation contains NaN or inf"):
         trial_features(**{**ok, "base_orientation": orientation})
+
+
+def test_model_inputs_are_the_features_then_the_absolute_pose():
+    from morphid.schemas.features import NUM_INPUTS, trial_inputs
+
+    rng = np.random.default_rng(3)
+    targets, position, joints = rng.normal(size=(2, 5, 12)), rng.normal(size=(2, 6, 3)), rng.normal(size=(2, 6, 12))
+    q = rng.normal(size=(2, 6, 4))
+    inputs = trial_inputs(targets, position, q, joints)
+    assert inputs.shape == (2, 5, NUM_INPUTS)
+    np.testing.assert_array_equal(inputs[..., :30], trial_features(targets, position, q, joints))
+    np.testing.assert_allclose(inputs[..., 30], position[:, 1:, 2], rtol=1e-6)
+    np.testing.assert_allclose(inputs[..., 31:], euler_from_quaternion(q)[:, 1:, :2], rtol=1e-5, atol=1e-6)
+
+
+def test_mirroring_in_input_space_equals_mirroring_the_raw_recording():
+    from morphid.schemas.features import mirror_inputs, mirror_trial, trial_inputs
+
+    rng = np.random.default_rng(4)
+    raw = (rng.uniform(-1, 1, (3, 16, 12)), rng.normal(size=(3, 17, 3)), rng.normal(size=(3, 17, 4)), rng.normal(size=(3, 17, 12)))
+    inputs = trial_inputs(*raw)
+    np.testing.assert_allclose(mirror_inputs(inputs), trial_inputs(*mirror_trial(*raw)), atol=2e-6)
+    np.testing.assert_array_equal(mirror_inputs(mirror_inputs(inputs)), inputs)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.constants import RIGHT_FACES
 from morphid.schemas.dataset_format import TrialRecord
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import LegCode, RobotCode
@@ -170,3 +171,17 @@ def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path,
     assert main(["identify", str(tmp_path / "bad.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "base_position" in err[0]
+
+
+def test_a_mirrored_recording_is_the_same_robot(robots):
+    """The family's symmetry that the classifier's mirror augmentation relies on, checked
+    against the geometry: the mirrored trial's best leg candidates are the robot's own."""
+    from morphid.schemas.features import mirror_trial
+    from morphid.workers.identify import leg_scores
+
+    for code, trials, _ in robots:
+        mirrored = [Trial(*mirror_trial(t.targets, t.base_position, t.base_orientation, t.joint_positions)) for t in trials]
+        scores = leg_scores(mirrored, NoiseModel(), 0.0)
+        for leg, s in zip(code.legs[:2], scores):
+            f, c1, c2, c3 = np.unravel_index(int(s.nll.argmin()), s.nll.shape)
+            assert (RIGHT_FACES[f], c1, c2, c3) == (leg.face, leg.c1, leg.c2, leg.c3)

@@ -37,7 +37,7 @@ from morphid.schemas.constants import (
     NUM_JOINTS,
     SUBSTEPS_PER_STEP,
 )
-from morphid.schemas.features import FEATURE_NAMES, POSITION_DIM, QUATERNION_DIM, trial_features
+from morphid.schemas.features import FEATURE_NAMES, POSITION_DIM, QUATERNION_DIM, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
 
@@ -199,14 +199,18 @@ def column_array(table: pa.Table, name: str) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False).reshape(table.num_rows, *field_shape(field))
 
 
+def _raw(table: pa.Table) -> tuple[np.ndarray, ...]:
+    return tuple(column_array(table, name) for name in ("targets", "base_position", "base_orientation", "joint_positions"))
+
+
 def table_features(table: pa.Table) -> np.ndarray:
-    """Model input (rows, T, 30) float32 of a table of trials (trial_schema columns)."""
-    return trial_features(
-        column_array(table, "targets"),
-        column_array(table, "base_position"),
-        column_array(table, "base_orientation"),
-        column_array(table, "joint_positions"),
-    )
+    """The spec's features (rows, T, 30) float32 of a table of trials (trial_schema columns)."""
+    return trial_features(*_raw(table))
+
+
+def table_inputs(table: pa.Table) -> np.ndarray:
+    """Model inputs (rows, T, 33) float32: the features and the base's absolute pose."""
+    return trial_inputs(*_raw(table))
 
 
 # --- Parquet writer options --------------------------------------------------------------

@@ -152,3 +152,61 @@ def _as_finite(name: str, array: np.ndarray) -> np.ndarray:
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"{name} contains NaN or inf (first at index {index})")
     return values
+
+
+# --- Model inputs: the spec's 30 features, then the base's absolute pose ---------------------
+# The spec's features are changes, blind to how the body sits; a robot's height and tilt
+# at rest and in stance are set by its legs' geometry. Every model reads INPUT_NAMES and
+# keeps its own columns (OM the spec's 30, OM-pose all of them).
+POSE_NAMES: tuple[str, ...] = ("base_z", "roll", "pitch")
+INPUT_NAMES: tuple[str, ...] = FEATURE_NAMES + POSE_NAMES
+NUM_INPUTS = len(INPUT_NAMES)
+POSE_COLUMNS = tuple(range(NUM_FEATURES, NUM_INPUTS))
+
+
+def trial_inputs_from_euler(targets: np.ndarray, base_position: np.ndarray, base_euler: np.ndarray, joint_positions: np.ndarray) -> np.ndarray:
+    """Model inputs (..., T, 33) float32: trial_features_from_euler, then base z, roll and
+    pitch after each sub-step (m, rad; the ground at z = 0)."""
+    features = trial_features_from_euler(targets, base_position, base_euler, joint_positions)
+    pose = np.concatenate([np.asarray(base_position)[..., 1:, 2:3], np.asarray(base_euler)[..., 1:, :2]], axis=-1)
+    return np.concatenate([features, pose.astype(np.float32)], axis=-1)
+
+
+def trial_inputs(targets: np.ndarray, base_position: np.ndarray, base_orientation: np.ndarray, joint_positions: np.ndarray) -> np.ndarray:
+    """As trial_inputs_from_euler, with the orientation as quaternions x y z w."""
+    _, steps = _trial_shape(targets)
+    _check_shape("base_orientation", base_orientation, (*np.shape(targets)[:-2], steps + 1, QUATERNION_DIM))
+    return trial_inputs_from_euler(targets, base_position, euler_from_quaternion(base_orientation), joint_positions)
+
+
+def widen_features(features: np.ndarray) -> np.ndarray:
+    """Feature windows (..., T, 30) as model inputs with unknown (zero) pose columns, for
+    models that do not read them."""
+    pose = np.zeros(np.shape(features)[:-1] + (len(POSE_COLUMNS),), np.float32)
+    return np.concatenate([np.asarray(features, np.float32), pose], axis=-1)
+
+
+# --- The family's mirror symmetry -------------------------------------------------------------
+# Legs 4 and 3 mirror legs 1 and 2 in x (spec 1), at equal joint angles (spec 2.1). Seen in
+# a mirror x -> -x, a robot is therefore itself with legs 1 <-> 4 and 2 <-> 3 swapped: its
+# code is unchanged, x flips, and so do pitch and yaw (R -> M R M with M = diag(-1, 1, 1)
+# keeps rotations about x, reverses those about y and z). A mirrored recording is a valid
+# recording of the same robot: free training data.
+_LEG_SWAP = np.concatenate([np.arange(3 * (NUM_LEGS - 1 - k), 3 * (NUM_LEGS - k)) for k in range(NUM_LEGS)])
+MIRROR_PERMUTATION = np.concatenate([_LEG_SWAP, np.arange(12, 18), 18 + _LEG_SWAP, np.array(POSE_COLUMNS)])
+MIRROR_SIGN = np.ones(NUM_INPUTS, np.float32)
+MIRROR_SIGN[[FEATURE_NAMES.index(n) for n in ("dx_heading", "dpitch", "dyaw")] + [INPUT_NAMES.index("pitch")]] = -1.0
+
+
+def mirror_inputs(inputs: np.ndarray) -> np.ndarray:
+    """Model inputs (..., 33) of the mirrored recording."""
+    return np.asarray(inputs)[..., MIRROR_PERMUTATION] * MIRROR_SIGN
+
+
+def mirror_trial(targets: np.ndarray, base_position: np.ndarray, base_orientation: np.ndarray,
+                 joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The raw recording of the mirrored trial: legs swapped, x negated, quaternions
+    (x, y, z, w) -> (x, -y, -z, w)."""
+    position = np.asarray(base_position) * np.array([-1.0, 1.0, 1.0], dtype=np.asarray(base_position).dtype)
+    orientation = np.asarray(base_orientation) * np.array([1.0, -1.0, -1.0, 1.0], dtype=np.asarray(base_orientation).dtype)
+    return np.asarray(targets)[..., _LEG_SWAP], position, orientation, np.asarray(joint_positions)[..., _LEG_SWAP]

@@ -50,11 +50,11 @@ def recording_trials(recording: RecordingIn) -> list[Trial]:
 
 def model_prior(predictor: Predictor, recording: RecordingIn) -> Prior:
     """The classifier's per-head log-probabilities for this robot, trials combined."""
-    return features_prior(predictor, recording_features(recording, predictor.window))
+    return features_prior(predictor, recording_features(recording, predictor))
 
 
 def features_prior(predictor: Predictor, features: np.ndarray) -> Prior:
-    """The prior of one robot's (K, T, 30) feature windows."""
+    """The prior of one robot's (K, T, 33) model inputs."""
     leg, *joints = robot_probabilities(predictor.log_probs(features))
     tiny = np.finfo(np.float64).tiny
     return Prior(np.log(np.maximum(leg, tiny)), np.log(np.maximum(np.stack(joints), tiny)))

@@ -25,7 +25,7 @@ import pyarrow.parquet as pq
 import ray
 
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.features import trial_features
+from morphid.schemas.features import trial_inputs
 from morphid.schemas.dataset_format import column_array, file_sha256, shard_path, verify_shard
 from morphid.schemas.jobs import IdentifyJob
 from morphid.schemas.morphology import RobotCode
@@ -185,7 +185,7 @@ identify_shard_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(identify_
 
 def _prior(predictor, arrays: dict[str, np.ndarray]):
     """The classifier's per-head log-probabilities for one robot, its trials combined."""
-    features = trial_features(*(arrays[name].astype(np.float32) for name in RAW_COLUMNS))
+    features = trial_inputs(*(arrays[name].astype(np.float32) for name in RAW_COLUMNS))
     if features.shape[1] != predictor.window:
         raise ValueError(f"the model reads windows of {predictor.window} sub-steps, the trials have {features.shape[1]}")
     return features_prior(predictor, features)

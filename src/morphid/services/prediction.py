@@ -11,7 +11,8 @@ import threading
 
 import numpy as np
 
-from morphid.schemas.features import trial_features, trial_features_from_euler
+from morphid.schemas.constants import NUM_FEATURES
+from morphid.schemas.features import trial_inputs, trial_inputs_from_euler, widen_features
 from morphid.schemas.morphology import LEG_PAIRS, InvalidCodeError, Labels, RobotCode
 from morphid.schemas.predict import (
     Alternative,
@@ -58,15 +59,25 @@ class ModelCache:
         return loaded
 
 
-def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
-    """(K, T, 30) float32 windows of one robot, T checked against the model's window."""
+def recording_features(recording: RecordingIn, predictor: Predictor) -> np.ndarray:
+    """(K, T, 33) float32 model inputs of one robot, T checked against the model's window.
+
+    Feature windows (K, T, 30) carry no absolute pose: they serve the models that do not
+    read it, and a model that does asks for raw trials.
+    """
+    window = predictor.window
     if recording.features is not None:
         features = recording_array("features", recording.features, 3)
+        if features.ndim != 3 or features.shape[2] != NUM_FEATURES:
+            raise RecordingError(f"features must be (K, T, {NUM_FEATURES}), got {features.shape}")
+        if predictor.reads_pose:
+            raise RecordingError("this model reads the base's absolute pose: send raw trials, not feature windows")
+        features = widen_features(features)
     else:
         windows = []
         for i, trial in enumerate(recording.trials):
             quaternion = trial.base_orientation is not None
-            features_of = trial_features if quaternion else trial_features_from_euler
+            features_of = trial_inputs if quaternion else trial_inputs_from_euler
             names = ("targets", "base_position", "base_orientation" if quaternion else "base_euler", "joint_positions")
             try:
                 windows.append(features_of(*(recording_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in names)))
@@ -75,8 +86,6 @@ def recording_features(recording: RecordingIn, window: int) -> np.ndarray:
         if len({w.shape for w in windows}) > 1:
             raise RecordingError(f"trials have different lengths: {sorted({w.shape[0] for w in windows})} sub-steps")
         features = np.stack(windows)
-    if features.ndim != 3 or features.shape[2] != 30:
-        raise RecordingError(f"features must be (K, T, 30), got {features.shape}")
     if not np.isfinite(features).all():
         raise RecordingError("features contain NaN or inf")
     if features.shape[1] != window:
@@ -105,7 +114,7 @@ def _head(name: str, p: np.ndarray, top_k: int) -> HeadPrediction:
 
 
 def predict(model: RegisteredModel, predictor: Predictor, request: PredictRequest) -> PredictResponse:
-    features = recording_features(request, predictor.window)
+    features = recording_features(request, predictor)
     probabilities = robot_probabilities(predictor.log_probs(features))
     heads = [_head(name, p, request.top_k) for name, p in zip(HEAD_NAMES, probabilities)]
     labels = Labels(heads[0].value, tuple(h.value for h in heads[1:]))  # type: ignore[arg-type]
@@ -131,7 +140,7 @@ def verify(model: RegisteredModel, predictor: Predictor, request: VerifyRequest)
         expected = RobotCode.parse(request.expected_code)
     except InvalidCodeError as e:
         raise RecordingError(f"expected_code: {e}") from None
-    features = recording_features(request, predictor.window)
+    features = recording_features(request, predictor)
     probabilities = robot_probabilities(predictor.log_probs(features))
     want = (expected.labels.leg, *expected.labels.joints)
     got = tuple(int(p.argmax()) for p in probabilities)

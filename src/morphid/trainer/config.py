@@ -24,7 +24,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.dataset_format import DATASET_ID_PATTERN
 
-ArchitectureName = Literal["om", "om-rm_xyz", "bl-lstm", "bl-mlp", "mlstm-fcn"]
+ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "bl-lstm", "bl-mlp", "mlstm-fcn"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
 DEFAULT_EPOCHS = 30
 DEFAULT_PATIENCE = 10  # epochs without a better validation loss before stopping
@@ -64,6 +64,7 @@ class TrainConfig(BaseModel):
     dropout: float = Field(DROPOUT, ge=0.0, lt=1.0)
     leg_loss_weight: float = Field(LEG_LOSS_WEIGHT, ge=0.0, le=1.0, description="lambda")
     noise_std: float = Field(0.0, ge=0.0, description="training-time Gaussian noise, in feature stds")
+    mirror: bool = Field(False, description="training-time mirror augmentation: legs 1<->4 and 2<->3 swapped, x, pitch and yaw negated")
     split_seed: int = Field(0, ge=0)
     test_fraction: float = Field(TEST_FRACTION, gt=0.0, lt=1.0, description="robots held out for evaluation")
     val_fraction: float = Field(VALIDATION_FRACTION, gt=0.0, lt=1.0, description="of the rest, for early stopping")

@@ -1,6 +1,6 @@
 """The training data path: Parquet shards -> Ray Data -> one window (trial) per row.
 
-A window is one trial, (T, 30) features with its 7 labels; T = steps x 16 (160 for the
+A window is one trial, (T, 33) model inputs (schemas.features.INPUT_NAMES) with its 7 labels; T = steps x 16 (160 for the
 paper's protocol). Features are computed once per split in Ray tasks and the result is
 materialised in the object store (spilling to disk when it is full), because every epoch
 reads each window again and recomputing the features each time would cost more CPU than
@@ -19,7 +19,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
+from morphid.schemas.constants import SUBSTEPS_PER_STEP
+from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.dataset_format import INFO_PATH, file_sha256
 from morphid.trainer.dataset import MODEL_COLUMNS, Dataset, model_arrays
 from morphid.trainer.splits import RobotSplit
@@ -74,15 +75,15 @@ def split_datasets(dataset: Dataset, split: RobotSplit, names: tuple[str, ...] =
 
 def _moments(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Count, mean and sum of squared deviations of one batch, per feature (float64)."""
-    x = batch[FEATURES].reshape(-1, NUM_FEATURES).astype(np.float64)
-    mean = x.mean(axis=0) if len(x) else np.zeros(NUM_FEATURES)
+    x = batch[FEATURES].reshape(-1, NUM_INPUTS).astype(np.float64)
+    mean = x.mean(axis=0) if len(x) else np.zeros(NUM_INPUTS)
     return {"count": np.array([len(x)]), "mean": mean[None], "m2": ((x - mean) ** 2).sum(axis=0)[None]}
 
 
 def feature_normalisation(windows: ray.data.Dataset) -> Normalisation:
     """Mean and std of each feature over the windows, from per-block moments combined
     with Chan's parallel formula (stable where sum-of-squares would cancel)."""
-    count, mean, m2 = 0, np.zeros(NUM_FEATURES), np.zeros(NUM_FEATURES)
+    count, mean, m2 = 0, np.zeros(NUM_INPUTS), np.zeros(NUM_INPUTS)
     for part in windows.map_batches(_moments, batch_format="numpy", batch_size=None).iter_rows():
         n = int(part["count"])
         if n == 0:

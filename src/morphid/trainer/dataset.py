@@ -27,7 +27,7 @@ from morphid.schemas.dataset_format import (
     column_array,
     resolve_path,
     shard_path,
-    table_features,
+    table_inputs,
     verify_shard,
 )
 
@@ -145,7 +145,7 @@ def model_arrays(table: pa.Table) -> dict[str, Any]:
     leg_class = column_array(table, "leg_class")[:, None]
     labels = np.concatenate([leg_class, column_array(table, "joint_codes")], axis=1)
     return {
-        "features": table_features(table),
+        "features": table_inputs(table),
         "labels": labels.astype(np.int64),
         "robot_index": column_array(table, "robot_index").astype(np.int64),
         "code": table.column("code").to_pylist(),

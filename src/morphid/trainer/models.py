@@ -1,6 +1,6 @@
 """The classifiers of spec 5: an encoder, a 2-layer MLP to the latent z, seven linear heads.
 
-Every architecture takes raw features (B, T, 30) and returns 7 logits tensors, (B, 30) for
+Every architecture takes model inputs (B, T, 33: schemas.features.INPUT_NAMES) and returns 7 logits tensors, (B, 30) for
 the leg pattern and (B, 12) for each joint head. Standardisation (and the column selection
 of OM-rm_xyz) is the model's first layer, with the training split's statistics as buffers,
 so a saved state dict is all a predictor needs. Encoders pool over time, so any T works
@@ -27,7 +27,7 @@ from morphid.schemas.constants import (
     NUM_LEG_CLASSES,
     SE_REDUCTION,
 )
-from morphid.schemas.features import XYZ_COLUMNS
+from morphid.schemas.features import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
 from morphid.trainer.config import ArchitectureName
 
 HEAD_SIZES: tuple[int, ...] = (NUM_LEG_CLASSES, *(NUM_JOINT_CODES,) * NUM_JOINT_HEADS)
@@ -57,6 +57,23 @@ class Standardise(nn.Module):
         if self.training and self.noise_std > 0:
             x = x + self.noise_std * torch.randn_like(x)
         return x
+
+
+class MirrorAugment(nn.Module):
+    """In training, replaces each window by its mirror image with probability 1/2: the
+    family's left-right symmetry makes that a recording of the same robot, same labels."""
+
+    def __init__(self, enabled: bool) -> None:
+        super().__init__()
+        self.enabled = enabled
+        self.register_buffer("permutation", torch.as_tensor(MIRROR_PERMUTATION, dtype=torch.long), persistent=False)
+        self.register_buffer("sign", torch.as_tensor(MIRROR_SIGN), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, T, inputs)
+        if not (self.training and self.enabled):
+            return x
+        flip = torch.rand(x.shape[0], 1, 1, device=x.device) < 0.5
+        return torch.where(flip, x.index_select(-1, self.permutation) * self.sign, x)
 
 
 class SqueezeExcite(nn.Module):
@@ -142,7 +159,7 @@ class Architecture:
     """One entry of the registry: how to build the encoder and how to train it."""
 
     label: str  # as the paper names it
-    columns: tuple[int, ...]  # model input columns of the 30
+    columns: tuple[int, ...]  # model input columns of INPUT_NAMES
     build_encoder: Callable[[int, int, int, float], nn.Module]  # (inputs, width, window, dropout)
     gradient_clip: float | None = None  # max gradient norm, for recurrent encoders
 
@@ -153,6 +170,7 @@ ARCHITECTURES: dict[str, Architecture] = {
         "OM-rm_xyz", tuple(c for c in ALL_COLUMNS if c not in XYZ_COLUMNS),
         lambda c, h, t, p: ConvSEEncoder(c, h, p),
     ),
+    "om-pose": Architecture("OM-pose", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p)),
     "bl-lstm": Architecture("BL-LSTM", ALL_COLUMNS, lambda c, h, t, p: LSTMEncoder(c, h), LSTM_GRADIENT_CLIP),
     "bl-mlp": Architecture("BL-MLP", ALL_COLUMNS, lambda c, h, t, p: MLPEncoder(c, h, t, p)),
     "mlstm-fcn": Architecture("MLSTM-FCN", ALL_COLUMNS, lambda c, h, t, p: LSTMConvEncoder(c, h, p), LSTM_GRADIENT_CLIP),
@@ -165,10 +183,11 @@ class MorphologyClassifier(nn.Module):
     """Standardise -> encoder -> latent MLP (z) -> 7 linear heads."""
 
     def __init__(self, architecture: str, width: int, window: int, mean: np.ndarray, std: np.ndarray,
-                 dropout: float = 0.0, noise_std: float = 0.0) -> None:
+                 dropout: float = 0.0, noise_std: float = 0.0, mirror: bool = False) -> None:
         super().__init__()
         spec = ARCHITECTURES[architecture]
         self.architecture = architecture
+        self.mirror = MirrorAugment(mirror)
         self.input = Standardise(mean, std, spec.columns, noise_std)
         self.encoder = spec.build_encoder(len(spec.columns), width, window, dropout)
         self.latent = nn.Sequential(  # dropout on the first MLP layer only (spec 5)
@@ -179,7 +198,7 @@ class MorphologyClassifier(nn.Module):
 
     def get_latent(self, x: torch.Tensor) -> torch.Tensor:
         """z (B, H): the morphology embedding the heads decode."""
-        return self.latent(self.encoder(self.input(x)))
+        return self.latent(self.encoder(self.input(self.mirror(x))))
 
     def forward(self, x: torch.Tensor) -> Logits:
         z = self.get_latent(x)
@@ -187,10 +206,10 @@ class MorphologyClassifier(nn.Module):
 
 
 def build_model(architecture: str, width: int, window: int, mean: np.ndarray, std: np.ndarray,
-                dropout: float = 0.0, noise_std: float = 0.0) -> MorphologyClassifier:
+                dropout: float = 0.0, noise_std: float = 0.0, mirror: bool = False) -> MorphologyClassifier:
     """A fresh classifier; raises ValueError for an unknown name or a too-short window."""
     if architecture not in ARCHITECTURES:
         raise ValueError(f"unknown architecture {architecture!r}; known: {', '.join(ARCHITECTURES)}")
     if window < MIN_WINDOW:
         raise ValueError(f"windows must have at least {MIN_WINDOW} sub-steps, got {window}")
-    return MorphologyClassifier(architecture, width, window, mean, std, dropout, noise_std)
+    return MorphologyClassifier(architecture, width, window, mean, std, dropout, noise_std, mirror)

@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from morphid.schemas.constants import NUM_FEATURES
-from morphid.schemas.features import trial_features
+from morphid.schemas.features import NUM_INPUTS, POSE_COLUMNS, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.trainer.metrics import robot_probabilities
-from morphid.trainer.models import MIN_WINDOW, MorphologyClassifier, build_model
+from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, MorphologyClassifier, build_model
 from morphid.trainer.registry import MODEL_FILE, ModelCard
 
 WEIGHTS_FILE = "weights.pt"
@@ -62,6 +61,11 @@ class Predictor:
         self.window = window  # T the model was trained on
         self.card = card
 
+    @property
+    def reads_pose(self) -> bool:
+        """Whether the model reads the base's absolute pose (inputs beyond the spec's 30)."""
+        return any(c in POSE_COLUMNS for c in ARCHITECTURES[self.model.architecture].columns)
+
     @classmethod
     def load(cls, folder: str | os.PathLike[str], device: str | torch.device = "cpu") -> Predictor:
         """A model from its registry folder: model.json and weights.pt, nothing else."""
@@ -74,7 +78,7 @@ class Predictor:
 
     @torch.no_grad()
     def log_probs(self, features: np.ndarray, batch_size: int = PREDICT_BATCH) -> list[np.ndarray]:
-        """Per head, log-softmax (N, classes) float32 of windows (N, T, 30)."""
+        """Per head, log-softmax (N, classes) float32 of windows (N, T, 33)."""
         features = self._check(features)
         parts: list[list[np.ndarray]] = []
         for start in range(0, len(features), batch_size):
@@ -104,12 +108,12 @@ class Predictor:
                        joint_positions: np.ndarray) -> RobotPrediction:
         """One robot from raw recorded trials (K, T, 12), (K, T+1, 3), (K, T+1, 4) quaternion
         x y z w, (K, T+1, 12) rad, as the dataset stores them (spec 3.2)."""
-        return self.predict_robot(trial_features(targets, base_position, base_orientation, joint_positions))
+        return self.predict_robot(trial_inputs(targets, base_position, base_orientation, joint_positions))
 
     def _check(self, features: np.ndarray) -> np.ndarray:
         features = np.ascontiguousarray(features, dtype=np.float32)
-        if features.ndim != 3 or features.shape[2] != NUM_FEATURES or len(features) == 0:
-            raise ValueError(f"features must be (N >= 1, T, {NUM_FEATURES}), got {features.shape}")
+        if features.ndim != 3 or features.shape[2] != NUM_INPUTS or len(features) == 0:
+            raise ValueError(f"model inputs must be (N >= 1, T, {NUM_INPUTS}), got {features.shape}")
         if features.shape[1] < MIN_WINDOW:
             raise ValueError(f"windows must have at least {MIN_WINDOW} sub-steps, got {features.shape[1]}")
         if not np.isfinite(features).all():
