@@ -11,6 +11,8 @@ from types import SimpleNamespace
 
 import duckdb
 import numpy as np
+
+from morphid.schemas.features import NUM_INPUTS
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -33,6 +35,7 @@ from morphid.schemas.dataset_format import (
     shard_name,
     shard_path,
     table_features,
+    table_inputs,
     trial_schema,
     validate_dataset_id,
 )
@@ -209,7 +212,7 @@ def test_dataset_class(committed) -> None:
     assert dataset.info == committed.info
     n = sum(ROBOTS_PER_SHARD) * TRIALS
     arrays = dataset.arrays()
-    assert arrays["features"].shape == (n, T, NUM_FEATURES)
+    assert arrays["features"].shape == (n, T, NUM_INPUTS)
     assert arrays["features"].dtype == np.float32
     assert arrays["labels"].shape == (n, 7)
     assert arrays["labels"].dtype == np.int64
@@ -222,20 +225,21 @@ def test_dataset_class(committed) -> None:
     trials = dataset.trials()
     assert trials.num_rows == n
     np.testing.assert_array_equal(column_array(trials, "targets")[4], committed.records[4].targets.astype(np.float32))
-    np.testing.assert_array_equal(arrays["features"], table_features(trials))
+    np.testing.assert_array_equal(arrays["features"], table_inputs(trials))
+    np.testing.assert_array_equal(arrays["features"][..., :NUM_FEATURES], table_features(trials))
 
     robots = dataset.robots()
     assert robots.schema.equals(robots_schema(), check_metadata=True)
     assert column_array(robots, "rest_posture").shape == (5, 12)
 
     tensors = dataset.torch_tensors()
-    assert tuple(tensors["features"].shape) == (n, T, NUM_FEATURES)
+    assert tuple(tensors["features"].shape) == (n, T, NUM_INPUTS)
     assert str(tensors["labels"].dtype) == "torch.int64"
 
 
 def test_stats_match_the_features(committed) -> None:
     stats = Dataset.open(committed.root).stats()
-    features = Dataset.open(committed.root).arrays()["features"].reshape(-1, NUM_FEATURES).astype(np.float64)
+    features = Dataset.open(committed.root).arrays()["features"][..., :NUM_FEATURES].reshape(-1, NUM_FEATURES).astype(np.float64)
     assert stats.count == len(features)
     assert len(stats.names) == NUM_FEATURES
     np.testing.assert_allclose(stats.mean, features.mean(axis=0), rtol=1e-9, atol=1e-12)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from morphid.schemas.constants import NUM_FEATURES
+from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.features import FEATURE_NAMES
 from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS, RobotCode
 from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, build_model
@@ -28,7 +28,7 @@ from morphid.trainer.registry import (
 from morphid.trainer.training import HEAD_NAMES
 
 WINDOW = 32
-MEAN, STD = np.linspace(-1, 1, NUM_FEATURES), np.linspace(0.5, 2, NUM_FEATURES)
+MEAN, STD = np.linspace(-1, 1, NUM_INPUTS), np.linspace(0.5, 2, NUM_INPUTS)
 
 
 def _card(name: str, version: int, architecture: str = "om", width: int = 16) -> ModelCard:
@@ -55,7 +55,7 @@ def _trained_model(architecture: str):
     model.train()
     with torch.no_grad():
         for _ in range(3):
-            model(torch.randn(8, WINDOW, NUM_FEATURES) * 2 + 1)
+            model(torch.randn(8, WINDOW, NUM_INPUTS) * 2 + 1)
     return model.eval()
 
 
@@ -71,7 +71,7 @@ def test_a_registered_model_loads_and_predicts_identically(tmp_path, architectur
     model = _trained_model(architecture)
     registered = ModelRegistry(tmp_path).publish("m", _writer(model, architecture))
     loaded = Predictor.load(registered.path)
-    x = np.random.default_rng(0).normal(size=(5, WINDOW, NUM_FEATURES)).astype(np.float32)
+    x = np.random.default_rng(0).normal(size=(5, WINDOW, NUM_INPUTS)).astype(np.float32)
     with torch.no_grad():
         expected = [torch.log_softmax(t, dim=1).numpy() for t in model(torch.from_numpy(x))]
     for a, b in zip(loaded.log_probs(x), expected):

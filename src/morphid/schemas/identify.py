@@ -15,7 +15,7 @@ from morphid.schemas.predict import RecordingIn
 MAX_REPLAYS = 64
 MAX_REPLAY_SUBSTEPS = 160
 DEFAULT_MAX_REPLAYS = 8
-DEFAULT_REPLAY_SUBSTEPS = 8  # half a gait cycle: contact events make replays chaotic after ~10
+DEFAULT_REPLAY_SUBSTEPS = 4  # a quarter gait cycle: contact events make longer replays chaotic (bench/identify.py)
 GROUND_LIMIT_M = 100.0
 
 

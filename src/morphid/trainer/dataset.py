@@ -99,7 +99,7 @@ class Dataset:
         return pa.concat_tables(list(self._shard_tables(columns)))
 
     def arrays(self) -> dict[str, Any]:
-        """The model's view, shard by shard: features (N, T, 30) float32, labels (N, 7)
+        """The model's view, shard by shard: features (N, T, 33) float32 model inputs, labels (N, 7)
         int64 (leg class, then the six joint codes), robot_index (N,) int64, code (list)."""
         parts = list(self.shard_arrays())
         merged: dict[str, Any] = {

@@ -83,7 +83,8 @@ def leg_scores(trials: list[Trial], noise: NoiseModel, ground_m: float | None) -
     return scores[0], scores[1]
 
 
-def _best(scores: LegScores, count: int) -> list[LegCandidate]:
+def best_candidates(scores: LegScores, count: int) -> list[LegCandidate]:
+    """The `count` best-scoring candidates of one leg, best first."""
     flat = scores.nll.ravel()
     order = np.argsort(flat, kind="stable")[:count]
     out = []
@@ -111,16 +112,27 @@ def ranked_codes(leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prio
         yield RobotCode.from_right_legs(a.leg, b.leg), (a.ground_m + b.ground_m) / 2
 
 
+def kinematic_candidates(trials: list[Trial], settings: IdentifySettings) -> tuple[list[LegCandidate], list[LegCandidate]]:
+    """The kinematic stage: each right leg's COMBINED_PER_LEG best candidates."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    scores1, scores2 = leg_scores(trials, settings.noise, settings.ground_height_m)
+    return best_candidates(scores1, COMBINED_PER_LEG), best_candidates(scores2, COMBINED_PER_LEG)
+
+
 def identify(session: PhysicsSession, trials: list[Trial], settings: IdentifySettings = IdentifySettings(),
              prior: Prior | None = None) -> Identification:
     """The configuration that best explains `trials` (one robot), certified where replay
     confirms it; stops at the first certified code or after settings.max_replays."""
-    if not trials:
-        raise ValueError("identify needs at least one trial")
     start = time.process_time()
-    scores1, scores2 = leg_scores(trials, settings.noise, settings.ground_height_m)
-    leg1, leg2 = _best(scores1, COMBINED_PER_LEG), _best(scores2, COMBINED_PER_LEG)
-    kinematic_s = time.process_time() - start
+    leg1, leg2 = kinematic_candidates(trials, settings)
+    return certify(session, trials, leg1, leg2, settings, prior, time.process_time() - start)
+
+
+def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidate], leg2: list[LegCandidate],
+            settings: IdentifySettings, prior: Prior | None, kinematic_s: float) -> Identification:
+    """The replay stage over the legs' candidates, best combination first."""
+    start = time.process_time()
     threshold = certify_threshold(settings.noise)
     best: tuple[float, RobotCode] | None = None
     replays = 0
@@ -138,5 +150,5 @@ def identify(session: PhysicsSession, trials: list[Trial], settings: IdentifySet
     certified = error <= threshold
     return Identification(
         code, certified, error, threshold, replays, "certified" if certified else "replay_budget",
-        (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start - kinematic_s,
+        (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
     )

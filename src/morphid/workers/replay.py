@@ -23,7 +23,7 @@ from morphid.workers.sim import PhysicsSession
 
 REPLAY_FLOOR_M = 1e-3  # the error a noise-free replay is measured against, m (and rad below)
 REPLAY_FLOOR_RAD = 1e-3
-CERTIFY_THRESHOLD = 1.0  # normalised replay error at or under which a code is certified
+CERTIFY_THRESHOLD = 2.0  # noise-free: above 95% of true replays (1.29), below every nearest wrong code (2.47; bench/identify.py)
 NOISE_THRESHOLD = 3.0  # ... when the recording is noisy: its noise alone scores ~1
 SETTLE_STEPS = 240  # physics steps (1 s) a noisy start pose is given to come to rest
 

@@ -140,14 +140,15 @@ def _feature_stats(
 ) -> FeatureStats:
     """Per-feature moments over every shard, read one at a time; on the way, check that
     the trials belong to the robots of robots.parquet and that every robot has trials."""
-    robot_codes = np.empty(robots.num_rows, dtype=object)
-    robot_codes[column_array(robots, "robot_index")] = robots.column("code").to_pylist()
+    robot_index = column_array(robots, "robot_index")
+    order = np.argsort(robot_index, kind="stable")
+    known = _RobotIndex(robot_index[order], np.array(robots.column("code").to_pylist(), dtype=object)[order])
     seen = np.zeros(robots.num_rows, dtype=bool)
     moments = _Moments()
     for shard in info.shards:
         path = posixpath.join(base, shard_path(shard.name))
         table = pq.read_table(path, columns=_STATS_COLUMNS, filesystem=filesystem)
-        seen[_check_robots(shard.name, table, robot_codes)] = True
+        seen[_check_robots(shard.name, table, known)] = True
         features = table_features(table)
         if features.shape[1] != info.generation.babbling.substeps:
             raise ValueError(
@@ -156,19 +157,30 @@ def _feature_stats(
             )
         moments.add(features.reshape(-1, NUM_FEATURES))
     if not seen.all():
-        raise ValueError(f"robots without trials in any shard: robot_index {np.flatnonzero(~seen).tolist()}")
+        raise ValueError(f"robots without trials in any shard: robot_index {known.index[~seen].tolist()}")
     return moments.stats()
 
 
-def _check_robots(name: str, table: pa.Table, robot_codes: np.ndarray) -> np.ndarray:
-    """The shard's robot_index column, once each index is known to name a robot of
-    robots.parquet with the same code (workers assign global indices; a slip shows here)."""
+@dataclass(frozen=True)
+class _RobotIndex:
+    """robots.parquet's robot_index (sorted) and codes, to look shard rows up in."""
+
+    index: np.ndarray
+    codes: np.ndarray
+
+
+def _check_robots(name: str, table: pa.Table, known: _RobotIndex) -> np.ndarray:
+    """Positions in `known` of the shard's rows, once each row's robot_index is known to
+    name a robot of robots.parquet with the same code (workers assign global indices; a
+    slip shows here). A dataset may hold any unique indices, e.g. a block of a larger run."""
     index = column_array(table, "robot_index")
-    if index.min() < 0 or index.max() >= len(robot_codes):
-        raise ValueError(f"shard {name}: robot_index outside 0..{len(robot_codes) - 1}")
-    if robot_codes[index].tolist() != table.column("code").to_pylist():
+    position = np.minimum(np.searchsorted(known.index, index), len(known.index) - 1)
+    missing = known.index[position] != index
+    if missing.any():
+        raise ValueError(f"shard {name}: robot_index {int(index[missing][0])} is not in robots.parquet")
+    if known.codes[position].tolist() != table.column("code").to_pylist():
         raise ValueError(f"shard {name}: codes disagree with robots.parquet for the same robot_index")
-    return index
+    return position
 
 
 def _check_counts(info: DatasetInfo, robots: pa.Table, rows: int) -> None:

@@ -1,0 +1,203 @@
+"""identify against noise, with and without absolute height, beside a classifier.
+
+    .venv/bin/python bench/identify.py --dataset DIR [--robots 100] [--seed S]
+        [--levels 0,0.5,1,2,4] [--unknown-ground-levels 0,1] [--model NAME --home DIR]
+        [--skip-shards 0] [--plot docs/img/identify.png] [--json out.json]
+
+Draws --robots robots at random (seed drawn and printed unless given) from the dataset's
+shards (a committed dataset or a folder of shards still being written), takes each one's
+first trial, and identifies it at each noise level: multiples of a tracking camera's and
+motor encoders' noise (2 mm, 0.5 deg, 0.1 deg; schemas.noise). Prints, per level, the exact
+robot rate, how many answers were certified and how many certified answers were wrong,
+CPU seconds, and the replay errors of the true code and of the best-ranked wrong code (what
+the certification threshold has to separate). --model adds the classifier on the same noisy
+trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from morphid.schemas.dataset_format import column_array
+from morphid.schemas.features import trial_inputs
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel, add_noise
+from morphid.workers.identify import certify, kinematic_candidates, ranked_codes
+from morphid.workers.replay import Trial, replay_error
+from morphid.workers.sim import PhysicsSession
+
+RAW = ("targets", "base_position", "base_orientation", "joint_positions")
+CAMERA = NoiseModel.camera_and_encoders()
+
+
+@dataclass
+class Robot:
+    code: str
+    trial: Trial
+
+
+def scaled(level: float) -> NoiseModel:
+    return NoiseModel(position_std_m=level * CAMERA.position_std_m, orientation_std_rad=level * CAMERA.orientation_std_rad,
+                      joint_std_rad=level * CAMERA.joint_std_rad)
+
+
+def draw_robots(folder: Path, count: int, seed: int, skip_shards: int) -> list[Robot]:
+    """`count` distinct robots' first trials, drawn uniformly over the shards on disk."""
+    shards = sorted((folder / "data").glob("shard-*.parquet"))[skip_shards:]
+    rows = [(path, r) for path in shards for r in range(0, pq.read_metadata(path).num_rows)]
+    rng = np.random.default_rng(seed)
+    robots, seen = [], set()
+    for index in rng.permutation(len(rows)):
+        path, row = rows[index]
+        table = pq.read_table(path).slice(row, 1)
+        code = table.column("code")[0].as_py()
+        if code in seen:
+            continue
+        seen.add(code)
+        robots.append(Robot(code, Trial(*(column_array(table, n)[0].astype(np.float64) for n in RAW))))
+        if len(robots) == count:
+            break
+    return robots
+
+
+def observed(robot: Robot, noise: NoiseModel, rng: np.random.Generator) -> Trial:
+    t = robot.trial
+    return Trial(t.targets, *add_noise(t.base_position, t.base_orientation, t.joint_positions, noise, rng))
+
+
+def nearest_wrong_error(session: PhysicsSession, trial: Trial, true_code: str, legs, settings: IdentifySettings) -> float:
+    """Replay error of the best-ranked code that is not the truth: what certification
+    must refuse."""
+    for code, ground in ranked_codes(*legs, None):
+        if str(code) != true_code:
+            return replay_error(session, code, trial.lowered(ground), settings.replay_substeps, settings.noise)
+    return float("inf")
+
+
+def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int, predictor) -> dict:
+    noise = scaled(level)
+    settings = IdentifySettings(noise=noise, ground_height_m=ground)
+    rng = np.random.default_rng([seed, int(level * 1000), ground is None])
+    exact = certified = wrong_certified = classifier_exact = 0
+    seconds, kinematic, true_errors, wrong_errors, leg_right, joints_right = [], [], [], [], 0, 0
+    lift = 0.0 if ground is not None else 0.25  # unknown ground: the recording's frame is not the simulator's
+    for robot in robots:
+        trial = observed(robot, noise, rng)
+        trial = Trial(trial.targets, trial.base_position + np.array([0.0, 0.0, lift]), trial.base_orientation, trial.joint_positions)
+        start = time.process_time()
+        legs = kinematic_candidates([trial], settings)
+        result = certify(session, [trial], *legs, settings, None, time.process_time() - start)
+        right = str(result.code) == robot.code
+        exact += right
+        certified += result.certified
+        wrong_certified += result.certified and not right
+        seconds.append(result.seconds)
+        kinematic.append(result.kinematic_s)
+        fitted = result.legs[0][0].ground_m
+        true_errors.append(result.replay_error if right else replay_error(
+            session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise))
+        wrong_errors.append(nearest_wrong_error(session, trial, robot.code, legs, settings))
+        if predictor is not None and ground is not None:
+            answer = predictor.predict_robot(trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW)))
+            truth = RobotCode.parse(robot.code).labels
+            classifier_exact += answer.code == robot.code
+            leg_right += answer.labels.leg == truth.leg
+            joints_right += sum(a == b for a, b in zip(answer.labels.joints, truth.joints))
+    n = len(robots)
+    out = {
+        "level": level, "ground": "known" if ground is not None else "unknown", "robots": n,
+        "exact": exact / n, "certified": certified / n, "wrong_certified": wrong_certified,
+        "seconds_p50": float(np.median(seconds)), "kinematic_s_p50": float(np.median(kinematic)),
+        "true_error_p50": float(np.median(true_errors)), "true_error_p95": float(np.quantile(true_errors, 0.95)),
+        "true_error_max": float(np.max(true_errors)),
+        "wrong_error_min": float(np.min(wrong_errors)), "wrong_error_p05": float(np.quantile(wrong_errors, 0.05)),
+        "true_errors": [float(e) for e in true_errors], "wrong_errors": [float(e) for e in wrong_errors],
+    }
+    if predictor is not None and ground is not None:
+        out |= {"classifier_exact": classifier_exact / n, "classifier_leg_acc": leg_right / n, "classifier_jnt_acc": joints_right / (6 * n)}
+    return out
+
+
+def plot(rows: list[dict], path: Path, model: str | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for ground, style in (("known", "-"), ("unknown", "--")):
+        part = [r for r in rows if r["ground"] == ground]
+        if part:
+            x = [r["level"] for r in part]
+            ax.plot(x, [r["exact"] for r in part], "o" + style, color="C0", label=f"identify, exact robot ({ground} ground)")
+            ax.plot(x, [r["certified"] for r in part], "s" + style, color="C2", alpha=0.7, label=f"identify, certified ({ground} ground)")
+    part = [r for r in rows if "classifier_exact" in r]
+    if part:
+        x = [r["level"] for r in part]
+        ax.plot(x, [r["classifier_exact"] for r in part], "^-", color="C3", label=f"{model}, exact robot")
+        ax.plot(x, [r["classifier_jnt_acc"] for r in part], "v:", color="C3", label=f"{model}, Jnt-Acc")
+    ax.axvline(1.0, color="grey", lw=0.8, ls=":")
+    ax.text(1.02, 0.03, "camera + encoders\n2 mm, 0.5°, 0.1°", fontsize=8, color="grey")
+    ax.set_xscale("symlog", linthresh=0.25)
+    ax.set_xlabel("noise, multiples of (2 mm, 0.5°, 0.1°)")
+    ax.set_ylabel("fraction of robots")
+    ax.set_ylim(-0.02, 1.05)
+    ax.set_title(f"identify from one trial, {rows[0]['robots']} robots")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--dataset", type=Path, required=True)
+    parser.add_argument("--robots", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--levels", default="0,0.5,1,2,4")
+    parser.add_argument("--unknown-ground-levels", default="0,1")
+    parser.add_argument("--skip-shards", type=int, default=0, help="leave out the first shards (e.g. those used while tuning)")
+    parser.add_argument("--model", help="a registered classifier to run on the same trials")
+    parser.add_argument("--home", type=Path, help="MORPHID_HOME holding models/")
+    parser.add_argument("--plot", type=Path, default=Path("docs/img/identify.png"))
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
+    print(f"seed {seed}", flush=True)
+    robots = draw_robots(args.dataset, args.robots, seed, args.skip_shards)
+    predictor = None
+    if args.model:
+        from morphid.trainer.predict import Predictor
+        from morphid.trainer.registry import ModelRegistry
+
+        predictor = Predictor.load(ModelRegistry(args.home / "models").get(args.model).path)
+    levels = [(float(v), 0.0) for v in args.levels.split(",")] + [(float(v), None) for v in args.unknown_ground_levels.split(",") if v]
+    rows = []
+    print(f"{'noise':>6} {'ground':>8} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'p50 s':>6} {'kin s':>6} "
+          f"{'true err p50/p95/max':>22} {'wrong err min/p05':>18}" + ("  classifier exact/leg/jnt" if predictor else ""))
+    with PhysicsSession() as session:
+        for level, ground in levels:
+            start = time.perf_counter()
+            r = run_level(session, robots, level, ground, seed, predictor)
+            rows.append(r)
+            extra = f"  {r['classifier_exact']:.2f}/{r['classifier_leg_acc']:.2f}/{r['classifier_jnt_acc']:.2f}" if "classifier_exact" in r else ""
+            print(f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d} "
+                  f"{r['seconds_p50']:>6.2f} {r['kinematic_s_p50']:>6.2f} "
+                  f"{r['true_error_p50']:>7.2f}/{r['true_error_p95']:.2f}/{r['true_error_max']:.2f} "
+                  f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}{extra}  ({time.perf_counter() - start:.0f} s)", flush=True)
+    plot(rows, args.plot, args.model)
+    if args.json:
+        args.json.write_text(json.dumps({"seed": seed, "rows": rows}, indent=1))
+    print(f"plot: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()

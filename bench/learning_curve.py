@@ -1,0 +1,196 @@
+"""Held-out accuracy against the number of training robots: how many robots to generate.
+
+    .venv/bin/python bench/learning_curve.py --dataset RUN [--held-out-shards 16]
+        [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
+        [--width 64] [--learning-rate 1e-3] [--seed S] [--out DIR] [--plot docs/img/learning_curve.png]
+
+One generation run serves every size: its first --held-out-shards shards are the test set
+of every point (the same robots throughout, so the curve is not moved by which robots it
+is scored on), and each size trains on the robots that follow (the smaller sets are
+prefixes of the larger, as a longer run grows them). Each block is published as a dataset
+of its own whose shards are links to the run's, so the curve can start while the run is
+still writing its later shards. Accuracy is per robot, its trials combined. A model name
+takes "+mirror" and "+noise" for the augmentations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from datetime import datetime, timezone
+
+import pyarrow.compute as pc
+import pyarrow.fs as pafs
+import pyarrow.parquet as pq
+
+from morphid import __version__
+from morphid.schemas.constants import (
+    NUM_JOINT_CODES,
+    NUM_LEG_CLASSES,
+    PAPER_JNT_ACC_MEAN,
+    PAPER_LEG_ACC,
+    PAPER_TRAIN_ROBOTS,
+    SUBSTEPS_PER_STEP,
+    TARGET_SCALE_RAD,
+)
+from morphid.schemas.dataset_format import (
+    DatasetCounts,
+    DatasetInfo,
+    ShardInfo,
+    column_array,
+    field_shape,
+    file_sha256,
+    robots_schema,
+    shard_name,
+)
+from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.morphology import RobotCode
+from morphid.trainer.config import TrainConfig
+from morphid.trainer.dataset import Dataset
+from morphid.trainer.evaluation import evaluate_model
+from morphid.trainer.training import run_training
+from morphid.workers.gait import rest_from_targets
+from morphid.workers.generate import physics_settings
+from morphid.workers.shard_writer import commit_dataset, rows_to_table
+from morphid.workers.tasks import RobotRow
+from morphid.workers.urdf import urdf_sha256, urdf_xml
+
+RAW = ("targets", "base_position", "base_orientation")
+
+NOISE_STD = 0.1  # "+noise": training-time Gaussian noise, in input stds
+
+
+def robot_rows(shard: Path) -> list[RobotRow]:
+    """meta/robots.parquet rows rebuilt from a shard's trial rows, so a run still being
+    written can serve: the rest posture is what the targets oscillate about (exact), the
+    rest pose the first recorded frame (every trial starts there); the filter's counters
+    are not in the shard and read 0."""
+    table = pq.read_table(shard, columns=["code", "robot_index", "trial", *RAW])
+    first = pc.equal(table.column("trial"), 0)
+    table = table.filter(first)
+    targets, position, orientation = (column_array(table, n) for n in ("targets", "base_position", "base_orientation"))
+    rows = []
+    for k, (code, index) in enumerate(zip(table.column("code").to_pylist(), table.column("robot_index").to_pylist())):
+        parsed = RobotCode.parse(code)
+        rest = rest_from_targets(targets[k]) * TARGET_SCALE_RAD
+        rows.append(RobotRow(index, code, parsed.labels.leg, parsed.labels.joints, tuple(rest.tolist()),
+                             tuple(position[k, 0].tolist()), tuple(orientation[k, 0].tolist()), urdf_sha256(urdf_xml(parsed)), 0, 0))
+    return rows
+
+
+def view(source: Path, shards: range, root: Path, seed: int) -> Dataset:
+    """Shards `shards` of the run at `source` as a committed dataset at `root` (links)."""
+    if (root / "meta" / "info.json").exists():
+        return Dataset.open(root)
+    (root / "data").mkdir(parents=True, exist_ok=True)
+    infos, robots = [], []
+    filesystem = pafs.LocalFileSystem()
+    for index in shards:
+        name = shard_name(index)
+        target = source / "data" / name
+        if not (root / "data" / name).exists():
+            os.symlink(target, root / "data" / name)
+        rows = robot_rows(target)
+        infos.append(ShardInfo(name=name, rows=pq.read_metadata(target).num_rows, robots=len(rows),
+                               sha256=file_sha256(filesystem, str(target)), bytes=target.stat().st_size))
+        robots += rows
+    steps = field_shape(pq.read_schema(source / "data" / shard_name(shards[0])).field("targets"))[0] // SUBSTEPS_PER_STEP
+    trials = sum(i.rows for i in infos)
+    spec = GenerateSpec(robots=len(robots), seed=seed, shard_size=infos[0].robots,
+                        babbling={"trials": max(1, round(trials / len(robots))), "steps": steps})
+    info = DatasetInfo(generator_version=__version__, created_at=datetime.now(timezone.utc), dataset_id=root.name,
+                       physics=physics_settings(), generation=spec, counts=DatasetCounts(robots=len(robots), trials=trials))
+    commit_dataset(str(root), info, rows_to_table(robots, robots_schema()), infos)
+    return Dataset.open(root)
+
+
+def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Namespace) -> TrainConfig:
+    architecture, *augmentations = model.split("+")
+    return TrainConfig(
+        dataset=dataset.root, registry=str(registry), architecture=architecture,
+        name=f"{model.replace('+', '-')}-{dataset.info.counts.robots}", width=args.width, epochs=args.epochs,
+        learning_rate=args.learning_rate, patience=args.patience, test_fraction=0.02, val_fraction=0.1,
+        mirror="mirror" in augmentations, noise_std=NOISE_STD if "noise" in augmentations else 0.0, split_seed=args.split_seed,
+    )
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharex=True)
+    for ax, key, title, chance, paper in (
+        (axes[0], "leg_acc", "Leg-Acc (ordered face pair, 30 classes)", 1 / NUM_LEG_CLASSES, PAPER_LEG_ACC["OM"]),
+        (axes[1], "jnt_acc_mean", "Jnt-Acc (mean of 6 joints, 12 classes)", 1 / NUM_JOINT_CODES, PAPER_JNT_ACC_MEAN["OM"]),
+    ):
+        for i, model in enumerate(dict.fromkeys(r["model"] for r in rows)):
+            part = [r for r in rows if r["model"] == model]
+            x, y = [r["train_robots"] for r in part], [r[key] for r in part]
+            ax.plot(x, y, "o-", color=f"C{i}", label=model)
+            for xi, yi in zip(x, y):
+                ax.annotate(f"{yi:.2f}", (xi, yi), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
+        ax.plot([PAPER_TRAIN_ROBOTS], [paper], "*", color="k", markersize=12, label=f"paper OM ({PAPER_TRAIN_ROBOTS:,} robots)")
+        ax.axhline(chance, color="grey", ls=":", lw=1, label=f"chance {chance:.3f}")
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("training robots")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"held-out robots ({rows[0]['test_robots']}), trials combined")
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--dataset", type=Path, required=True, help="a generation run's folder (committed or still being written)")
+    parser.add_argument("--held-out-shards", type=int, default=16, help="its first shards: the test robots of every size")
+    parser.add_argument("--sizes", default="100,200,400,800,1600,2000")
+    parser.add_argument("--models", default="om,om-pose+mirror")
+    parser.add_argument("--epochs", type=int, default=60)
+    parser.add_argument("--patience", type=int, default=10)
+    parser.add_argument("--width", type=int, default=64)
+    parser.add_argument("--learning-rate", type=float, default=1e-3)
+    parser.add_argument("--split-seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="the run's generation seed, for the views' info.json")
+    parser.add_argument("--out", type=Path, default=Path("/tmp/morphid-learning-curve"))
+    parser.add_argument("--plot", type=Path, default=Path("docs/img/learning_curve.png"))
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    held_shards = args.held_out_shards
+    held = view(args.dataset, range(held_shards), args.out / "held-out", args.seed)
+    per_shard = held.info.generation.shard_size
+    rows = []
+    print(f"held out: {held.info.counts.robots} robots ({held.info.counts.trials} trials)", flush=True)
+    for size in (int(s) for s in args.sizes.split(",")):
+        shards = range(held_shards, held_shards + -(-size // per_shard))
+        if not (args.dataset / "data" / shard_name(shards[-1])).exists():
+            print(f"{size}: shard {shard_name(shards[-1])} is not written yet; stopping here", flush=True)
+            break
+        prefix = view(args.dataset, shards, args.out / f"train-{size}", args.seed)
+        for model in args.models.split(","):
+            start = time.perf_counter()
+            registered = run_training(train_config(model, prefix, args.out / "models", args))
+            heldout = evaluate_model(registered, held).robots
+            card = registered.card.metrics
+            row = {"model": model, "train_robots": prefix.info.counts.robots, "test_robots": heldout.count,
+                   "leg_acc": heldout.leg_acc, "jnt_acc_mean": heldout.jnt_acc_mean, "tot_acc": heldout.tot_acc,
+                   "exact_rate": heldout.exact_rate, "err_dist": heldout.err_dist_mean_all,
+                   "stopped": card.get("stopped"), "seconds": time.perf_counter() - start}
+            rows.append(row)
+            print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+            if args.json:
+                args.json.write_text(json.dumps(rows, indent=1))
+            plot(rows, args.plot)
+    print(f"plot: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
