@@ -12,6 +12,7 @@ from ray.train import TrainingFailedError
 from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main
 from morphid.services.gallery import GALLERY_FILE, gallery_hook, render_gallery
+from morphid.services.train_task import train_result
 from morphid.trainer.checkpoint import TrainState
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import feature_normalisation, split_datasets
@@ -75,9 +76,16 @@ def test_registered_model_is_complete_and_reproduces_its_report(tiny, fitted):
     assert card.dataset.id == "tiny" and len(card.dataset.sha256) == 64 and card.architecture.window == 32
     assert card.split.robots == {"train": 5, "val": 1, "test": 2}
     assert [h["epoch"] for h in registered.history()] == list(range(1, 31))
+    assert card.training.stopped == "epochs" and card.training.epochs_run == 30
+    # the training robots are scored like the held-out ones, and the model fits them
+    train = Metrics.from_dict(card.metrics["train_robots"])
+    assert train.count == 5 and Metrics.from_dict(card.metrics["train_windows"]).count == 5 * 4
+    assert train.tot_acc >= 0.9 and train.tot_acc >= Metrics.from_dict(card.metrics["test_robots"]).tot_acc
+    assert train_result(registered)["train_metrics"] == card.metrics["train_robots"]
     # the normalisation is the training split's, not the whole dataset's
     arrays = tiny.arrays()
-    train = arrays["features"][np.isin(arrays["code"], sorted(registered.split().train))].reshape(-1, 30)
+    train = arrays["features"][np.isin(arrays["code"], sorted(registered.split().train))]
+    train = train.reshape(-1, train.shape[-1])
     np.testing.assert_allclose(card.normalisation.mean, train.mean(axis=0), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(card.normalisation.std, train.std(axis=0), rtol=1e-4, atol=1e-6)
     # loaded back, the model scores the held-out robots exactly as the run recorded
@@ -87,7 +95,10 @@ def test_registered_model_is_complete_and_reproduces_its_report(tiny, fitted):
     assert set(again.robot_codes) == registered.split().test
     report = json.loads((registered.path / "report.json").read_text())
     assert report["evaluation"]["windows"]["count"] == 8 and report["paper"]["model"] == "OM"
-    assert "| **Acc Mean** | ours (OM) |" in (registered.path / "report.md").read_text()
+    assert report["training"]["stopped"] == "epochs" and report["training"]["train_robots"]["count"] == 5
+    markdown = (registered.path / "report.md").read_text()
+    assert "| **Acc Mean** | ours (OM) |" in markdown and "ran all 30 epochs" in markdown
+    assert "## Training robots beside held-out robots" in markdown
     assert not any((registered.path.parent.parent / RUNS_DIR).iterdir())  # checkpoints removed once registered
 
 
@@ -120,6 +131,7 @@ def test_train_state_early_stopping_and_round_trip(tmp_path):
     for epoch, val_loss in enumerate([3.0, 2.0, 2.5, 2.6], start=1):
         state.record({"epoch": epoch, "val_loss": val_loss}, {"w": torch.full((2,), float(epoch))}, {}, patience=2)
     assert state.stopped_early and state.best_epoch == 2 and state.finished(epochs=100)
+    assert state.stop_reason(epochs=100) == "early_stopping" and state.stop_reason(epochs=4) == "epochs"
     assert torch.equal(state.best_model["w"], torch.full((2,), 2.0)) and torch.equal(state.model["w"], torch.full((2,), 4.0))
     state.save(tmp_path)
     loaded = TrainState.load(tmp_path)
@@ -138,6 +150,27 @@ def test_evaluate_cli_writes_the_report(tiny, fitted, tmp_path, capsys):
     assert main(["train", "--dataset", str(tmp_path / "none"), "--registry", str(registry)]) == 2
     assert main(["train", "--dataset", tiny.root, "--registry", str(registry), "--workers", "64"]) == 2
     assert ModelRegistry(registry).versions(registered.name) == [registered.version]
+
+
+def test_train_cli_says_why_training_stopped(tiny, tmp_path, capsys):
+    """With patience 1 the run stops long before 40 epochs; the CLI says so on the bar and
+    at the end, beside the training and held-out robots' accuracies, and so does the job's
+    result."""
+    registry = tmp_path / "registry"
+    assert main(["train", "--dataset", tiny.root, "--registry", str(registry), "--epochs", "40", "--patience", "1",
+                 "--width", "16", "--batch-size", "8", "--lr", "3e-3", "--gallery", "0"]) == 0
+    out, err = capsys.readouterr()
+    registered = ModelRegistry(registry).get("om")
+    training = registered.card.training
+    assert training.stopped == "early_stopping" and training.epochs_run == training.best_epoch + 1 < 40
+    assert f"stopped early after epoch {training.epochs_run} of 40" in out
+    assert "training robots (5, per robot): Leg-Acc" in out and "held-out robots (2, per robot): Leg-Acc" in out
+    assert "om: stopped early (patience 1)" in err
+    result = train_result(registered)
+    assert (result["stopped"], result["epochs_run"], result["epochs"], result["best_epoch"], result["patience"]) == (
+        "early_stopping", training.epochs_run, 40, training.best_epoch, 1)
+    assert result["train_metrics"]["count"] == 5 and result["metrics"]["count"] == 2
+    assert result["stop_summary"] in out
 
 
 def test_gallery_renders_the_given_robots(tiny, tmp_path):

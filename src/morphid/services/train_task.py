@@ -4,11 +4,14 @@ resumes from its last checkpoint)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import ray
 
 from morphid.trainer.config import TrainConfig
+
+if TYPE_CHECKING:
+    from morphid.trainer.registry import RegisteredModel
 
 
 def train_job(config: TrainConfig, board: Any | None = None) -> dict[str, Any]:
@@ -21,8 +24,27 @@ def train_job(config: TrainConfig, board: Any | None = None) -> dict[str, Any]:
             board.report.remote(0, epoch)
 
     registered = run_training(config, progress, extend_report=gallery_hook(Dataset.open(config.dataset)))
-    return {"model": registered.name, "version": registered.version, "path": str(registered.path),
-            "metrics": registered.card.metrics.get("test_robots"), "report": str(registered.path / "report.md")}
+    return train_result(registered)
+
+
+def train_result(registered: RegisteredModel) -> dict[str, Any]:
+    """A train job's result: the model, its per-robot metrics on the held-out robots
+    ("metrics") and on its training robots ("train_metrics"), and how training ended."""
+    from morphid.trainer.report import stop_summary
+
+    card = registered.card
+    return {
+        "model": registered.name, "version": registered.version, "path": str(registered.path),
+        "metrics": card.metrics.get("test_robots"),
+        "train_metrics": card.metrics.get("train_robots"),
+        "stopped": card.training.stopped,  # "early_stopping" or "epochs"
+        "epochs_run": card.training.epochs_run,
+        "epochs": card.training.config.get("epochs"),
+        "best_epoch": card.training.best_epoch,
+        "patience": card.training.config.get("patience"),
+        "stop_summary": stop_summary(card),
+        "report": str(registered.path / "report.md"),
+    }
 
 
 train_task = ray.remote(num_cpus=0, max_retries=0)(train_job)

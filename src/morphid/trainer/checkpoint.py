@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 STATE_FILE = "state.pt"
+EARLY_STOPPING, ALL_EPOCHS = "early_stopping", "epochs"  # TrainState.stop_reason
 
 
 @dataclass
@@ -49,3 +50,8 @@ class TrainState:
 
     def finished(self, epochs: int) -> bool:
         return self.stopped_early or self.epoch >= epochs
+
+    def stop_reason(self, epochs: int) -> str:
+        """Why the run ended: "early_stopping" when patience ended it before `epochs`,
+        else "epochs" (it ran them all, even if patience ran out on the last one)."""
+        return EARLY_STOPPING if self.stopped_early and self.epoch < epochs else ALL_EPOCHS

@@ -24,7 +24,7 @@ import tempfile
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -97,6 +97,9 @@ class TrainingCard(_Card):
     best_epoch: int
     best_val_loss: float
     stopped_early: bool
+    # why it ended: "early_stopping" (patience ran out before the last epoch) or "epochs";
+    # None in cards written before it was recorded
+    stopped: Literal["early_stopping", "epochs"] | None = None
     resumed_at: list[int]
     seconds: float
 
@@ -116,7 +119,9 @@ class ModelCard(_Card):
     dataset: DatasetRef
     split: SplitCard
     training: TrainingCard
-    metrics: dict[str, Any]  # "val" at the best epoch; "test_windows" and "test_robots" (spec 6)
+    # "val" at the best epoch; spec 6 on the held-out robots ("test_windows", "test_robots")
+    # and on the training robots ("train_windows", "train_robots")
+    metrics: dict[str, Any]
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,7 @@
 """The evaluation report: report.json for machines, report.md in the paper's Table I
-layout with our numbers beside the published ones, and the figures it links."""
+layout with our numbers beside the published ones, and the figures it links. Both also
+put the training robots' metrics beside the held-out ones (how much the model learnt
+against how much of it generalises) and say how and why training stopped."""
 
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from morphid.schemas.constants import (
     RELEASE_TOT_ACC,
 )
 from morphid.schemas.morphology import LEG_PAIRS
+from morphid.trainer.checkpoint import ALL_EPOCHS, EARLY_STOPPING
 from morphid.trainer.evaluation import Evaluation
 from morphid.trainer.metrics import Metrics
 from morphid.trainer.plots import accuracy_bars, confusion_plot, learning_curves
@@ -45,12 +48,45 @@ def write_report(folder: Path, evaluation: Evaluation, card: ModelCard, history:
         "model": {"name": card.name, "version": card.version, "architecture": card.architecture.model_dump(),
                   "trained_on": card.dataset.model_dump(), "split": card.split.model_dump()},
         "evaluation": evaluation.to_dict(),
+        "training": training_summary(card),
         "paper": _paper(label),
         "figures": figures,
     }
     (folder / REPORT_JSON).write_text(json.dumps(report, indent=2))
     (folder / REPORT_MD).write_text(_markdown(evaluation, card, figures))
     return folder / REPORT_MD
+
+
+def training_summary(card: ModelCard) -> dict:
+    """How the run ended and how well the model fits the robots it trained on (None
+    where the card predates them): report.json's "training"."""
+    training, config = card.training, card.training.config
+    return {
+        "stopped": training.stopped,
+        "stop_summary": stop_summary(card),
+        "epochs_run": training.epochs_run,
+        "epochs": config.get("epochs"),
+        "best_epoch": training.best_epoch,
+        "patience": config.get("patience"),
+        "restore_best": config.get("restore_best"),
+        "train_windows": card.metrics.get("train_windows"),
+        "train_robots": card.metrics.get("train_robots"),
+    }
+
+
+def stop_summary(card: ModelCard) -> str:
+    """One sentence: why training stopped, and which epoch's weights were registered."""
+    training, config = card.training, card.training.config
+    run, best, patience = training.epochs_run, training.best_epoch, config.get("patience")
+    if training.stopped == EARLY_STOPPING:
+        why = (f"stopped early after epoch {run} of {config.get('epochs')}: no better validation loss in the "
+               f"{run - best} epochs since epoch {best} (patience {patience})")
+    elif training.stopped == ALL_EPOCHS:
+        why = f"ran all {run} epochs (best validation loss at epoch {best})"
+    else:
+        why = f"ran {run} epochs (best validation loss at epoch {best})"
+    kept = best if config.get("restore_best", True) and best else run
+    return f"{why}; registered the weights of epoch {kept}"
 
 
 def _paper(label: str) -> dict:
@@ -76,8 +112,8 @@ def _markdown(evaluation: Evaluation, card: ModelCard, figures: Mapping[str, str
         "",
         f"Held-out robots: {r.count} ({w.count} windows of {card.features.window} x {len(card.features.names)}, "
         f"{per_robot} per robot), never seen in training or validation. Trained on {card.dataset.id} "
-        f"(sha256 {card.dataset.sha256[:12]}), split seed {card.split.seed}, best epoch "
-        f"{card.training.best_epoch} of {card.training.epochs_run}. The paper tested on {PAPER_TEST_ROBOTS:,} robots.",
+        f"(sha256 {card.dataset.sha256[:12]}), split seed {card.split.seed}; training "
+        f"{stop_summary(card)}. The paper tested on {PAPER_TEST_ROBOTS:,} robots.",
         "",
         "## Summary",
         "",
@@ -90,6 +126,7 @@ def _markdown(evaluation: Evaluation, card: ModelCard, figures: Mapping[str, str
         _row("Exact robot (7 of 7)", w.exact_rate, r.exact_rate, None, RELEASE_EXACT_RATE),
         _row("Err-Dist mean", w.err_dist_mean_all, r.err_dist_mean_all, PAPER_ERR_DIST_MEAN_ALL.get(label), None),
         "",
+        *_training_rows(card, evaluation),
         "## Table I: joint heads, per window",
         "",
         "Jnt 1 and 4 are inner joints, 2 and 5 middle, 3 and 6 outer. Err-Dist is the circular "
@@ -114,6 +151,38 @@ def _markdown(evaluation: Evaluation, card: ModelCard, figures: Mapping[str, str
         "",
     ]
     return "\n".join(lines)
+
+
+def _training_rows(card: ModelCard, evaluation: Evaluation) -> list[str]:
+    """The training robots beside the held-out ones: what the model fits against what
+    generalises. Empty for a card that predates the training robots' metrics."""
+    if "train_robots" not in card.metrics or "train_windows" not in card.metrics:
+        return []
+    tw, tr = Metrics.from_dict(card.metrics["train_windows"]), Metrics.from_dict(card.metrics["train_robots"])
+    w, r = evaluation.windows, evaluation.robots
+    return [
+        "## Training robots beside held-out robots",
+        "",
+        f"The same metrics on the {tr.count} robots the model trained on ({card.dataset.id}, "
+        f"{tw.count} windows) and on the {r.count} held-out robots: a model that fits its training "
+        "robots but not the held-out ones has learnt them, not the family.",
+        "",
+        "| metric | training, per window | held-out, per window | training, per robot | held-out, per robot |",
+        "|---|---|---|---|---|",
+        *(_row(name, getattr(tw, field), getattr(w, field), getattr(tr, field), getattr(r, field))
+          for name, field in _TRAINING_ROWS),
+        "",
+    ]
+
+
+_TRAINING_ROWS = (
+    ("Leg-Acc (30 ordered)", "leg_acc"),
+    ("Leg-Acc (15 unordered)", "leg_acc_unordered"),
+    ("Jnt-Acc mean", "jnt_acc_mean"),
+    ("Tot-Acc (7 heads)", "tot_acc"),
+    ("Exact robot (7 of 7)", "exact_rate"),
+    ("Err-Dist mean", "err_dist_mean_all"),
+)
 
 
 def _table_i_rows(metric: str, label: str, ours: Sequence[float], paper: Sequence[float] | None) -> list[str]:

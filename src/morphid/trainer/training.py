@@ -7,6 +7,12 @@ cluster-specific is in ScalingConfig / RunConfig. Checkpoints go under
 running an interrupted config again picks up its last checkpoint (Ray Train's
 restoration of a run by name and storage path) and a finished run's folder is removed
 once its model is registered.
+
+With one worker a run is a function of (dataset, config): Ray Data keeps block order
+(`ordered_data`, and the ingest options of `fit`), every epoch draws its shuffle and its
+torch RNG (dropout, noise) from (split seed, epoch, rank), and torch runs deterministic
+kernels, so the same inputs give bit-identical weights and metrics, resumed or not.
+docs/architecture.md says where that ends (several workers, GPUs).
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ import ray
 import torch
 
 from morphid import __version__
-from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
+from morphid.schemas.constants import SUBSTEPS_PER_STEP
+from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.features import FEATURE_NAMES
 from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
 from morphid.schemas.seeding import Purpose, rng_for
@@ -92,6 +99,43 @@ def connect_ray(address: str | None = None) -> None:
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
 
 
+@contextlib.contextmanager
+def ordered_data() -> Iterator[None]:
+    """Ray Data datasets created inside keep their blocks in input (shard) order.
+
+    By default Ray Data hands blocks on as their tasks finish, so the windows of a
+    materialised split, the order in which their moments are combined into the
+    normalisation and the batches of every epoch would change from run to run. A dataset
+    snapshots the DataContext when it is created, so the setting is needed only while the
+    run's datasets are built; it is restored afterwards.
+    """
+    from ray.data import DataContext
+
+    options = DataContext.get_current().execution_options
+    before, options.preserve_order = options.preserve_order, True
+    try:
+        yield
+    finally:
+        options.preserve_order = before
+
+
+def _deterministic_torch(device: torch.device) -> None:
+    """Deterministic kernels where torch has them; where it has none (some CUDA
+    backward passes) it warns instead of failing, and reproducibility ends there."""
+    if device.type == "cuda":
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # read when cuBLAS starts
+        torch.backends.cudnn.benchmark = False
+    torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def epoch_seeds(split_seed: int, epoch: int, rank: int) -> tuple[int, int]:
+    """(local shuffle seed, torch seed) of one epoch on one worker. Drawing them per epoch,
+    rather than once per process, is what makes a resumed run draw the dropout masks and
+    noise an uninterrupted one would."""
+    rng = rng_for(split_seed, Purpose.TRAINING, epoch, rank)
+    return int(rng.integers(2**31)), int(rng.integers(2**63))
+
+
 def train_loop_per_worker(loop: dict[str, Any]) -> None:
     """One Ray Train worker: resume from the last checkpoint if there is one, then train
     epoch by epoch, reporting metrics and a checkpoint after each."""
@@ -103,9 +147,10 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     context = ray.train.get_context()
     rank, world = context.get_world_rank(), context.get_world_size()
     device = ray.train.torch.get_device()
-    torch.manual_seed(config.split_seed)
+    _deterministic_torch(device)
+    torch.manual_seed(config.split_seed)  # the initial weights (DDP then broadcasts rank 0's)
     model = build_model(config.architecture, config.width, loop["window"], np.array(norm.mean), np.array(norm.std),
-                        config.dropout, config.noise_std)
+                        config.dropout, config.noise_std, config.mirror)
     state = TrainState()
     checkpoint = ray.train.get_checkpoint()
     if checkpoint is not None:
@@ -121,7 +166,8 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     clip = ARCHITECTURES[config.architecture].gradient_clip
     while not state.finished(config.epochs):
         epoch, start = state.epoch + 1, time.perf_counter()
-        shuffle_seed = int(rng_for(config.split_seed, Purpose.TRAINING, epoch, rank).integers(2**31))
+        shuffle_seed, torch_seed = epoch_seeds(config.split_seed, epoch, rank)
+        torch.manual_seed(torch_seed)
         train = train_epoch(model, torch_batches(train_shard, config.batch_size, shuffle_seed), optimizer,
                             leg_weight=config.leg_loss_weight, gradient_clip=clip, device=device, bf16=config.bf16)
         val = validate_epoch(model, torch_batches(val_shard, config.batch_size),
@@ -131,7 +177,8 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
         state.record(metrics, _unwrap(model).state_dict(), optimizer.state_dict(), config.patience)
         _report(state, metrics, rank)
         if rank == 0 and loop.get("progress") is not None:
-            loop["progress"].put((epoch, config.epochs, metrics))
+            loop["progress"].put((epoch, config.epochs, {**metrics, "best_epoch": state.best_epoch,
+                                                         "stopped_early": state.stopped_early}))
         if rank == 0 and loop.get("crash") is not None:
             loop["crash"].maybe_crash(epoch)
 
@@ -170,10 +217,13 @@ def run_training(
     crash: CrashAfterEpoch | None = None,
 ) -> RegisteredModel:
     """Train `config` on Ray (starting a local Ray if none is connected), evaluate on the
-    held-out robots and register the model; blocks until done.
+    held-out robots (and, for comparison, on its training robots) and register the model;
+    blocks until done.
 
     on_progress(epoch, epochs, metrics) runs once per finished epoch, on a helper thread
-    of this process. extend_report(evaluation, folder) may add files to the model's
+    of this process; besides the epoch's metrics it gets best_epoch and stopped_early
+    (True on the last epoch when early stopping ends the run before `epochs`).
+    extend_report(evaluation, folder) may add files to the model's
     folder before it is published (the CLI adds the render gallery) and returns them as
     {title: file name} for the report to link. Raises ray.train.TrainingFailedError when
     the workers fail more than config.max_failures times; running the same config again
@@ -182,11 +232,12 @@ def run_training(
     connect_ray()
     dataset = Dataset.open(config.dataset, verify=True)
     window = window_length(dataset)
-    build_model(config.architecture, config.width, window, np.zeros(NUM_FEATURES), np.ones(NUM_FEATURES))  # fail fast
+    build_model(config.architecture, config.width, window, np.zeros(NUM_INPUTS), np.ones(NUM_INPUTS))  # fail fast
     codes = dataset.robots().column("code").to_pylist()
     split = split_robots(codes, config.split_seed, config.test_fraction, config.val_fraction)
-    windows = split_datasets(dataset, split)
-    normalisation = feature_normalisation(windows["train"])
+    with ordered_data():
+        windows = split_datasets(dataset, split)
+        normalisation = feature_normalisation(windows["train"])
     if not config.resume:
         shutil.rmtree(run_folder(config), ignore_errors=True)
     state = fit(config, windows, normalisation, window, on_progress, crash)
@@ -195,9 +246,10 @@ def run_training(
     model.load_state_dict(state.best_model if config.restore_best and state.best_model else state.model)
     predictor = Predictor(model, window)
     evaluation = evaluate(predictor, dataset, held_out(codes, split))
+    training_robots = evaluate(predictor, dataset, split.train)  # the same metrics on the robots it trained on
 
     def write(folder: Path, version: int) -> ModelCard:
-        card = _card(config, version, dataset, split, normalisation, window, state, evaluation)
+        card = _card(config, version, dataset, split, normalisation, window, state, evaluation, training_robots)
         save_weights(model, folder)
         (folder / SPLITS_FILE).write_text(_json(split.to_dict()))
         (folder / HISTORY_FILE).write_text(_json(state.history))
@@ -237,7 +289,8 @@ def fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisation
             failure_config=FailureConfig(max_failures=config.max_failures),
         ),
         datasets=windows,
-        dataset_config=DataConfig(datasets_to_split="all"),
+        # every epoch reads the blocks in the same order, so the local shuffle's seed fixes its batches
+        dataset_config=DataConfig(datasets_to_split="all", execution_options=_ordered_ingest()),
     )
     with _relay(progress, on_progress):
         result = trainer.fit()
@@ -245,6 +298,15 @@ def fit(config: TrainConfig, windows: dict[str, ray.data.Dataset], normalisation
         raise RuntimeError(f"training run {config.run_id} finished without a checkpoint")
     with result.checkpoint.as_directory() as folder:
         return TrainState.load(folder)
+
+
+def _ordered_ingest() -> Any:
+    """Ray Train's default ingest options, in block order."""
+    from ray.train import DataConfig
+
+    options = DataConfig.default_ingest_options()
+    options.preserve_order = True
+    return options
 
 
 @contextlib.contextmanager
@@ -278,9 +340,11 @@ def _relay(progress: Any, on_progress: ProgressCallback | None) -> Iterator[None
 
 
 def _card(config: TrainConfig, version: int, dataset: Dataset, split: RobotSplit, normalisation: Normalisation,
-          window: int, state: TrainState, evaluation: Evaluation) -> ModelCard:
+          window: int, state: TrainState, evaluation: Evaluation, training_robots: Evaluation) -> ModelCard:
     arch = ARCHITECTURES[config.architecture]
     best = next((h for h in state.history if h["epoch"] == state.best_epoch), state.history[-1])
+    # the validation metrics, not the throughput: a card is the same for the same inputs
+    val = {k: v for k, v in best.items() if k.startswith("val_") and not k.endswith("_samples_per_s")}
     return ModelCard(
         name=config.model_name,
         version=version,
@@ -299,9 +363,12 @@ def _card(config: TrainConfig, version: int, dataset: Dataset, split: RobotSplit
                         robots={name: len(split.of(name)) for name in SPLIT_NAMES}),
         training=TrainingCard(config=config.model_dump(mode="json"), epochs_run=state.epoch, best_epoch=state.best_epoch,
                               best_val_loss=state.best_val_loss, stopped_early=state.stopped_early,
-                              resumed_at=state.resumed_at, seconds=sum(h["epoch_s"] for h in state.history)),
-        metrics={"val": {k: v for k, v in best.items() if k.startswith("val_")},
-                 "test_windows": evaluation.windows.to_dict(), "test_robots": evaluation.robots.to_dict()},
+                              stopped=state.stop_reason(config.epochs), resumed_at=state.resumed_at,
+                              seconds=sum(h["epoch_s"] for h in state.history)),
+        metrics={"val": val,
+                 "test_windows": evaluation.windows.to_dict(), "test_robots": evaluation.robots.to_dict(),
+                 "train_windows": training_robots.windows.to_dict(),
+                 "train_robots": training_robots.robots.to_dict()},
     )
 
 

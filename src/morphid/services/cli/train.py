@@ -80,7 +80,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from morphid.services.gallery import gallery_hook
     from morphid.trainer.metrics import Metrics
-    from morphid.trainer.report import summary_line
+    from morphid.trainer.report import stop_summary, summary_line
     from morphid.trainer.training import connect_ray, run_training
 
     config = _train_config(args)
@@ -94,8 +94,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     with tqdm(total=config.epochs, unit="epoch", file=sys.stderr, desc=config.model_name) as bar:
         def progress(epoch: int, epochs: int, metrics: Mapping[str, float]) -> None:
             bar.n = epoch
+            if metrics.get("stopped_early") and epoch < epochs:  # the last epoch: say why the bar ends short
+                bar.set_description(f"{config.model_name}: stopped early (patience {config.patience})")
             bar.set_postfix(loss=f"{metrics['train_loss']:.3f}", val_loss=f"{metrics['val_loss']:.3f}",
-                            val_tot=f"{metrics['val_tot_acc']:.3f}", rate=f"{metrics['train_samples_per_s']:.0f}/s")
+                            val_tot=f"{metrics['val_tot_acc']:.3f}", best=metrics.get("best_epoch", "-"),
+                            rate=f"{metrics['train_samples_per_s']:.0f}/s")
 
         try:
             registered = run_training(config, progress, extend_report=gallery_hook(dataset, args.gallery))
@@ -106,9 +109,11 @@ def cmd_train(args: argparse.Namespace) -> int:
                   f"from the last checkpoint", file=sys.stderr)
             return 1
     card = registered.card
-    print(f"{registered.name} v{registered.version}: {card.architecture.label}, best epoch {card.training.best_epoch} "
-          f"of {card.training.epochs_run}; held-out robots: {summary_line(Metrics.from_dict(card.metrics['test_robots']))}; "
-          f"{registered.path}")
+    train, test = (Metrics.from_dict(card.metrics[key]) for key in ("train_robots", "test_robots"))
+    print(f"{registered.name} v{registered.version}: {card.architecture.label}; {stop_summary(card)}")
+    print(f"  training robots ({train.count}, per robot): {summary_line(train)}")
+    print(f"  held-out robots ({test.count}, per robot): {summary_line(test)}")
+    print(f"  {registered.path}")
     return 0
 
 
