@@ -179,11 +179,12 @@ def main() -> None:
             start = time.perf_counter()
             registered = run_training(train_config(model, prefix, args.out / "models", args))
             heldout = evaluate_model(registered, held).robots
-            card = registered.card.metrics
+            card = registered.card
             row = {"model": model, "train_robots": prefix.info.counts.robots, "test_robots": heldout.count,
                    "leg_acc": heldout.leg_acc, "jnt_acc_mean": heldout.jnt_acc_mean, "tot_acc": heldout.tot_acc,
                    "exact_rate": heldout.exact_rate, "err_dist": heldout.err_dist_mean_all,
-                   "stopped": card.get("stopped"), "seconds": time.perf_counter() - start}
+                   "train_leg_acc": card.metrics["train_robots"]["leg_acc"], "train_jnt_acc_mean": card.metrics["train_robots"]["jnt_acc_mean"],
+                   "stopped": card.training.stopped, "seconds": time.perf_counter() - start}
             rows.append(row)
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
             if args.json:

@@ -1,9 +1,10 @@
 """`morphid demo`: the whole pipeline on embedded defaults, start to finish.
 
 It starts the coordinator in this process (local Ray, SQLite, a home folder), generates a
-dataset through the REST API, trains OM through a train job, evaluates on the held-out
-robots, asks the predict endpoint about held-out robots' raw recordings, prints what it
-got and where the report, plots and renders are, and shuts the coordinator down.
+dataset through the REST API, trains a classifier through a train job, evaluates it on
+the held-out robots, asks the predict endpoint and the identify endpoint (no model) about
+the same held-out robots' raw recordings, prints both side by side and where the report,
+plots and renders are, and shuts the coordinator down.
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ from morphid.trainer.dataset import Dataset
 from morphid.trainer.registry import ModelRegistry
 
 SHOWN_ROBOTS = 8
+DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
+DEMO_MODEL = "om-pose-demo"
+DEMO_TRAINING = {"architecture": "om-pose", "mirror": True, "learning_rate": 1e-3, "width": 64, "patience": 10}
 
 
 class EmbeddedServer:
@@ -61,32 +65,52 @@ def free_port() -> int:
 def _train(client: Client, dataset_id: str, epochs: int) -> dict:
     from tqdm import tqdm
 
-    job = client.submit({"kind": "train", "dataset_id": dataset_id,
-                         "training": {"architecture": "om", "name": "om-demo", "epochs": epochs}})
-    with tqdm(total=epochs, unit="epoch", file=sys.stderr, desc="train") as bar:
+    job = client.submit({"kind": "train", "dataset_id": dataset_id, "training": {"name": DEMO_MODEL, "epochs": epochs, **DEMO_TRAINING}})
+    with tqdm(total=epochs, unit="epoch", file=sys.stderr, desc="train (starting Ray Train)") as bar:
         def update(view: dict) -> None:
+            if view["progress"]["epochs_done"]:
+                bar.set_description("train")
             bar.update(view["progress"]["epochs_done"] - bar.n)
 
-        return client.wait(job["id"], update)
+        done = client.wait(job["id"], update)
+        if (done.get("result") or {}).get("stopped") == "early_stopping":
+            bar.set_description("train: stopped early")
+        return done
 
 
-def _print_metrics(metrics: dict) -> None:
-    print("\nheld-out robots (all trials of a robot combined)  [chance: leg 1/30, joint 1/12]")
-    print(f"  Leg-Acc {metrics['leg_acc']:.3f}   Leg-Acc (15, unordered) {metrics['leg_acc_unordered']:.3f}")
-    print(f"  Jnt-Acc mean {metrics['jnt_acc_mean']:.3f}   Tot-Acc {metrics['tot_acc']:.3f}   "
-          f"exact robot {metrics['exact_rate']:.3f}   Err-Dist mean {metrics['err_dist_mean_all']:.3f}")
+def _print_metrics(result: dict) -> None:
+    """Training robots beside held-out ones: how much the model learnt, and how much of it
+    carries over to robots it never saw."""
+    print(f"\n{result['stop_summary']}")
+    print(f"per robot, its trials combined   [chance: Leg-Acc {1 / 30:.3f}, Jnt-Acc {1 / 12:.3f}]")
+    print(f"  {'':<22} {'robots':>6} {'Leg-Acc':>8} {'Leg-Acc(15)':>11} {'Jnt-Acc':>8} {'Tot-Acc':>8} {'exact':>6} {'Err-Dist':>8}")
+    for label, m in (("training robots", result["train_metrics"]), ("held-out robots", result["metrics"])):
+        print(f"  {label:<22} {m['count']:>6} {m['leg_acc']:>8.3f} {m['leg_acc_unordered']:>11.3f} {m['jnt_acc_mean']:>8.3f} "
+              f"{m['tot_acc']:>8.3f} {m['exact_rate']:>6.3f} {m['err_dist_mean_all']:>8.3f}")
 
 
-def _predict_held_out(client: Client, dataset: Dataset, model: str, codes: list[str]) -> None:
-    print(f"\npredict endpoint on {len(codes)} held-out robots' raw recordings")
-    print(f"  {'true code':<42} {'predicted code':<42} values right  confidence")
-    right = 0
+def _values_right(code: str, answer: str) -> int:
+    return sum(a == b for a, b in zip(code.split("_"), answer.split("_")))
+
+
+def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[str]) -> None:
+    """The classifier (predict) and identify on the same raw recordings, side by side."""
+    print(f"\n{len(codes)} held-out robots' raw recordings: the classifier ({model}) beside identify (no model)")
+    print(f"  {'true code':<40} {'classifier':<40} {'right':>5}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
+    totals = {"classifier": 0, "identify": 0, "certified": 0}
     for code in codes:
-        answer = client.post(f"/v1/models/{model}/predict", recording_json(robot_trials(dataset, code)))
-        joints = sum(a == b for a, b in zip(code.split("_"), answer["code"].split("_")))
-        right += answer["code"] == code
-        print(f"  {code:<42} {answer['code']:<42} {joints:>2}/16        {answer['confidence']:.2g}")
-    print(f"  whole robot right: {right}/{len(codes)}")
+        body = recording_json(robot_trials(dataset, code))
+        predicted = client.post(f"/v1/models/{model}/predict", body)["code"]
+        found = client.post("/v1/identify", body)
+        totals["classifier"] += predicted == code
+        totals["identify"] += found["code"] == code
+        totals["certified"] += found["certified"]
+        print(f"  {code:<40} {predicted:<40} {_values_right(code, predicted):>2}/16  {found['code']:<40} "
+              f"{_values_right(code, found['code']):>2}/16 {'yes' if found['certified'] else 'no':>9} {found['seconds']:>5.1f}")
+    print(f"  whole robot right: classifier {totals['classifier']}/{len(codes)}, identify {totals['identify']}/{len(codes)} "
+          f"({totals['certified']} certified by replay)")
+    print("  right: code values that match the true code, of 16; certified: a physics replay of the answer"
+          " reproduces the recording")
 
 
 def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
@@ -95,22 +119,26 @@ def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
     with EmbeddedServer(settings) as server:
         client = Client(server.url)
         print(f"coordinator on {server.url}, home {home}")
-        generate = client.submit({"kind": "generate", "robots": robots, "seed": seed, "shard_size": 8,
-                                  "dataset_id": f"demo-{robots}-{seed}"}, idempotency_key=f"demo-generate-{robots}-{seed}")
+        dataset_id = f"demo-{robots}-{seed}"
+        if (settings.datasets_dir / dataset_id / "meta" / "info.json").exists():
+            print(f"reusing dataset {dataset_id} from an earlier demo run (delete {settings.datasets_dir / dataset_id} to make it anew)")
+        generate = client.submit({"kind": "generate", "robots": robots, "seed": seed, "shard_size": 8, "dataset_id": dataset_id,
+                                  "babbling": {"trials": DEMO_TRIALS}}, idempotency_key=f"demo-generate-{robots}-{seed}")
         generate = wait_with_bar(client, generate)
         if generate["state"] != "succeeded":
             raise RuntimeError(f"generation {generate['state']}: {generate['error']}")
         result = generate["result"]
-        print(f"dataset {result['dataset_id']}: {result['robots']} robots, {result['trials']} trials, "
-              f"rejected {result['rejected']}, dropped for falls {result['dropped_for_falls']}")
+        rejected = ", ".join(f"{k} {v}" for k, v in sorted(result["rejected"].items())) or "none"
+        print(f"dataset {result['dataset_id']}: {result['robots']} robots, {result['trials']} trials; "
+              f"rejected: {rejected}; dropped for falls: {result['dropped_for_falls']}")
         trained = _train(client, result["dataset_id"], epochs)
         if trained["state"] != "succeeded":
             raise RuntimeError(f"training {trained['state']}: {trained['error']}")
         model = ModelRegistry(settings.models_dir).get(trained["result"]["model"], trained["result"]["version"])
-        _print_metrics(trained["result"]["metrics"])
+        _print_metrics(trained["result"])
         dataset = Dataset.open(settings.datasets_dir / result["dataset_id"])
         held_out = sorted(model.split().test)
-        _predict_held_out(client, dataset, model.name, held_out[:SHOWN_ROBOTS])
+        _compare_held_out(client, dataset, model.name, held_out[:SHOWN_ROBOTS])
         render = home / "demo" / "robot.png"
         render.parent.mkdir(parents=True, exist_ok=True)
         render.write_bytes(client.download(f"/v1/robots/{held_out[0]}/image.png"))

@@ -65,7 +65,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         "dataset": location, "registry": str(args.registry or _settings().models_dir), "architecture": args.model,
         "name": args.name, "width": args.width, "epochs": args.epochs, "batch_size": args.batch_size,
         "learning_rate": args.lr, "noise_std": args.noise, "split_seed": args.seed, "patience": args.patience,
-        "bf16": args.bf16, "workers": args.workers, "use_gpu": args.gpu, "resume": not args.fresh,
+        "bf16": args.bf16, "workers": args.workers, "use_gpu": args.gpu, "resume": not args.fresh, "mirror": args.mirror,
     }
     try:
         return TrainConfig(**{k: v for k, v in fields.items() if v is not None})
@@ -154,6 +154,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, help=f"default {BATCH_SIZE}")
     p.add_argument("--lr", type=float, help=f"Adam learning rate, default {LEARNING_RATE}")
     p.add_argument("--noise", type=float, help="training-time observation noise, in feature stds")
+    p.add_argument("--mirror", action="store_true", default=None, help="train on mirrored recordings too (legs 1<->4, 2<->3)")
     p.add_argument("--seed", type=int, help="split seed")
     p.add_argument("--patience", type=int, help="epochs without a better validation loss before stopping")
     p.add_argument("--bf16", action="store_true", default=None, help="bfloat16 autocast")

@@ -1,0 +1,13 @@
+"""`morphid demo` end to end on a handful of robots: every stage runs and prints."""
+
+from morphid.services.demo import run_demo
+
+
+def test_demo_runs_every_stage_and_prints_both_identifiers(tmp_path, capsys):
+    run_demo(tmp_path / "home", robots=6, epochs=2, seed=3)
+    out = capsys.readouterr().out
+    assert "dataset demo-6-3: 6 robots, 12 trials" in out
+    assert "training robots" in out and "held-out robots" in out
+    assert "the classifier (om-pose-demo) beside identify (no model)" in out
+    assert "whole robot right: classifier" in out and "identify 1/1" in out
+    assert (tmp_path / "home" / "demo" / "robot.png").stat().st_size > 1000
