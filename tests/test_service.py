@@ -59,6 +59,14 @@ def test_generate_job_runs_to_success_and_the_dataset_reads(server, client):
     assert job["id"] in [j["id"] for j in listed]
 
 
+def test_an_empty_idempotency_key_is_refused_and_times_keep_their_zone(server):
+    headers = {"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": ""}
+    assert httpx.post(f"{server.url}/v1/jobs", json=TINY, headers=headers).status_code == 422
+    job = httpx.post(f"{server.url}/v1/jobs", json={**TINY, "seed": 77}, headers={"Authorization": f"Bearer {TOKEN}"}).json()
+    again = httpx.get(f"{server.url}/v1/jobs/{job['id']}").json()
+    assert again["created_at"] == job["created_at"] and again["created_at"].endswith(("Z", "+00:00"))
+
+
 def test_idempotency_key(server, client):
     spec = {**TINY, "seed": 6}
     first = client.submit(spec, idempotency_key="abc")
@@ -89,6 +97,10 @@ def test_mutations_need_the_token(server):
         ({"kind": "generate", "robots": 200_000}, 413, "robots"),
         ({"kind": "generate", "robots": 2, "babbling": {"trials": 1000}}, 413, "trials"),
         ({"kind": "rollout", "sample_job": "nope"}, 422, "sample_job"),
+        (b'{"kind": "generate", "robots": NaN}', 422, "robots"),
+        (b'{"kind": "generate", "robots": 2, "seed": 1e400}', 422, "seed"),
+        (b'{"kind": "generate", "robots": 2, "babbling": {"gait_ranges": [[-Infinity, 1]]}}', 422, "gait_ranges"),
+        ({"kind": "generate", "robots": 2, "babbling": {"gait_ranges": [[-1e308, 1.0]] * 10}}, 422, "gait_ranges"),
     ],
 )
 def test_bad_bodies_get_4xx_naming_the_field(server, body, status, field):
@@ -110,6 +122,7 @@ def test_bad_paths_are_4xx(server):
     assert httpx.get(f"{server.url}/v1/datasets/..%2F..%2Fetc").status_code in (404, 422)
     assert httpx.get(f"{server.url}/v1/datasets/Bad!Id").status_code == 422
     assert httpx.get(f"{server.url}/v1/jobs", params={"cursor": "zzz"}).status_code == 422
+    assert httpx.get(f"{server.url}/v1/jobs", params={"cursor": "OTk5OTk5OTk5OTk5OTk5OTk5OTk5OTk5OQ=="}).status_code == 422
     bad = httpx.get(f"{server.url}/v1/robots/1_2_3/urdf")
     assert bad.status_code == 422 and "16 integers" in bad.text
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from morphid.schemas.constants import (
@@ -14,12 +16,13 @@ from morphid.schemas.constants import (
 )
 
 NUM_GAIT_PARAMETERS = len(GAIT_PARAMETER_RANGES)
+GAIT_PARAMETER_LIMIT = 2 * math.pi  # |bound|: a phase past a full turn, or an amplitude past the +-1 target range, means nothing more
 
 
 class BabblingSettings(BaseModel):
     """How each robot babbles. Unknown fields are errors, so a typo cannot pass unnoticed."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     trials: int = Field(DEFAULT_TRIALS, ge=1, le=1000, description="recorded trials per robot")
     steps: int = Field(DEFAULT_STEPS, ge=1, le=1000, description="gait cycles per trial")
@@ -34,6 +37,9 @@ class BabblingSettings(BaseModel):
         if len(ranges) != NUM_GAIT_PARAMETERS:
             raise ValueError(f"needs {NUM_GAIT_PARAMETERS} (low, high) pairs, got {len(ranges)}")
         for i, (low, high) in enumerate(ranges):
+            if not (abs(low) <= GAIT_PARAMETER_LIMIT and abs(high) <= GAIT_PARAMETER_LIMIT):
+                raise ValueError(f"p{i}: ({low}, {high}) must lie in +-{GAIT_PARAMETER_LIMIT:.4f} "
+                                 "(amplitudes are normalised targets, phases radians)")
             if not low <= high:
                 raise ValueError(f"p{i}: low {low} is above high {high}")
         return ranges

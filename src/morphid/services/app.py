@@ -6,10 +6,13 @@ import contextlib
 import gc
 import logging
 import time
-from typing import AsyncIterator
+from typing import Any, AsyncIterator
 
+import math
 import anyio.to_thread
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -56,6 +59,23 @@ class BodyLimit:
     async def _too_large(self, send: Send) -> None:
         response = JSONResponse({"detail": f"request body is over this server's limit of {self.max_bytes} bytes"}, status_code=413)
         await response({"type": "http"}, _empty_receive, send)
+
+
+def _finite(value: Any) -> Any:
+    """JSON-safe: a NaN or infinite number in a rejected body is echoed as text."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+async def _validation_error(request: Request, error: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, except that a body holding NaN, Infinity or 1e400 (JSON numbers
+    Python reads as non-finite floats) is described instead of failing to serialise."""
+    return JSONResponse({"detail": _finite(jsonable_encoder(error.errors()))}, status_code=422)
 
 
 class RequestMetrics:
@@ -115,6 +135,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (jobs.router, datasets.router, models.router, identify.router, robots.router, health.router):
         app.include_router(router)
 
+    app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(RequestMetrics)
     return app

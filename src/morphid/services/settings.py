@@ -19,7 +19,7 @@ class Settings(BaseSettings):
     ray_num_cpus: int | None = Field(None, ge=1, description="CPUs of the local Ray (default: all)")
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
-    api_token: str | None = Field(None, description="when set, mutating endpoints need 'Authorization: Bearer <token>'")
+    api_token: str | None = Field(None, min_length=1, description="when set, every POST needs 'Authorization: Bearer <token>' (an empty one is refused)")
     max_robots_per_job: int = Field(100_000, ge=1)
     max_trials_per_robot: int = Field(100, ge=1)
     max_steps_per_trial: int = Field(100, ge=1)

@@ -85,11 +85,22 @@ def _encode_cursor(seq: int) -> str:
     return base64.urlsafe_b64encode(str(seq).encode()).decode()
 
 
+MAX_SEQ = 2**63 - 1  # SQLite's INTEGER
+
+
 def _decode_cursor(cursor: str) -> int:
     try:
-        return int(base64.urlsafe_b64decode(cursor.encode()).decode())
+        seq = int(base64.urlsafe_b64decode(cursor.encode()).decode())
     except (ValueError, UnicodeDecodeError):
-        raise ValueError(f"cursor {cursor!r} is not one this server handed out") from None
+        seq = -1
+    if not 0 <= seq <= MAX_SEQ:
+        raise ValueError(f"cursor {cursor[:40]!r} is not one this server handed out")
+    return seq
+
+
+def _utc(moment: datetime | None) -> datetime | None:
+    """SQLite keeps no time zone: what the store wrote was UTC, so say so on the way out."""
+    return moment.replace(tzinfo=timezone.utc) if moment is not None and moment.tzinfo is None else moment
 
 
 def make_engine(url: str) -> Engine:
@@ -245,6 +256,6 @@ def view(job: JobRow) -> JobView:
         epochs_done=job.epochs_done, epochs_total=job.epochs_total,
     )
     return JobView(id=job.id, kind=job.kind, state=JobState(job.state), spec=job.spec, progress=progress,
-                   created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at,
+                   created_at=_utc(job.created_at), started_at=_utc(job.started_at), finished_at=_utc(job.finished_at),
                    error=job.error, result=job.result)
 

@@ -12,7 +12,6 @@ combinations before they are replayed.
 
 from __future__ import annotations
 
-import heapq
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -108,7 +107,7 @@ def ranked_codes(leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prio
         (a.score + b.score + _prior_cost(prior, a.leg, b.leg), a, b)
         for a in leg1 for b in leg2 if a.leg.face != b.leg.face
     ]
-    for _, a, b in heapq.nsmallest(len(pairs), pairs, key=lambda p: p[0]):
+    for _, a, b in sorted(pairs, key=lambda p: p[0]):
         yield RobotCode.from_right_legs(a.leg, b.leg), (a.ground_m + b.ground_m) / 2
 
 

@@ -94,7 +94,7 @@ def _check_sample_job(spec, jobs: JobStore) -> None:
 def submit_job(
     response: Response,
     spec: Annotated[JobSpec, Body(examples=[{"kind": "generate", "robots": 20, "seed": 1}])],
-    idempotency_key: str | None = Header(None, max_length=200),
+    idempotency_key: str | None = Header(None, min_length=1, max_length=200),
     jobs: JobStore = Depends(store),
     config: Settings = Depends(settings),
 ) -> JobView:
