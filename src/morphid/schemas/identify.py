@@ -28,7 +28,7 @@ class IdentifySettings(BaseModel):
     ground_height_m: float | None = Field(
         0.0, ge=-GROUND_LIMIT_M, le=GROUND_LIMIT_M,
         description="height of the ground in the recording's frame; null: unknown, fitted per candidate")
-    max_replays: int = Field(DEFAULT_MAX_REPLAYS, ge=1, le=MAX_REPLAYS, description="physics replays before giving up on certifying")
+    max_replays: int = Field(DEFAULT_MAX_REPLAYS, ge=2, le=MAX_REPLAYS, description="physics replays before giving up on certifying (a certificate needs the runner-up replayed too)")
     replay_substeps: int = Field(DEFAULT_REPLAY_SUBSTEPS, ge=1, le=MAX_REPLAY_SUBSTEPS, description="sub-steps of the first trial replayed")
 
 

@@ -28,6 +28,7 @@ from morphid.workers.sim import PhysicsSession
 
 REPORTED_PER_LEG = 5
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
+CERTIFY_MARGIN = 1.5  # the runner-up's replay error over the answer's, at least (bench/identify.py)
 _CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
 
 
@@ -130,24 +131,29 @@ def identify(session: PhysicsSession, trials: list[Trial], settings: IdentifySet
 
 def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidate], leg2: list[LegCandidate],
             settings: IdentifySettings, prior: Prior | None, kinematic_s: float) -> Identification:
-    """The replay stage over the legs' candidates, best combination first."""
+    """The replay stage over the legs' candidates, best combination first.
+
+    A code is certified when its replay is within the threshold and it is unique: every
+    other code replayed so far (at least the runner-up) strays CERTIFY_MARGIN times as far.
+    Under noise a wrong code can come within the threshold too, so a threshold alone
+    would certify by luck of the ranking.
+    """
     start = time.process_time()
     threshold = certify_threshold(settings.noise)
-    best: tuple[float, RobotCode] | None = None
-    replays = 0
+    errors: list[tuple[float, RobotCode]] = []
     for code, ground_m in ranked_codes(leg1, leg2, prior):
-        if replays >= settings.max_replays:
+        if len(errors) >= settings.max_replays or _unique(errors, threshold):
             break
-        error = replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise)
-        replays += 1
-        if best is None or error < best[0]:
-            best = (error, code)
-        if error <= threshold:
-            break
-    assert best is not None  # 24 x 24 candidates always hold a pair on distinct faces
-    error, code = best
-    certified = error <= threshold
+        errors.append((replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise), code))
+        errors.sort(key=lambda e: e[0])
+    certified = _unique(errors, threshold)
+    error, code = errors[0]
     return Identification(
-        code, certified, error, threshold, replays, "certified" if certified else "replay_budget",
+        code, certified, error, threshold, len(errors), "certified" if certified else "replay_budget",
         (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
     )
+
+
+def _unique(errors: list[tuple[float, RobotCode]], threshold: float) -> bool:
+    """The best replay (errors sorted) is within the threshold and the next is far off."""
+    return len(errors) >= 2 and errors[0][0] <= threshold and errors[1][0] >= CERTIFY_MARGIN * errors[0][0]
