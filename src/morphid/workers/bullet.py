@@ -1,4 +1,5 @@
-"""PyBullet, imported so that its C banners stay off our stdout (which may carry JSON lines)."""
+"""PyBullet, imported so that its C banners stay off our stdout (which may carry JSON lines)
+and stderr (where a user's errors and progress go)."""
 
 from __future__ import annotations
 
@@ -9,20 +10,23 @@ from typing import Iterator
 
 
 @contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Point fd 1 at /dev/null while PyBullet's C code prints its banners."""
-    saved = os.dup(1)
+def quiet_stdout(fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """Point the file descriptors (default: stdout) at /dev/null while PyBullet's C code
+    prints its banners."""
+    saved = [os.dup(fd) for fd in fds]
     with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
+        for fd in fds:
+            os.dup2(devnull.fileno(), fd)
     try:
         yield
     finally:
         ctypes.CDLL(None).fflush(None)  # C stdio buffers would otherwise flush at exit
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip(fds, saved):
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
-with quiet_stdout():
+with quiet_stdout((1, 2)):  # the build-time banner goes to stderr
     import pybullet
     import pybullet_data
     from pybullet_utils.bullet_client import BulletClient
