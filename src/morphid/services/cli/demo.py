@@ -13,7 +13,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_ROBOTS = 240  # 2 trials each: about 7 minutes of physics on 2 cores
+DEMO_ROBOTS = 400  # 2 trials each: about 10 minutes of physics on 2 cores
 DEMO_EPOCHS = 60
 
 
