@@ -93,6 +93,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
 def cmd_list(args: argparse.Namespace) -> int:
     def call() -> int:
         page = _client(args).jobs(args.state, args.limit, args.cursor)
+        if not page["jobs"]:
+            print(f"no {args.state + ' ' if args.state else ''}jobs on {args.server}", file=sys.stderr)
         for job in page["jobs"]:
             p = job["progress"]
             print(f"{job['id']}  {job['kind']:<8} {job['state']:<9} robots {p['robots_done']}/{p['robots_total']}  {job['created_at']}")
