@@ -136,22 +136,27 @@ def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidat
     A code is certified when its replay is within the threshold and it is unique: every
     other code replayed so far (at least the runner-up) strays CERTIFY_MARGIN times as far.
     Under noise a wrong code can come within the threshold too, so a threshold alone
-    would certify by luck of the ranking.
+    would certify by luck of the ranking. Without a certificate the answer is the
+    kinematic stage's best code: under noise its ranking is surer than a replay.
     """
     start = time.process_time()
     threshold = certify_threshold(settings.noise)
-    errors: list[tuple[float, RobotCode]] = []
+    replayed: list[tuple[float, RobotCode]] = []  # in ranking order
     for code, ground_m in ranked_codes(leg1, leg2, prior):
-        if len(errors) >= settings.max_replays or _unique(errors, threshold):
+        if len(replayed) >= settings.max_replays or _unique(sorted(replayed, key=_error), threshold):
             break
-        errors.append((replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise), code))
-        errors.sort(key=lambda e: e[0])
-    certified = _unique(errors, threshold)
-    error, code = errors[0]
+        replayed.append((replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise), code))
+    by_error = sorted(replayed, key=_error)
+    certified = _unique(by_error, threshold)
+    error, code = by_error[0] if certified else replayed[0]
     return Identification(
-        code, certified, error, threshold, len(errors), "certified" if certified else "replay_budget",
+        code, certified, error, threshold, len(replayed), "certified" if certified else "replay_budget",
         (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
     )
+
+
+def _error(replayed: tuple[float, RobotCode]) -> float:
+    return replayed[0]
 
 
 def _unique(errors: list[tuple[float, RobotCode]], threshold: float) -> bool:
