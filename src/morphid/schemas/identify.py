@@ -14,7 +14,7 @@ from morphid.schemas.predict import RecordingIn
 
 MAX_REPLAYS = 64
 MAX_REPLAY_SUBSTEPS = 160
-DEFAULT_MAX_REPLAYS = 8
+DEFAULT_MAX_REPLAYS = 3  # the answer and the two codes ranked next
 DEFAULT_REPLAY_SUBSTEPS = 4  # a quarter gait cycle: contact events make longer replays chaotic (bench/identify.py)
 GROUND_LIMIT_M = 100.0
 
@@ -28,7 +28,7 @@ class IdentifySettings(BaseModel):
     ground_height_m: float | None = Field(
         0.0, ge=-GROUND_LIMIT_M, le=GROUND_LIMIT_M,
         description="height of the ground in the recording's frame; null: unknown, fitted per candidate")
-    max_replays: int = Field(DEFAULT_MAX_REPLAYS, ge=2, le=MAX_REPLAYS, description="physics replays before giving up on certifying (a certificate needs the runner-up replayed too)")
+    max_replays: int = Field(DEFAULT_MAX_REPLAYS, ge=2, le=MAX_REPLAYS, description="physics replays: the answer, then the next-ranked codes it must be unique against")
     replay_substeps: int = Field(DEFAULT_REPLAY_SUBSTEPS, ge=1, le=MAX_REPLAY_SUBSTEPS, description="sub-steps of the first trial replayed")
 
 
@@ -57,7 +57,7 @@ class IdentifyResponse(BaseModel):
     replay_error: float = Field(description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad)")
     threshold: float = Field(description="certified at or below this replay error")
     replays: int
-    stopped: str = Field(description="'certified' or 'replay_budget'")
+    stopped: str = Field(description="'certified', 'over_threshold' (the answer's replay strays) or 'not_unique' (a next-ranked code replays as well)")
     legs: list[list[LegCandidateOut]] = Field(description="the best 5 candidates of legs 1 and 2 (legs 4 and 3 mirror them)")
     trials: int
     seconds: float = Field(description="CPU seconds: kinematic stage plus replays")

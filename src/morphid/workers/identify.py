@@ -54,7 +54,7 @@ class Identification:
     replay_error: float  # normalised; certified when <= threshold
     threshold: float
     replays: int
-    stopped: str  # "certified" or "replay_budget"
+    stopped: str  # "certified", "over_threshold" (the answer's replay) or "not_unique" (a runner-up's)
     legs: tuple[list[LegCandidate], list[LegCandidate]]  # the best REPORTED_PER_LEG of legs 1 and 2
     kinematic_s: float
     replay_s: float
@@ -131,34 +131,28 @@ def identify(session: PhysicsSession, trials: list[Trial], settings: IdentifySet
 
 def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidate], leg2: list[LegCandidate],
             settings: IdentifySettings, prior: Prior | None, kinematic_s: float) -> Identification:
-    """The replay stage over the legs' candidates, best combination first.
+    """The answer is the best-ranked code; the replay stage decides whether it is certified.
 
-    A code is certified when its replay is within the threshold and it is unique: every
-    other code replayed so far (at least the runner-up) strays CERTIFY_MARGIN times as far.
-    Under noise a wrong code can come within the threshold too, so a threshold alone
-    would certify by luck of the ranking. Without a certificate the answer is the
-    kinematic stage's best code: under noise its ranking is surer than a replay.
+    It is certified when its replay is within the threshold and unique: the next-ranked
+    codes, replayed too (settings.max_replays in all), stray CERTIFY_MARGIN times as far
+    or more. Under noise a wrong code can replay within the threshold, and a chaotic
+    replay can push the true one out of it; two stages that must agree (the geometry
+    ranks it first, physics reproduces it and nothing near it) keep a certificate from
+    resting on either alone.
     """
     start = time.process_time()
     threshold = certify_threshold(settings.noise)
-    replayed: list[tuple[float, RobotCode]] = []  # in ranking order
+    errors: list[float] = []
+    answer: RobotCode | None = None
     for code, ground_m in ranked_codes(leg1, leg2, prior):
-        if len(replayed) >= settings.max_replays or _unique(sorted(replayed, key=_error), threshold):
+        errors.append(replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise))
+        answer = answer or code
+        if errors[0] > threshold or len(errors) >= settings.max_replays or (len(errors) > 1 and errors[-1] < CERTIFY_MARGIN * errors[0]):
             break
-        replayed.append((replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise), code))
-    by_error = sorted(replayed, key=_error)
-    certified = _unique(by_error, threshold)
-    error, code = by_error[0] if certified else replayed[0]
+    assert answer is not None  # 24 x 24 candidates always hold a pair on distinct faces
+    certified = len(errors) == settings.max_replays and errors[0] <= threshold and min(errors[1:]) >= CERTIFY_MARGIN * errors[0]
+    stopped = "certified" if certified else "over_threshold" if errors[0] > threshold else "not_unique"
     return Identification(
-        code, certified, error, threshold, len(replayed), "certified" if certified else "replay_budget",
+        answer, certified, errors[0], threshold, len(errors), stopped,
         (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
     )
-
-
-def _error(replayed: tuple[float, RobotCode]) -> float:
-    return replayed[0]
-
-
-def _unique(errors: list[tuple[float, RobotCode]], threshold: float) -> bool:
-    """The best replay (errors sorted) is within the threshold and the next is far off."""
-    return len(errors) >= 2 and errors[0][0] <= threshold and errors[1][0] >= CERTIFY_MARGIN * errors[0][0]
