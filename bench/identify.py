@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/identify.py --dataset DIR [--robots 100] [--seed S]
         [--levels 0,0.5,1,2,4] [--unknown-ground-levels 0,1] [--model NAME --home DIR]
-        [--skip-shards 0] [--plot docs/img/identify.png] [--json out.json]
+        [--skip-shards 0] [--shards N] [--plot docs/img/identify.png] [--json out.json] [--reuse out.json]
 
 Draws --robots robots at random (seed drawn and printed unless given) from the dataset's
 shards (a committed dataset or a folder of shards still being written), takes each one's
@@ -50,9 +50,10 @@ def scaled(level: float) -> NoiseModel:
                       joint_std_rad=level * CAMERA.joint_std_rad)
 
 
-def draw_robots(folder: Path, count: int, seed: int, skip_shards: int) -> list[Robot]:
-    """`count` distinct robots' first trials, drawn uniformly over the shards on disk."""
-    shards = sorted((folder / "data").glob("shard-*.parquet"))[skip_shards:]
+def draw_robots(folder: Path, count: int, seed: int, skip_shards: int, shards_drawn_from: int) -> list[Robot]:
+    """`count` distinct robots' first trials, drawn uniformly over the first
+    `shards_drawn_from` shards on disk (a run may still be writing more)."""
+    shards = sorted((folder / "data").glob("shard-*.parquet"))[skip_shards:shards_drawn_from]
     rows = [(path, r) for path in shards for r in range(0, pq.read_metadata(path).num_rows)]
     rng = np.random.default_rng(seed)
     robots, seen = [], set()
@@ -83,16 +84,33 @@ def nearest_wrong_error(session: PhysicsSession, trial: Trial, true_code: str, l
     return float("inf")
 
 
-def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int, predictor) -> dict:
+def noisy_trials(robots: list[Robot], level: float, known_ground: bool, seed: int) -> list[Trial]:
+    """The robots' trials as seen at this noise level; the same draws for identify and
+    the classifier. An unknown ground lifts the frame: it is not the simulator's."""
+    rng = np.random.default_rng([seed, int(level * 1000), not known_ground])
+    lift = np.array([0.0, 0.0, 0.0 if known_ground else 0.25])
+    return [Trial(t.targets, t.base_position + lift, t.base_orientation, t.joint_positions)
+            for t in (observed(robot, scaled(level), rng) for robot in robots)]
+
+
+def classifier_level(robots: list[Robot], level: float, seed: int, predictor) -> dict:
+    exact = leg_right = joints_right = 0
+    for robot, trial in zip(robots, noisy_trials(robots, level, True, seed)):
+        answer = predictor.predict_robot(trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW)))
+        truth = RobotCode.parse(robot.code).labels
+        exact += answer.code == robot.code
+        leg_right += answer.labels.leg == truth.leg
+        joints_right += sum(a == b for a, b in zip(answer.labels.joints, truth.joints))
+    n = len(robots)
+    return {"classifier_exact": exact / n, "classifier_leg_acc": leg_right / n, "classifier_jnt_acc": joints_right / (6 * n)}
+
+
+def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int) -> dict:
     noise = scaled(level)
     settings = IdentifySettings(noise=noise, ground_height_m=ground)
-    rng = np.random.default_rng([seed, int(level * 1000), ground is None])
-    exact = certified = wrong_certified = classifier_exact = 0
-    seconds, kinematic, true_errors, wrong_errors, leg_right, joints_right = [], [], [], [], 0, 0
-    lift = 0.0 if ground is not None else 0.25  # unknown ground: the recording's frame is not the simulator's
-    for robot in robots:
-        trial = observed(robot, noise, rng)
-        trial = Trial(trial.targets, trial.base_position + np.array([0.0, 0.0, lift]), trial.base_orientation, trial.joint_positions)
+    exact = certified = wrong_certified = 0
+    seconds, kinematic, true_errors, wrong_errors = [], [], [], []
+    for robot, trial in zip(robots, noisy_trials(robots, level, ground is not None, seed)):
         start = time.process_time()
         legs = kinematic_candidates([trial], settings)
         result = certify(session, [trial], *legs, settings, None, time.process_time() - start)
@@ -106,12 +124,6 @@ def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground
         true_errors.append(result.replay_error if right else replay_error(
             session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise))
         wrong_errors.append(nearest_wrong_error(session, trial, robot.code, legs, settings))
-        if predictor is not None and ground is not None:
-            answer = predictor.predict_robot(trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW)))
-            truth = RobotCode.parse(robot.code).labels
-            classifier_exact += answer.code == robot.code
-            leg_right += answer.labels.leg == truth.leg
-            joints_right += sum(a == b for a, b in zip(answer.labels.joints, truth.joints))
     n = len(robots)
     out = {
         "level": level, "ground": "known" if ground is not None else "unknown", "robots": n,
@@ -122,8 +134,6 @@ def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground
         "wrong_error_min": float(np.min(wrong_errors)), "wrong_error_p05": float(np.quantile(wrong_errors, 0.05)),
         "true_errors": [float(e) for e in true_errors], "wrong_errors": [float(e) for e in wrong_errors],
     }
-    if predictor is not None and ground is not None:
-        out |= {"classifier_exact": classifier_exact / n, "classifier_leg_acc": leg_right / n, "classifier_jnt_acc": joints_right / (6 * n)}
     return out
 
 
@@ -165,14 +175,18 @@ def main() -> None:
     parser.add_argument("--levels", default="0,0.5,1,2,4")
     parser.add_argument("--unknown-ground-levels", default="0,1")
     parser.add_argument("--skip-shards", type=int, default=0, help="leave out the first shards (e.g. those used while tuning)")
+    parser.add_argument("--shards", type=int, help="draw from the first N shards only (default: all on disk; give it to rerun)")
     parser.add_argument("--model", help="a registered classifier to run on the same trials")
     parser.add_argument("--home", type=Path, help="MORPHID_HOME holding models/")
     parser.add_argument("--plot", type=Path, default=Path("docs/img/identify.png"))
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--reuse", type=Path, help="identify rows of an earlier --json run (same seed and robots): only add the classifier")
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
     print(f"seed {seed}", flush=True)
-    robots = draw_robots(args.dataset, args.robots, seed, args.skip_shards)
+    shards = args.shards or len(list((args.dataset / "data").glob("shard-*.parquet")))
+    print(f"robots drawn from shards {args.skip_shards}..{shards - 1}", flush=True)
+    robots = draw_robots(args.dataset, args.robots, seed, args.skip_shards, shards)
     predictor = None
     if args.model:
         from morphid.trainer.predict import Predictor
@@ -180,22 +194,26 @@ def main() -> None:
 
         predictor = Predictor.load(ModelRegistry(args.home / "models").get(args.model).path)
     levels = [(float(v), 0.0) for v in args.levels.split(",")] + [(float(v), None) for v in args.unknown_ground_levels.split(",") if v]
-    rows = []
+    rows = json.loads(args.reuse.read_text())["rows"] if args.reuse else []
     print(f"{'noise':>6} {'ground':>8} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'p50 s':>6} {'kin s':>6} "
-          f"{'true err p50/p95/max':>22} {'wrong err min/p05':>18}" + ("  classifier exact/leg/jnt" if predictor else ""))
+          f"{'true err p50/p95/max':>22} {'wrong err min/p05':>18}")
     with PhysicsSession() as session:
-        for level, ground in levels:
+        for level, ground in levels if not args.reuse else []:
             start = time.perf_counter()
-            r = run_level(session, robots, level, ground, seed, predictor)
+            r = run_level(session, robots, level, ground, seed)
             rows.append(r)
-            extra = f"  {r['classifier_exact']:.2f}/{r['classifier_leg_acc']:.2f}/{r['classifier_jnt_acc']:.2f}" if "classifier_exact" in r else ""
             print(f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d} "
                   f"{r['seconds_p50']:>6.2f} {r['kinematic_s_p50']:>6.2f} "
                   f"{r['true_error_p50']:>7.2f}/{r['true_error_p95']:.2f}/{r['true_error_max']:.2f} "
-                  f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}{extra}  ({time.perf_counter() - start:.0f} s)", flush=True)
+                  f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}  ({time.perf_counter() - start:.0f} s)", flush=True)
+    for r in rows if predictor is not None else []:
+        if r["ground"] == "known":
+            r |= classifier_level(robots, r["level"], seed, predictor)
+            print(f"{r['level']:>6.2f} {args.model}: exact {r['classifier_exact']:.2f}, Leg-Acc {r['classifier_leg_acc']:.2f}, "
+                  f"Jnt-Acc {r['classifier_jnt_acc']:.3f}", flush=True)
     plot(rows, args.plot, args.model)
     if args.json:
-        args.json.write_text(json.dumps({"seed": seed, "rows": rows}, indent=1))
+        args.json.write_text(json.dumps({"seed": seed, "shards": shards, "rows": rows}, indent=1))
     print(f"plot: {args.plot}")
 
 

@@ -66,7 +66,7 @@ def test_euler_orientation_and_feature_windows_give_the_same_answer(served):
         del trial["base_orientation"]
     by_euler = _post(server, "/v1/models/tiny-om/predict", euler).json()
     windows = dataset.arrays()
-    features = windows["features"][np.asarray(windows["code"]) == code].tolist()
+    features = windows["features"][np.asarray(windows["code"]) == code][..., :30].tolist()  # the spec's 30 features
     by_features = _post(server, "/v1/models/tiny-om/predict", {"features": features}).json()
     assert quaternion["code"] == by_euler["code"] == by_features["code"]
     assert math.isclose(quaternion["confidence"], by_features["confidence"], rel_tol=1e-4)
