@@ -185,3 +185,28 @@ def test_a_mirrored_recording_is_the_same_robot(robots):
         for leg, s in zip(code.legs[:2], scores):
             f, c1, c2, c3 = np.unravel_index(int(s.nll.argmin()), s.nll.shape)
             assert (RIGHT_FACES[f], c1, c2, c3) == (leg.face, leg.c1, leg.c2, leg.c3)
+
+
+def test_a_robot_with_one_joint_turned_is_found_as_the_new_robot(session, robots):
+    """The paper's motivation: a module turned by 30 degrees. The recording of the changed
+    robot identifies as the changed code, not the one it was built from."""
+    from morphid.workers.posture import find_rest_posture
+
+    code, _, _ = robots[0]
+    for head in range(6):
+        legs = [code.legs[0], code.legs[1]]
+        leg = legs[head // 3]
+        joints = list(leg.joints)
+        joints[head % 3] = (joints[head % 3] + 1) % 12
+        legs[head // 3] = LegCode(leg.face, *joints)
+        changed = RobotCode.from_right_legs(*legs)
+        verdict = find_rest_posture(session, changed, np.random.default_rng(head))
+        if verdict.accepted:
+            break
+    else:
+        pytest.skip("none of the six one-joint changes of this robot stands")
+    recording = babble_robot(session.load(changed), verdict.posture, BabblingSettings(trials=1, steps=2), SEED, (9, head))
+    assert not recording.dropped
+    trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
+    result = identify(session, trials)
+    assert str(result.code) == str(changed) != str(code) and result.certified
