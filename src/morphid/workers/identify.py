@@ -28,7 +28,8 @@ from morphid.workers.sim import PhysicsSession
 
 REPORTED_PER_LEG = 5
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
-CERTIFY_MARGIN = 1.5  # the runner-up's replay error over the answer's, at least (bench/identify.py)
+CERTIFY_MARGIN = 1.5  # the next codes' replay error over the answer's, at least ...
+CERTIFY_GAP = 1.0  # ... and this much more, in noise units: under heavy noise every code replays at ~1 (bench/identify.py)
 _CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
 
 
@@ -135,7 +136,7 @@ def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidat
 
     It is certified when its replay is within the threshold and unique: the next-ranked
     codes, replayed too (settings.max_replays in all), stray CERTIFY_MARGIN times as far
-    or more. Under noise a wrong code can replay within the threshold, and a chaotic
+    and CERTIFY_GAP further or more. Under noise a wrong code can replay within the threshold, and a chaotic
     replay can push the true one out of it; two stages that must agree (the geometry
     ranks it first, physics reproduces it and nothing near it) keep a certificate from
     resting on either alone.
@@ -147,12 +148,17 @@ def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidat
     for code, ground_m in ranked_codes(leg1, leg2, prior):
         errors.append(replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise))
         answer = answer or code
-        if errors[0] > threshold or len(errors) >= settings.max_replays or (len(errors) > 1 and errors[-1] < CERTIFY_MARGIN * errors[0]):
+        if errors[0] > threshold or len(errors) >= settings.max_replays or (len(errors) > 1 and not _far(errors[-1], errors[0])):
             break
     assert answer is not None  # 24 x 24 candidates always hold a pair on distinct faces
-    certified = len(errors) == settings.max_replays and errors[0] <= threshold and min(errors[1:]) >= CERTIFY_MARGIN * errors[0]
+    certified = len(errors) == settings.max_replays and errors[0] <= threshold and all(_far(e, errors[0]) for e in errors[1:])
     stopped = "certified" if certified else "over_threshold" if errors[0] > threshold else "not_unique"
     return Identification(
         answer, certified, errors[0], threshold, len(errors), stopped,
         (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
     )
+
+
+def _far(other: float, answer: float) -> bool:
+    """Another code's replay error is clearly worse than the answer's."""
+    return other >= CERTIFY_MARGIN * answer and other >= answer + CERTIFY_GAP
