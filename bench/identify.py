@@ -31,6 +31,7 @@ from morphid.schemas.features import trial_inputs
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel, add_noise
+from morphid.services.identification import features_prior
 from morphid.workers.identify import certify, kinematic_candidates, ranked_codes
 from morphid.workers.replay import Trial, replay_error
 from morphid.workers.sim import PhysicsSession
@@ -93,10 +94,14 @@ def noisy_trials(robots: list[Robot], level: float, known_ground: bool, seed: in
             for t in (observed(robot, scaled(level), rng) for robot in robots)]
 
 
+def _inputs(trial: Trial) -> np.ndarray:
+    return trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW))
+
+
 def classifier_level(robots: list[Robot], level: float, seed: int, predictor) -> dict:
     exact = leg_right = joints_right = 0
     for robot, trial in zip(robots, noisy_trials(robots, level, True, seed)):
-        answer = predictor.predict_robot(trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW)))
+        answer = predictor.predict_robot(_inputs(trial))
         truth = RobotCode.parse(robot.code).labels
         exact += answer.code == robot.code
         leg_right += answer.labels.leg == truth.leg
@@ -105,7 +110,8 @@ def classifier_level(robots: list[Robot], level: float, seed: int, predictor) ->
     return {"classifier_exact": exact / n, "classifier_leg_acc": leg_right / n, "classifier_jnt_acc": joints_right / (6 * n)}
 
 
-def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int) -> dict:
+def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int, prior_model=None) -> dict:
+    """identify on every robot at this noise; with prior_model, its probabilities order the candidates."""
     noise = scaled(level)
     settings = IdentifySettings(noise=noise, ground_height_m=ground)
     exact = certified = wrong_certified = 0
@@ -113,7 +119,8 @@ def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground
     for robot, trial in zip(robots, noisy_trials(robots, level, ground is not None, seed)):
         start = time.process_time()
         legs = kinematic_candidates([trial], settings)
-        result = certify(session, [trial], *legs, settings, None, time.process_time() - start)
+        prior = None if prior_model is None else features_prior(prior_model, _inputs(trial))
+        result = certify(session, [trial], *legs, settings, prior, time.process_time() - start)
         right = str(result.code) == robot.code
         exact += right
         certified += result.certified
@@ -126,7 +133,7 @@ def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground
         wrong_errors.append(nearest_wrong_error(session, trial, robot.code, legs, settings))
     n = len(robots)
     out = {
-        "level": level, "ground": "known" if ground is not None else "unknown", "robots": n,
+        "level": level, "ground": ("known" if ground is not None else "unknown") + ("+prior" if prior_model else ""), "robots": n,
         "exact": exact / n, "certified": certified / n, "wrong_certified": wrong_certified,
         "seconds_p50": float(np.median(seconds)), "kinematic_s_p50": float(np.median(kinematic)),
         "true_error_p50": float(np.median(true_errors)), "true_error_p95": float(np.quantile(true_errors, 0.95)),
@@ -144,7 +151,7 @@ def plot(rows: list[dict], path: Path, model: str | None) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for ground, style in (("known", "-"), ("unknown", "--")):
+    for ground, style in (("known", "-"), ("unknown", "--"), ("known+prior", ":")):
         part = [r for r in rows if r["ground"] == ground]
         if part:
             x = [r["level"] for r in part]
@@ -180,6 +187,7 @@ def main() -> None:
     parser.add_argument("--home", type=Path, help="MORPHID_HOME holding models/")
     parser.add_argument("--plot", type=Path, default=Path("docs/img/identify.png"))
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--prior-levels", default="", help="with --model: also identify at these levels with its probabilities as the prior")
     parser.add_argument("--reuse", type=Path, help="identify rows of an earlier --json run (same seed and robots): only add the classifier")
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
@@ -206,8 +214,13 @@ def main() -> None:
                   f"{r['seconds_p50']:>6.2f} {r['kinematic_s_p50']:>6.2f} "
                   f"{r['true_error_p50']:>7.2f}/{r['true_error_p95']:.2f}/{r['true_error_max']:.2f} "
                   f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}  ({time.perf_counter() - start:.0f} s)", flush=True)
+    with PhysicsSession() as session:
+        for level in (float(v) for v in args.prior_levels.split(",") if v and predictor is not None):
+            r = run_level(session, robots, level, 0.0, seed, predictor)
+            rows.append(r)
+            print(f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d}", flush=True)
     for r in rows if predictor is not None else []:
-        if r["ground"] == "known":
+        if r["ground"] == "known" and "classifier_exact" not in r:
             r |= classifier_level(robots, r["level"], seed, predictor)
             print(f"{r['level']:>6.2f} {args.model}: exact {r['classifier_exact']:.2f}, Leg-Acc {r['classifier_leg_acc']:.2f}, "
                   f"Jnt-Acc {r['classifier_jnt_acc']:.3f}", flush=True)
