@@ -57,7 +57,7 @@ class IdentifyResponse(BaseModel):
     replay_error: float = Field(description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad)")
     threshold: float = Field(description="certified at or below this replay error")
     replays: int
-    stopped: str = Field(description="'certified', 'over_threshold' (the answer's replay strays) or 'not_unique' (a next-ranked code replays as well)")
+    stopped: str = Field(description="'certified', 'over_threshold' (the answer's replay strays), 'not_unique' (a next-ranked code replays as well) or 'noise_too_high' (above ~2x camera noise nothing is certified)")
     legs: list[list[LegCandidateOut]] = Field(description="the best 5 candidates of legs 1 and 2 (legs 4 and 3 mirror them)")
     trials: int
     seconds: float = Field(description="CPU seconds: kinematic stage plus replays")

@@ -30,6 +30,7 @@ REPORTED_PER_LEG = 5
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
 CERTIFY_MARGIN = 1.5  # the next codes' replay error over the answer's, at least ...
 CERTIFY_GAP = 1.0  # ... and this much more, in noise units: under heavy noise every code replays at ~1 (bench/identify.py)
+MAX_CERTIFIED_HEIGHT_NOISE_M = 0.008  # certificates were measured sound up to 2x camera noise (7 mm); at 4x (13.5 mm) they were not
 _CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
 
 
@@ -55,7 +56,7 @@ class Identification:
     replay_error: float  # normalised; certified when <= threshold
     threshold: float
     replays: int
-    stopped: str  # "certified", "over_threshold" (the answer's replay) or "not_unique" (a runner-up's)
+    stopped: str  # "certified", "over_threshold" (the answer's replay), "not_unique" (a runner-up's), "noise_too_high"
     legs: tuple[list[LegCandidate], list[LegCandidate]]  # the best REPORTED_PER_LEG of legs 1 and 2
     kinematic_s: float
     replay_s: float
@@ -139,20 +140,23 @@ def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidat
     and CERTIFY_GAP further or more. Under noise a wrong code can replay within the threshold, and a chaotic
     replay can push the true one out of it; two stages that must agree (the geometry
     ranks it first, physics reproduces it and nothing near it) keep a certificate from
-    resting on either alone.
+    resting on either alone. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height noise the
+    replay cannot tell codes apart and nothing is certified.
     """
     start = time.process_time()
     threshold = certify_threshold(settings.noise)
+    certifiable = height_noise_m(settings.noise) <= MAX_CERTIFIED_HEIGHT_NOISE_M
     errors: list[float] = []
     answer: RobotCode | None = None
     for code, ground_m in ranked_codes(leg1, leg2, prior):
         errors.append(replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise))
         answer = answer or code
-        if errors[0] > threshold or len(errors) >= settings.max_replays or (len(errors) > 1 and not _far(errors[-1], errors[0])):
+        if not certifiable or errors[0] > threshold or len(errors) >= settings.max_replays or (len(errors) > 1 and not _far(errors[-1], errors[0])):
             break
     assert answer is not None  # 24 x 24 candidates always hold a pair on distinct faces
-    certified = len(errors) == settings.max_replays and errors[0] <= threshold and all(_far(e, errors[0]) for e in errors[1:])
-    stopped = "certified" if certified else "over_threshold" if errors[0] > threshold else "not_unique"
+    certified = certifiable and len(errors) == settings.max_replays and errors[0] <= threshold and all(_far(e, errors[0]) for e in errors[1:])
+    stopped = ("certified" if certified else "noise_too_high" if not certifiable
+               else "over_threshold" if errors[0] > threshold else "not_unique")
     return Identification(
         answer, certified, errors[0], threshold, len(errors), stopped,
         (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]), kinematic_s, time.process_time() - start,
