@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from morphid.schemas.dataset_format import DATA_DIR, field_shape
-from morphid.schemas.features import trial_features
+from morphid.schemas.features import NUM_INPUTS, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main
 from morphid.trainer.dataset import Dataset
@@ -38,15 +38,16 @@ def test_dataset_reads_without_morphid(two_workers):
 
 def test_shapes_dtypes_and_features(two_workers):
     arrays = two_workers.arrays()
-    assert arrays["features"].shape == (8, 32, 30) and arrays["features"].dtype == np.float32
+    assert arrays["features"].shape == (8, 32, NUM_INPUTS) and arrays["features"].dtype == np.float32
     assert arrays["labels"].shape == (8, 7)
     trials = two_workers.trials()
     raw = {name: np.stack(trials.column(name).to_numpy(zero_copy_only=False)) for name in ("targets", "base_position", "base_orientation", "joint_positions")}
     shapes = {"targets": (32, 12), "base_position": (33, 3), "base_orientation": (33, 4), "joint_positions": (33, 12)}
-    direct = trial_features(*(raw[k].reshape(-1, *shapes[k]) for k in shapes))
-    np.testing.assert_array_equal(arrays["features"], direct)
+    recorded = [raw[k].reshape(-1, *shapes[k]) for k in shapes]
+    np.testing.assert_array_equal(arrays["features"], trial_inputs(*recorded))
+    np.testing.assert_array_equal(arrays["features"][..., :30], trial_features(*recorded))
     # the robots really moved: joint positions change and the commanded targets vary
-    assert np.ptp(arrays["features"][:, :, 18:], axis=1).max() > 0.1
+    assert np.ptp(arrays["features"][:, :, 18:30], axis=1).max() > 0.1
     info = two_workers.info
     assert info.counts.robots == 4 and info.counts.trials == 8
 

@@ -54,7 +54,7 @@ def test_generate_job_runs_to_success_and_the_dataset_reads(server, client):
     assert shown["robots"] == 2 and shown["trials"] == 2
     assert dataset_id in [d["id"] for d in client.get("/v1/datasets")]
     data = Dataset.open(server.home / "datasets" / dataset_id, verify=True).arrays()
-    assert data["features"].shape == (2, 16, 30)
+    assert data["features"].shape == (2, 16, 33)  # the spec's 30 features and the base's pose
     listed = client.jobs(state="succeeded")["jobs"]
     assert job["id"] in [j["id"] for j in listed]
 
