@@ -3,11 +3,11 @@
 Two stages, each doing what it is good at. The kinematic stage (contact_scoring) ranks
 all 10,368 candidates of each right leg by how their geometry meets the ground over every
 frame, which finds the true leg first almost always but cannot prove it. The replay stage
-(replay) proves it: it simulates the best combinations of the two legs' candidates and
-certifies the first whose replay matches the recording within what its noise explains.
-Replay alone cannot search (the error landscape is rugged); kinematics alone cannot
-certify. An optional prior (a classifier's per-head log-probabilities) reorders the
-combinations before they are replayed.
+(replay) checks it: it simulates the best-ranked code and the next ones, and certifies the
+answer when its replay matches the recording within what the noise explains and theirs
+do not. Replay alone cannot search (the error landscape is rugged); kinematics alone
+cannot certify. An optional prior (a classifier's per-head log-probabilities) reorders
+the combinations before they are replayed.
 """
 
 from __future__ import annotations
@@ -137,10 +137,10 @@ def certify(session: PhysicsSession, trials: list[Trial], leg1: list[LegCandidat
 
     It is certified when its replay is within the threshold and unique: the next-ranked
     codes, replayed too (settings.max_replays in all), stray CERTIFY_MARGIN times as far
-    and CERTIFY_GAP further or more. Under noise a wrong code can replay within the threshold, and a chaotic
-    replay can push the true one out of it; two stages that must agree (the geometry
-    ranks it first, physics reproduces it and nothing near it) keep a certificate from
-    resting on either alone. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height noise the
+    and CERTIFY_GAP further or more. Under noise a wrong code can replay within the
+    threshold, and a chaotic replay can push the true one out of it; two stages that must
+    agree (the geometry ranks it first, physics reproduces it and nothing near it) keep a
+    certificate from resting on either alone. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height noise the
     replay cannot tell codes apart and nothing is certified.
     """
     start = time.process_time()
