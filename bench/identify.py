@@ -150,26 +150,30 @@ def plot(rows: list[dict], path: Path, model: str | None) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    levels = sorted({r["level"] for r in rows})
+    where = {level: i for i, level in enumerate(levels)}  # evenly spaced: the levels double
+    fig, ax = plt.subplots(figsize=(10.5, 4.4))
     for ground, style in (("known", "-"), ("unknown", "--"), ("known+prior", ":")):
         part = [r for r in rows if r["ground"] == ground]
         if part:
-            x = [r["level"] for r in part]
+            x = [where[r["level"]] for r in part]
             ax.plot(x, [r["exact"] for r in part], "o" + style, color="C0", label=f"identify, exact robot ({ground} ground)")
             ax.plot(x, [r["certified"] for r in part], "s" + style, color="C2", alpha=0.7, label=f"identify, certified ({ground} ground)")
     part = [r for r in rows if "classifier_exact" in r]
     if part:
-        x = [r["level"] for r in part]
-        ax.plot(x, [r["classifier_exact"] for r in part], "^-", color="C3", label=f"{model}, exact robot")
-        ax.plot(x, [r["classifier_jnt_acc"] for r in part], "v:", color="C3", label=f"{model}, Jnt-Acc")
-    ax.axvline(1.0, color="grey", lw=0.8, ls=":")
-    ax.text(1.02, 0.03, "camera + encoders\n2 mm, 0.5°, 0.1°", fontsize=8, color="grey")
-    ax.set_xscale("symlog", linthresh=0.25)
-    ax.set_xlabel("noise, multiples of (2 mm, 0.5°, 0.1°)")
+        x = [where[r["level"]] for r in part]
+        ax.plot(x, [r["classifier_leg_acc"] for r in part], "^-", color="C3", label=f"{model}: Leg-Acc")
+        ax.plot(x, [r["classifier_jnt_acc"] for r in part], "v:", color="C3", label=f"{model}: Jnt-Acc")
+        ax.plot(x, [r["classifier_exact"] for r in part], "x-", color="C3", alpha=0.6, label=f"{model}: exact robot")
+    if 1.0 in where:
+        ax.axvline(where[1.0], color="grey", lw=0.8, ls=":")
+        ax.text(where[1.0] + 0.05, 0.45, "camera + encoders\n2 mm, 0.5°, 0.1°", fontsize=8, color="grey")
+    ax.set_xticks(range(len(levels)), [f"{level:g}x" for level in levels])
+    ax.set_xlabel("noise, multiples of (2 mm, 0.5°, 0.1°) per frame")
     ax.set_ylabel("fraction of robots")
     ax.set_ylim(-0.02, 1.05)
     ax.set_title(f"identify from one trial, {rows[0]['robots']} robots")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
