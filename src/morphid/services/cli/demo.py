@@ -18,7 +18,7 @@ DEMO_EPOCHS = 60
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    p = commands.add_parser("demo", help="run the whole pipeline on embedded defaults (about 15 minutes on 2 cores)")
+    p = commands.add_parser("demo", help="run the whole pipeline on embedded defaults (about 11 minutes on 2 cores)")
     p.add_argument("--home", type=Path, default=Path(".morphid-demo"), help="home folder of the demo's coordinator")
     p.add_argument("--robots", type=int, default=DEMO_ROBOTS, help=f"robots to generate (default {DEMO_ROBOTS})")
     p.add_argument("--epochs", type=int, default=DEMO_EPOCHS, help=f"at most, early stopping may end sooner (default {DEMO_EPOCHS})")
