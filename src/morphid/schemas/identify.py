@@ -36,6 +36,10 @@ class IdentifyRequest(RecordingIn, IdentifySettings):
     model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
     version: int | None = Field(None, ge=1, description="of `model`; default: its latest")
 
+    def settings(self) -> IdentifySettings:
+        """How to identify, without the recording and the model."""
+        return IdentifySettings(**{name: getattr(self, name) for name in IdentifySettings.model_fields})
+
     @model_validator(mode="after")
     def _trials_only(self) -> IdentifyRequest:
         if self.trials is None:

@@ -7,7 +7,7 @@ import asyncio
 from fastapi import APIRouter, Depends, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 
-from morphid.schemas.identify import IdentifyRequest, IdentifyResponse, IdentifySettings
+from morphid.schemas.identify import IdentifyRequest, IdentifyResponse
 from morphid.services.api.deps import field_error, require_token
 from morphid.services.identification import model_prior, recording_trials
 from morphid.services.metrics import PREDICTIONS, PREDICT_SECONDS
@@ -36,8 +36,7 @@ async def identify_robot(body: IdentifyRequest, models: ModelCache = Depends(cac
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None
     except (RecordingError, ValueError) as e:
         raise field_error("", str(e)) from None
-    settings = IdentifySettings(**{name: getattr(body, name) for name in IdentifySettings.model_fields})
-    result = await asyncio.wrap_future(identify_task.remote(trials, settings, prior).future())
+    result = await asyncio.wrap_future(identify_task.remote(trials, body.settings(), prior).future())
     PREDICTIONS.labels("identify", body.model or "").inc()
     PREDICT_SECONDS.labels("identify").observe(result.seconds)
     return result.response(len(trials), body.model)

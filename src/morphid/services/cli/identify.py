@@ -40,7 +40,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
     from tqdm import tqdm
 
-    from morphid.schemas.identify import IdentifySettings
     from morphid.services.identification import model_prior, recording_trials
     from morphid.services.prediction import ModelCache, RecordingError
     from morphid.services.settings import Settings
@@ -63,8 +62,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise UsageError(message) from None
     with PhysicsSession() as session:
         for (true_code, request, trials), prior in tqdm(list(zip(work, priors)), unit="robot", file=sys.stderr, disable=len(work) < 2):
-            settings = IdentifySettings(**{name: getattr(request, name) for name in IdentifySettings.model_fields})
-            out = identify(session, trials, settings, prior).response(len(trials), args.model).model_dump(exclude_none=True)
+            out = identify(session, trials, request.settings(), prior).response(len(trials), args.model).model_dump(exclude_none=True)
             if true_code is not None:
                 out["true_code"] = true_code
             print(json.dumps(out), flush=True)
