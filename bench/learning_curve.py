@@ -109,10 +109,12 @@ def view(source: Path, shards: range, root: Path, seed: int) -> Dataset:
 
 
 def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Namespace) -> TrainConfig:
-    architecture, *augmentations = model.split("+")
+    variant, _, width = model.partition("@")
+    architecture, *augmentations = variant.split("+")
     return TrainConfig(
         dataset=dataset.root, registry=str(registry), architecture=architecture,
-        name=f"{model.replace('+', '-')}-{dataset.info.counts.robots}", width=args.width, epochs=args.epochs,
+        name=f"{model.replace('+', '-').replace('@', '-w')}-{dataset.info.counts.robots}",
+        width=int(width) if width else args.width, epochs=args.epochs,
         learning_rate=args.learning_rate, patience=args.patience, test_fraction=0.02, val_fraction=0.1,
         mirror="mirror" in augmentations, noise_std=NOISE_STD if "noise" in augmentations else 0.0, split_seed=args.split_seed,
     )

@@ -24,7 +24,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.dataset_format import DATASET_ID_PATTERN
 
-ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "bl-lstm", "bl-mlp", "mlstm-fcn"]
+ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "om-stats", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
 DEFAULT_EPOCHS = 30
 DEFAULT_PATIENCE = 10  # epochs without a better validation loss before stopping

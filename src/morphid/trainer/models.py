@@ -29,6 +29,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.features import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
 from morphid.trainer.config import ArchitectureName
+from morphid.trainer.statistics import MotionStatistics
 
 HEAD_SIZES: tuple[int, ...] = (NUM_LEG_CLASSES, *(NUM_JOINT_CODES,) * NUM_JOINT_HEADS)
 ALL_COLUMNS: tuple[int, ...] = tuple(range(NUM_FEATURES))
@@ -160,8 +161,9 @@ class Architecture:
 
     label: str  # as the paper names it
     columns: tuple[int, ...]  # model input columns of INPUT_NAMES
-    build_encoder: Callable[[int, int, int, float], nn.Module]  # (inputs, width, window, dropout)
+    build_encoder: Callable[[int, int, int, float], nn.Module] | None  # (inputs, width, window, dropout)
     gradient_clip: float | None = None  # max gradient norm, for recurrent encoders
+    statistics: bool = False  # a MotionStatistics branch beside the encoder (needs all inputs)
 
 
 ARCHITECTURES: dict[str, Architecture] = {
@@ -171,6 +173,10 @@ ARCHITECTURES: dict[str, Architecture] = {
         lambda c, h, t, p: ConvSEEncoder(c, h, p),
     ),
     "om-pose": Architecture("OM-pose", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p)),
+    "om-stats": Architecture(
+        "OM-stats", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p), statistics=True,
+    ),
+    "stats-mlp": Architecture("Stats-MLP", ALL_COLUMNS + POSE_COLUMNS, None, statistics=True),
     "bl-lstm": Architecture("BL-LSTM", ALL_COLUMNS, lambda c, h, t, p: LSTMEncoder(c, h), LSTM_GRADIENT_CLIP),
     "bl-mlp": Architecture("BL-MLP", ALL_COLUMNS, lambda c, h, t, p: MLPEncoder(c, h, t, p)),
     "mlstm-fcn": Architecture("MLSTM-FCN", ALL_COLUMNS, lambda c, h, t, p: LSTMConvEncoder(c, h, p), LSTM_GRADIENT_CLIP),
@@ -180,7 +186,7 @@ if set(ARCHITECTURES) != set(get_args(ArchitectureName)):  # the config's names 
 
 
 class MorphologyClassifier(nn.Module):
-    """Standardise -> encoder -> latent MLP (z) -> 7 linear heads."""
+    """Standardise -> encoder and/or motion statistics -> latent MLP (z) -> 7 linear heads."""
 
     def __init__(self, architecture: str, width: int, window: int, mean: np.ndarray, std: np.ndarray,
                  dropout: float = 0.0, noise_std: float = 0.0, mirror: bool = False) -> None:
@@ -189,16 +195,20 @@ class MorphologyClassifier(nn.Module):
         self.architecture = architecture
         self.mirror = MirrorAugment(mirror)
         self.input = Standardise(mean, std, spec.columns, noise_std)
-        self.encoder = spec.build_encoder(len(spec.columns), width, window, dropout)
+        self.encoder = spec.build_encoder(len(spec.columns), width, window, dropout) if spec.build_encoder else None
+        self.statistics = MotionStatistics(std, width, dropout) if spec.statistics else None
+        encoded = sum(m.out_features for m in (self.encoder, self.statistics) if m is not None)
         self.latent = nn.Sequential(  # dropout on the first MLP layer only (spec 5)
-            nn.Linear(self.encoder.out_features, width), nn.Dropout(dropout), nn.BatchNorm1d(width), nn.ReLU(inplace=True),
+            nn.Linear(encoded, width), nn.Dropout(dropout), nn.BatchNorm1d(width), nn.ReLU(inplace=True),
             nn.Linear(width, width), nn.BatchNorm1d(width), nn.ReLU(inplace=True),
         )
         self.heads = nn.ModuleList(nn.Linear(width, size) for size in HEAD_SIZES)
 
     def get_latent(self, x: torch.Tensor) -> torch.Tensor:
         """z (B, H): the morphology embedding the heads decode."""
-        return self.latent(self.encoder(self.input(self.mirror(x))))
+        x = self.input(self.mirror(x))
+        encoded = [m(x) for m in (self.encoder, self.statistics) if m is not None]
+        return self.latent(torch.cat(encoded, dim=1) if len(encoded) > 1 else encoded[0])
 
     def forward(self, x: torch.Tensor) -> Logits:
         z = self.get_latent(x)
