@@ -115,7 +115,7 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
         dataset=dataset.root, registry=str(registry), architecture=architecture,
         name=f"{model.replace('+', '-').replace('@', '-w')}-{dataset.info.counts.robots}",
         width=int(width) if width else args.width, epochs=args.epochs,
-        learning_rate=args.learning_rate, patience=args.patience, test_fraction=0.02, val_fraction=0.1,
+        learning_rate=args.learning_rate, patience=args.patience, monitor=args.monitor, test_fraction=0.02, val_fraction=0.1,
         mirror="mirror" in augmentations, noise_std=NOISE_STD if "noise" in augmentations else 0.0, split_seed=args.split_seed,
     )
 
@@ -158,6 +158,7 @@ def main() -> None:
     parser.add_argument("--models", default="om,om-pose+mirror")
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--patience", type=int, default=10)
+    parser.add_argument("--monitor", default="val_loss", help="val_loss or val_tot_acc: what picks each run's best epoch")
     parser.add_argument("--width", type=int, default=64)
     parser.add_argument("--learning-rate", type=float, default=1e-3)
     parser.add_argument("--split-seed", type=int, default=0)

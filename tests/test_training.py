@@ -178,3 +178,13 @@ def test_gallery_renders_the_given_robots(tiny, tmp_path):
     assert gallery_hook(tiny)(SimpleNamespace(correct_codes=codes), tmp_path) == {"gallery": GALLERY_FILE}
     assert (tmp_path / GALLERY_FILE).stat().st_size > 10_000
     assert render_gallery([], tiny, tmp_path / "none.png") is None
+
+
+def test_train_state_can_follow_an_accuracy_that_rises_while_the_loss_turns_up():
+    state = TrainState()
+    history = [(3.0, 0.10), (2.0, 0.20), (2.4, 0.30), (2.6, 0.28), (2.8, 0.29)]
+    for epoch, (val_loss, tot_acc) in enumerate(history, start=1):
+        state.record({"epoch": epoch, "val_loss": val_loss, "val_tot_acc": tot_acc}, {"w": torch.full((1,), float(epoch))},
+                     {}, patience=2, monitor="val_tot_acc")
+    assert state.best_epoch == 3 and state.best_val_loss == 2.4 and state.stopped_early
+    assert torch.equal(state.best_model["w"], torch.full((1,), 3.0))

@@ -26,8 +26,11 @@ from morphid.trainer.registry import ModelRegistry
 
 SHOWN_ROBOTS = 8
 DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
-DEMO_MODEL = "om-pose-demo"
-DEMO_TRAINING = {"architecture": "om-pose", "mirror": True, "learning_rate": 1e-3, "width": 64, "patience": 10}
+DEMO_MODEL = "stats-demo"
+# The learning curve's best variant at its protocol (docs/results.md): motion statistics,
+# H = 512, mirror augmentation, the best epoch by validation accuracy.
+DEMO_TRAINING = {"architecture": "stats-mlp", "mirror": True, "learning_rate": 1e-3, "width": 512,
+                 "monitor": "val_tot_acc", "patience": 15}
 
 
 class EmbeddedServer:

@@ -24,7 +24,8 @@ class TrainState:
     optimizer: dict[str, Any] = field(default_factory=dict)
     best_model: dict[str, Any] = field(default_factory=dict)
     best_epoch: int = 0
-    best_val_loss: float = float("inf")
+    best_val_loss: float = float("inf")  # the validation loss of the best epoch
+    best_score: float = float("inf")  # the monitored metric of the best epoch, as lower-is-better
     stopped_early: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
     resumed_at: list[int] = field(default_factory=list)  # epochs completed when each resume began
@@ -38,13 +39,17 @@ class TrainState:
         return cls(**torch.load(os.path.join(directory, STATE_FILE), map_location="cpu", weights_only=True))
 
     def record(self, metrics: dict[str, float], model_state: dict[str, Any], optimizer_state: dict[str, Any],
-               patience: int | None) -> None:
-        """Book one finished epoch: history, best weights, the early-stopping verdict."""
+               patience: int | None, monitor: str = "val_loss") -> None:
+        """Book one finished epoch: history, best weights, the early-stopping verdict.
+
+        `monitor` names the metric the best epoch is chosen by: a loss falls, an accuracy
+        (any other name) rises."""
         self.epoch = int(metrics["epoch"])
         self.history.append(metrics)
         self.model, self.optimizer = model_state, optimizer_state
-        if metrics["val_loss"] < self.best_val_loss:
-            self.best_val_loss, self.best_epoch = metrics["val_loss"], self.epoch
+        score = metrics[monitor] if monitor.endswith("loss") else -metrics[monitor]
+        if score < self.best_score:
+            self.best_score, self.best_val_loss, self.best_epoch = score, metrics["val_loss"], self.epoch
             self.best_model = {k: v.detach().clone() for k, v in model_state.items()}
         self.stopped_early = patience is not None and self.epoch - self.best_epoch >= patience
 

@@ -25,9 +25,10 @@ from morphid.schemas.constants import (
 from morphid.schemas.dataset_format import DATASET_ID_PATTERN
 
 ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "om-stats", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
+MonitorName = Literal["val_loss", "val_tot_acc"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
 DEFAULT_EPOCHS = 30
-DEFAULT_PATIENCE = 10  # epochs without a better validation loss before stopping
+DEFAULT_PATIENCE = 10  # epochs without a better monitored metric before stopping
 TEST_FRACTION = round(1.0 - TRAIN_FRACTION, 10)  # the paper's 8:2, held-out robots
 # Fields that change where or how fast a run executes, not what it computes: a rerun that
 # differs only in these resumes the same run.
@@ -69,6 +70,10 @@ class TrainConfig(BaseModel):
     test_fraction: float = Field(TEST_FRACTION, gt=0.0, lt=1.0, description="robots held out for evaluation")
     val_fraction: float = Field(VALIDATION_FRACTION, gt=0.0, lt=1.0, description="of the rest, for early stopping")
     patience: int | None = Field(DEFAULT_PATIENCE, ge=1, description="None: never stop early")
+    monitor: MonitorName = Field(
+        "val_loss", description="what early stopping and the best weights follow: the validation loss, or the "
+        "validation 7-head accuracy (a wide model's loss turns up long before its accuracy stops rising)",
+    )
     restore_best: bool = Field(True, description="register the best-validation-loss weights, not the last")
     bf16: bool = Field(False, description="bfloat16 autocast (CPU or GPU)")
     workers: int = Field(1, ge=1, le=1024, description="Ray Train workers")

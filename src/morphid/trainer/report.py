@@ -74,17 +74,21 @@ def training_summary(card: ModelCard) -> dict:
     }
 
 
+MONITOR_WORDS = {"val_loss": "validation loss", "val_tot_acc": "validation accuracy (7 heads)"}
+
+
 def stop_summary(card: ModelCard) -> str:
     """One sentence: why training stopped, and which epoch's weights were registered."""
     training, config = card.training, card.training.config
     run, best, patience = training.epochs_run, training.best_epoch, config.get("patience")
+    metric = MONITOR_WORDS[config.get("monitor", "val_loss")]
     if training.stopped == EARLY_STOPPING:
-        why = (f"stopped early after epoch {run} of {config.get('epochs')}: no better validation loss in the "
+        why = (f"stopped early after epoch {run} of {config.get('epochs')}: no better {metric} in the "
                f"{run - best} epochs since epoch {best} (patience {patience})")
     elif training.stopped == ALL_EPOCHS:
-        why = f"ran all {run} epochs (best validation loss at epoch {best})"
+        why = f"ran all {run} epochs (best {metric} at epoch {best})"
     else:
-        why = f"ran {run} epochs (best validation loss at epoch {best})"
+        why = f"ran {run} epochs (best {metric} at epoch {best})"
     kept = best if config.get("restore_best", True) and best else run
     return f"{why}; registered the weights of epoch {kept}"
 

@@ -174,7 +174,7 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
                              leg_weight=config.leg_loss_weight, device=device, bf16=config.bf16)
         metrics = {"epoch": epoch, **_all_reduce(train, world, device).summary("train"),
                    **_all_reduce(val, world, device).summary("val"), "epoch_s": time.perf_counter() - start}
-        state.record(metrics, _unwrap(model).state_dict(), optimizer.state_dict(), config.patience)
+        state.record(metrics, _unwrap(model).state_dict(), optimizer.state_dict(), config.patience, config.monitor)
         _report(state, metrics, rank)
         if rank == 0 and loop.get("progress") is not None:
             loop["progress"].put((epoch, config.epochs, {**metrics, "best_epoch": state.best_epoch,

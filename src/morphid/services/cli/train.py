@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, get_args
 
 from morphid.schemas.constants import BATCH_SIZE, LEARNING_RATE
 from morphid.services.cli.errors import UsageError, validation_message
-from morphid.trainer.config import ArchitectureName
+from morphid.trainer.config import ArchitectureName, MonitorName
 
 if TYPE_CHECKING:
     from morphid.services.settings import Settings
@@ -65,6 +65,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         "dataset": location, "registry": str(args.registry or _settings().models_dir), "architecture": args.model,
         "name": args.name, "width": args.width, "epochs": args.epochs, "batch_size": args.batch_size,
         "learning_rate": args.lr, "noise_std": args.noise, "split_seed": args.seed, "patience": args.patience,
+        "monitor": args.monitor,
         "bf16": args.bf16, "workers": args.workers, "use_gpu": args.gpu, "resume": not args.fresh, "mirror": args.mirror,
     }
     try:
@@ -156,7 +157,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, help="training-time observation noise, in feature stds")
     p.add_argument("--mirror", action="store_true", default=None, help="train on mirrored recordings too (legs 1<->4, 2<->3)")
     p.add_argument("--seed", type=int, help="split seed")
-    p.add_argument("--patience", type=int, help="epochs without a better validation loss before stopping")
+    p.add_argument("--patience", type=int, help="epochs without a better monitored metric before stopping")
+    p.add_argument("--monitor", choices=get_args(MonitorName),
+                   help="the metric that picks the best epoch: val_loss (default) or val_tot_acc")
     p.add_argument("--bf16", action="store_true", default=None, help="bfloat16 autocast")
     p.add_argument("--gpu", action=argparse.BooleanOptionalAction, default=None, help="default: if the cluster has GPUs")
     p.add_argument("--fresh", action="store_true", help="discard checkpoints of an interrupted identical run")
