@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/learning_curve.py --dataset RUN [--held-out-shards 16]
         [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
-        [--width 64] [--learning-rate 1e-3] [--seed S] [--out DIR] [--plot docs/img/learning_curve.png]
+        [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
+        [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
 
 One generation run serves every size: its first --held-out-shards shards are the test set
 of every point (the same robots throughout, so the curve is not moved by which robots it
@@ -10,7 +11,7 @@ is scored on), and each size trains on the robots that follow (the smaller sets 
 prefixes of the larger, as a longer run grows them). Each block is published as a dataset
 of its own whose shards are links to the run's, so the curve can start while the run is
 still writing its later shards. Accuracy is per robot, its trials combined. A model name
-takes "+mirror" and "+noise" for the augmentations.
+takes "+mirror" and "+noise" for the augmentations and "@W" for its own width H.
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ def plot(rows: list[dict], path: Path) -> None:
         (axes[1], "jnt_acc_mean", "Jnt-Acc (mean of 6 joints, 12 classes)", 1 / NUM_JOINT_CODES, PAPER_JNT_ACC_MEAN["OM"]),
     ):
         for i, model in enumerate(dict.fromkeys(r["model"] for r in rows)):
-            part = [r for r in rows if r["model"] == model]
+            part = sorted((r for r in rows if r["model"] == model), key=lambda r: r["train_robots"])
             x, y = [r["train_robots"] for r in part], [r[key] for r in part]
             ax.plot(x, y, "o-", color=f"C{i}", label=model)
             for xi, yi in zip(x, y):
@@ -166,11 +167,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("/tmp/morphid-learning-curve"))
     parser.add_argument("--plot", type=Path, default=Path("docs/img/learning_curve.png"))
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--include", type=Path, action="append", default=[],
+                        help="an earlier run's --json whose rows the plot shows too (same held-out robots)")
     args = parser.parse_args()
     held_shards = args.held_out_shards
     held = view(args.dataset, range(held_shards), args.out / "held-out", args.seed)
     per_shard = held.info.generation.shard_size
-    rows = []
+    rows, earlier = [], [row for path in args.include for row in json.loads(path.read_text())]
     print(f"held out: {held.info.counts.robots} robots ({held.info.counts.trials} trials)", flush=True)
     for size in (int(s) for s in args.sizes.split(",")):
         shards = range(held_shards, held_shards + -(-size // per_shard))
@@ -192,7 +195,7 @@ def main() -> None:
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
             if args.json:
                 args.json.write_text(json.dumps(rows, indent=1))
-            plot(rows, args.plot)
+            plot(earlier + rows, args.plot)
     print(f"plot: {args.plot}")
 
 

@@ -41,8 +41,7 @@ def test_the_joint_velocity_twist_covariance_finds_a_coupled_joint():
     assert abs(velocity_dx[4]) > 10 * np.abs(np.delete(velocity_dx, 4)).max()
 
 
-def test_statistics_models_take_any_window():
+def test_the_statistics_model_takes_any_window():
     x = torch.randn(6, 50, NUM_INPUTS)
-    for name in ("stats-mlp", "om-stats"):
-        model = build_model(name, 8, 50, MEAN, STD).eval()
-        assert [tuple(t.shape) for t in model(x[:, :30])] == [(6, 30)] + [(6, 12)] * 6
+    model = build_model("stats-mlp", 8, 50, MEAN, STD).eval()
+    assert [tuple(t.shape) for t in model(x[:, :30])] == [(6, 30)] + [(6, 12)] * 6

@@ -173,9 +173,6 @@ ARCHITECTURES: dict[str, Architecture] = {
         lambda c, h, t, p: ConvSEEncoder(c, h, p),
     ),
     "om-pose": Architecture("OM-pose", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p)),
-    "om-stats": Architecture(
-        "OM-stats", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p), statistics=True,
-    ),
     "stats-mlp": Architecture("Stats-MLP", ALL_COLUMNS + POSE_COLUMNS, None, statistics=True),
     "bl-lstm": Architecture("BL-LSTM", ALL_COLUMNS, lambda c, h, t, p: LSTMEncoder(c, h), LSTM_GRADIENT_CLIP),
     "bl-mlp": Architecture("BL-MLP", ALL_COLUMNS, lambda c, h, t, p: MLPEncoder(c, h, t, p)),
