@@ -22,12 +22,12 @@ import re
 from dataclasses import dataclass
 from datetime import datetime
 from functools import cached_property
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
 from morphid.schemas.babbling import NUM_GAIT_PARAMETERS
 from morphid.schemas.constants import (
@@ -48,7 +48,12 @@ INFO_PATH = f"{META_DIR}/info.json"
 ROBOTS_PATH = f"{META_DIR}/robots.parquet"
 STATS_PATH = f"{META_DIR}/stats.json"
 SHAPE_KEY = "shape"
-DATASET_ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")  # fullmatch: "$" would allow "\n"
+# Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
+# is followed by another character or ends the name). One regex for the API's patterns too.
+NAME_REGEX = r"^[a-z0-9](?:\.?[a-z0-9_-])*\.?$"
+NAME_MAX_LENGTH = 64  # characters
+DATASET_ID_PATTERN = re.compile(NAME_REGEX)  # fullmatch: a trailing "\n" is no match
+DatasetId = Annotated[str, StringConstraints(pattern=NAME_REGEX, max_length=NAME_MAX_LENGTH)]
 SHARD_NAME_PATTERN = re.compile(r"shard-\d{5,}\.parquet")
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
 _HASH_CHUNK_BYTES = 1 << 20
@@ -82,7 +87,7 @@ def shard_path(name: str) -> str:
 
 def validate_dataset_id(dataset_id: str) -> str:
     """The id itself if it is safe as a folder name (datasets/<id>/), else ValueError."""
-    if not DATASET_ID_PATTERN.fullmatch(dataset_id) or ".." in dataset_id:
+    if len(dataset_id) > NAME_MAX_LENGTH or not DATASET_ID_PATTERN.fullmatch(dataset_id):
         raise ValueError(
             f"dataset id {dataset_id!r} must be 1-64 characters of a-z, 0-9, '.', '_', '-', "
             "start with a letter or digit and contain no '..'"

@@ -13,11 +13,11 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.dataset_format import DatasetId
 from morphid.schemas.generation import DEFAULT_SHARD_SIZE, MAX_ROBOTS_PER_JOB, MAX_SHARD_SIZE, GenerateSpec
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
 
-DATASET_ID_REGEX = r"^[a-z0-9][a-z0-9._-]{0,63}$"
 
 
 class _Spec(BaseModel):
@@ -39,7 +39,7 @@ class RolloutJob(_Spec):
     kind: Literal["rollout"]
     sample_job: str = Field(description="id of a succeeded sample job")
     babbling: BabblingSettings = Field(default_factory=BabblingSettings)
-    dataset_id: str | None = Field(None, pattern=DATASET_ID_REGEX)
+    dataset_id: DatasetId | None = None
 
 
 class GenerateJob(_Spec):
@@ -50,7 +50,7 @@ class GenerateJob(_Spec):
     seed: int = Field(0, ge=0)
     shard_size: int = Field(DEFAULT_SHARD_SIZE, ge=1, le=MAX_SHARD_SIZE)
     babbling: BabblingSettings = Field(default_factory=BabblingSettings)
-    dataset_id: str | None = Field(None, pattern=DATASET_ID_REGEX)
+    dataset_id: DatasetId | None = None
 
     def generation(self) -> GenerateSpec:
         return GenerateSpec(robots=self.robots, seed=self.seed, shard_size=self.shard_size, babbling=self.babbling)
@@ -62,7 +62,7 @@ class TrainJob(_Spec):
     against the trainer's config when the job is submitted."""
 
     kind: Literal["train"]
-    dataset_id: str = Field(pattern=DATASET_ID_REGEX)
+    dataset_id: DatasetId
     training: dict[str, Any] = Field(default_factory=dict, examples=[{"architecture": "om", "epochs": 30}])
 
 
@@ -72,7 +72,7 @@ class IdentifyJob(_Spec):
     result and the paper's metrics of identified against true codes."""
 
     kind: Literal["identify"]
-    dataset_id: str = Field(pattern=DATASET_ID_REGEX)
+    dataset_id: DatasetId
     robots: list[str] | None = Field(None, min_length=1, max_length=MAX_ROBOTS_PER_JOB,
                                      description="codes of the dataset's robots to identify; default: all of them")
     max_robots: int | None = Field(None, ge=1, le=MAX_ROBOTS_PER_JOB, description="only the first N (by robot index) of those")

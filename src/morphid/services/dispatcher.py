@@ -20,12 +20,13 @@ from typing import Any
 
 import ray
 
-from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, verify_shard
+from morphid.schemas.dataset_format import INFO_PATH, ShardIntegrityError, resolve_path, verify_shard
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobState, RolloutJob, SampleJob, TrainJob
 from morphid.services.identify_task import IdentifyPlan, finalize_identify, identify_shard_task, plan_identify, shard_file_intact
+from morphid.services.public_errors import public_error
 from morphid.services.settings import Settings
-from morphid.services.store import JobRow, JobStore, ShardRow, utcnow
+from morphid.services.store import DATASET_KINDS, JobRow, JobStore, ShardRow, utcnow
 from morphid.services.train_task import train_config, train_task
 from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import commit, submit_shard
@@ -34,8 +35,8 @@ from morphid.workers.shard_codec import result_from_json, result_to_json, sample
 from morphid.workers.tasks import rollout_task, sample_task
 
 log = logging.getLogger("morphid.dispatcher")
+CANCEL_WAIT_S = 10.0  # how long a cancel waits for the stopped shards' workers to exit
 SPECS = {"sample": SampleJob, "rollout": RolloutJob, "generate": GenerateJob, "train": TrainJob, "identify": IdentifyJob}
-DATASET_KINDS = ("generate", "rollout")
 
 
 @dataclass
@@ -79,13 +80,19 @@ class Dispatcher:
         are gone or altered are redone."""
         requeued = self.store.requeue_running_shards()
         for job in self.store.running():
-            for shard in self.store.shards(job.id):
-                if shard.state == "done" and not self._output_intact(job, shard.result):
-                    self.store.set_shard(job.id, shard.index, state="queued", result=None)
-                    requeued += 1
-            self._count_done(job.id)
+            requeued += self._recheck(job)
         if requeued:
             log.info("reconciled: %d shards back in the queue", requeued)
+
+    def _recheck(self, job: JobRow) -> int:
+        """Done shards whose files are gone or altered go back to the queue; how many did."""
+        requeued = 0
+        for shard in self.store.shards(job.id):
+            if shard.state == "done" and not self._output_intact(job, shard.result):
+                self.store.set_shard(job.id, shard.index, state="queued", result=None)
+                requeued += 1
+        self._count_done(job.id)
+        return requeued
 
     def _output_intact(self, job: JobRow, result: dict | None) -> bool:
         """Whether a done shard's file is still on disk as recorded (kinds that write one)."""
@@ -110,6 +117,8 @@ class Dispatcher:
             try:
                 self.tick()
             except Exception:  # the loop must outlive any one bad job
+                if self._stop.is_set():
+                    return  # a tick cut short by the shutdown: the restart reconciles it
                 log.exception("dispatcher tick failed")
                 time.sleep(self.settings.dispatch_interval_s)
 
@@ -129,6 +138,9 @@ class Dispatcher:
             self._finish_if_complete(job, shards)
 
     def _plan(self, job: JobRow) -> None:
+        if self.store.shards(job.id):  # a retried job: its plan stands, its done shards are checked
+            self._recheck(job)
+            return
         spec = SPECS[job.kind].model_validate(job.spec)
         if isinstance(spec, TrainJob):
             self.store.add_shards(job.id, [(0, 0, 0)], 0)
@@ -139,7 +151,7 @@ class Dispatcher:
                 plan = self._identify_plan(job)
             except Exception as error:  # the dataset or model went away since submission
                 log.exception("identify job %s could not be planned", job.id)
-                self._end(job, JobState.FAILED, error=f"{type(error).__name__}: {error}")
+                self._end(job, JobState.FAILED, error=self._public(error))
                 return
             self.store.add_shards(job.id, [(s.index, s.robots[0], len(s.robots)) for s in plan.shards], plan.robots)
             return
@@ -173,7 +185,7 @@ class Dispatcher:
                     ref = self._shard_task(job, ShardPlan(shard.index, shard.first_robot, shard.robots))
                 except Exception as error:  # e.g. an identify job's dataset deleted while it ran
                     log.exception("job %s: shard %d could not be submitted", job.id, shard.index)
-                    self._end(job, JobState.FAILED, error=f"shard {shard.index}: {type(error).__name__}: {error}")
+                    self._end(job, JobState.FAILED, error=f"shard {shard.index}: {self._public(error)}")
                     break
                 self._inflight[ref] = _Running(job.id, shard.index)
                 self.store.set_shard(job.id, shard.index, state="running", attempts=shard.attempts + 1)
@@ -211,7 +223,9 @@ class Dispatcher:
         first, _ = ray.wait(refs, num_returns=1, timeout=self.settings.dispatch_interval_s)  # wakes when a shard ends
         done, _ = ray.wait(refs, num_returns=len(refs), timeout=0) if first else ([], None)
         for ref in done:
-            running = self._inflight.pop(ref)
+            running = self._inflight.pop(ref, None)
+            if running is None:
+                continue  # its job ended (failed or cancelled) on an earlier ref of this batch
             job = self.store.get(running.job_id)
             try:
                 value = ray.get(ref)
@@ -224,11 +238,14 @@ class Dispatcher:
 
     def _shard_failed(self, job: JobRow, index: int, error: Exception) -> None:
         shard = next(s for s in self.store.shards(job.id) if s.index == index)
-        message = f"shard {index}: {type(error).__name__}: {str(error).splitlines()[-1] if str(error) else ''}"
+        message = f"shard {index}: {self._public(error)}"
         if shard.attempts < self.settings.max_shard_attempts:
             self.store.set_shard(job.id, index, state="queued", error=message)
             return
-        self._end(job, JobState.FAILED, error=message)
+        self._end(job, JobState.FAILED, error=f"{message} (after {shard.attempts} attempts; {_retry_hint(job)})")
+
+    def _public(self, error: Exception) -> str:
+        return public_error(error, self.settings.home)
 
     def _count_done(self, job_id: str) -> None:
         shards = self.store.shards(job_id)
@@ -280,9 +297,10 @@ class Dispatcher:
             return
         try:
             result = self._finalize(job, shards)
-        except Exception as error:
+        except Exception as error:  # e.g. a full disk: the shards stay, a retry commits them
             log.exception("job %s could not be finalised", job.id)
-            self._end(job, JobState.FAILED, error=f"{type(error).__name__}: {error}")
+            self._end(job, JobState.FAILED, error=f"finishing failed, every shard is done and kept ({_retry_hint(job)}): "
+                                                  f"{self._public(error)}")
             return
         self._end(job, JobState.SUCCEEDED, result=result)
 
@@ -318,25 +336,47 @@ class Dispatcher:
         tmp = path.with_suffix(".tmp")
         tmp.write_text("\n".join(lines) + "\n")
         tmp.replace(path)
-        return {"robots": len(lines), "rejected": rejected, "robots_file": str(path)}
+        return {"robots": len(lines), "rejected": rejected, "robots_file": str(path.relative_to(self.settings.home))}
 
     def _cancel(self, job: JobRow) -> None:
-        for ref, running in list(self._inflight.items()):
-            if running.job_id == job.id:
-                ray.cancel(ref, force=True, recursive=True)
-                del self._inflight[ref]
-        if job.dataset_id:
-            shutil.rmtree(dataset_root(self.settings, job.dataset_id), ignore_errors=True)  # never committed
-        if job.kind == "identify":
-            shutil.rmtree(results_root(self.settings, job.id), ignore_errors=True)  # partial results
+        self._stop_shards(job.id)
+        discard_output(self.store, self.settings, job)
         self._end(job, JobState.CANCELLED)
 
+    def _stop_shards(self, job_id: str) -> None:
+        """Cancel the job's shards still running and wait (briefly) until they are gone, so
+        that no worker writes into a folder about to be deleted."""
+        refs = [ref for ref, running in self._inflight.items() if running.job_id == job_id]
+        for ref in refs:
+            ray.cancel(ref, force=True, recursive=True)
+            del self._inflight[ref]
+        if refs:
+            ray.wait(refs, num_returns=len(refs), timeout=CANCEL_WAIT_S)
+
     def _end(self, job: JobRow, state: JobState, **values: Any) -> None:
+        self._stop_shards(job.id)
         self._identify_plans.pop(job.id, None)
         board = self._boards.pop(job.id, None)
         if board is not None:
             ray.kill(board)
-        self.store.set_job(job.id, state=state.value, finished_at=utcnow(), **values)
+        self.store.end(job.id, state, **values)
+
+
+def _retry_hint(job: JobRow) -> str:
+    return f"POST /v1/jobs/{job.id}/retry runs what is left"
+
+
+def discard_output(store: JobStore, settings: Settings, job: JobRow) -> None:
+    """Delete what a cancelled job wrote and never committed, before its dataset id is
+    freed (so no new owner's files are deleted). The dataset folder goes only while this
+    job owns the id and holds no meta/info.json: never a dataset another job committed."""
+    if job.dataset_id is not None:
+        owner = store.dataset_owner(job.dataset_id)
+        root = dataset_root(settings, job.dataset_id)
+        if owner is not None and owner.id == job.id and not (root / INFO_PATH).exists():
+            shutil.rmtree(root, ignore_errors=True)
+    if job.kind == "identify":
+        shutil.rmtree(results_root(settings, job.id), ignore_errors=True)  # partial results
 
 
 def _aware(moment: datetime) -> datetime:

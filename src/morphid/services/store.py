@@ -13,12 +13,13 @@ import uuid
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, create_engine, event, select, text, update
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, create_engine, delete, event, select, text, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
 from morphid.schemas.jobs import JobPage, JobProgress, JobState, JobView
+from morphid.services import migrations
 
 
 def utcnow() -> datetime:
@@ -69,12 +70,32 @@ class ShardRow(Base):
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
 
 
+class DatasetOwnerRow(Base):
+    """The job that writes (or wrote) datasets/<dataset_id>/. The primary key makes a second
+    claim of an id fail inside the transaction that inserts its job: one owner per id."""
+
+    __tablename__ = "dataset_owners"
+
+    dataset_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), unique=True)
+
+
 SUBMIT_RETRIES = 5
 DATASET_KINDS = ("generate", "rollout")  # jobs that write a dataset
 
 
 class IdempotencyConflict(Exception):
     """The Idempotency-Key was used before with a different body."""
+
+
+class DatasetTaken(Exception):
+    """Another job owns the dataset id (it writes, wrote, or failed writing it)."""
+
+    def __init__(self, dataset_id: str, owner: JobRow) -> None:
+        message = f"dataset {dataset_id!r} belongs to {owner.state} job {owner.id}"
+        if owner.state == JobState.FAILED.value:
+            message += f"; retry it (POST /v1/jobs/{owner.id}/retry) or cancel it to free the id"
+        super().__init__(message)
 
 
 def spec_hash(spec: dict[str, Any]) -> str:
@@ -104,6 +125,7 @@ def _utc(moment: datetime | None) -> datetime | None:
 
 
 def make_engine(url: str) -> Engine:
+    """An engine on the job database, its schema upgraded to this morphid's revision."""
     sqlite = url.startswith("sqlite")
     engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30} if sqlite else {})
     if sqlite:
@@ -113,7 +135,7 @@ def make_engine(url: str) -> Engine:
             cursor.execute("PRAGMA journal_mode=WAL")
             cursor.execute("PRAGMA synchronous=NORMAL")
             cursor.close()
-    Base.metadata.create_all(engine)
+    migrations.upgrade(engine)
     return engine
 
 
@@ -141,24 +163,29 @@ class JobStore:
 
     def submit(self, kind: str, spec: dict[str, Any], dataset_id: str | None, idempotency_key: str | None) -> tuple[JobRow, bool]:
         """(job, created). The same key with the same spec returns the first job. A job that
-        writes a dataset without naming it gets the id '<kind>-<first 8 of the job id>'."""
+        writes a dataset without naming it gets the id '<kind>-<first 8 of the job id>'; the
+        id's owner row is inserted with the job, so of two jobs naming one id one fails here
+        (DatasetTaken), whatever checks they passed before."""
         digest = spec_hash(spec)
         if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
             return existing, False
-        for _ in range(SUBMIT_RETRIES):  # two submissions may race for the next seq or the key
+        for _ in range(SUBMIT_RETRIES):  # two submissions may race for the next seq, the key or the id
             try:
                 with self.session() as s, s.begin():
                     seq = (s.scalar(select(JobRow.seq).order_by(JobRow.seq.desc()).limit(1)) or 0) + 1
                     job_id = str(uuid.uuid4())
-                    if dataset_id is None and kind in DATASET_KINDS:
-                        dataset_id = f"{kind}-{job_id[:8]}"
+                    owned = dataset_id or (f"{kind}-{job_id[:8]}" if kind in DATASET_KINDS else None)
                     job = JobRow(id=job_id, seq=seq, kind=kind, state=JobState.QUEUED.value, spec=spec,
-                                 spec_hash=digest, idempotency_key=idempotency_key, dataset_id=dataset_id, created_at=utcnow())
+                                 spec_hash=digest, idempotency_key=idempotency_key, dataset_id=owned, created_at=utcnow())
                     s.add(job)
+                    if owned is not None:
+                        s.add(DatasetOwnerRow(dataset_id=owned, job_id=job_id))
                 break
             except IntegrityError:
                 if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
                     return existing, False
+                if dataset_id is not None and (owner := self.dataset_owner(dataset_id)) is not None:
+                    raise DatasetTaken(dataset_id, owner) from None
         else:
             raise RuntimeError("could not allocate a job sequence number")
         return job, True
@@ -180,27 +207,43 @@ class JobStore:
         rows = rows[:limit]
         return JobPage(jobs=[view(r) for r in rows], next_cursor=_encode_cursor(rows[-1].seq) if more else None)
 
-    def dataset_claimed(self, dataset_id: str) -> bool:
-        """Whether an unfinished or succeeded job already writes this dataset id."""
+    def dataset_owner(self, dataset_id: str) -> JobRow | None:
         with self.session() as s:
-            return s.scalar(select(JobRow.id).where(
-                JobRow.dataset_id == dataset_id,
-                JobRow.state.in_([JobState.QUEUED.value, JobState.RUNNING.value, JobState.SUCCEEDED.value]),
-            ).limit(1)) is not None
+            return s.scalar(select(JobRow).join(DatasetOwnerRow, DatasetOwnerRow.job_id == JobRow.id)
+                            .where(DatasetOwnerRow.dataset_id == dataset_id))
 
-    # --- cancellation -------------------------------------------------------------------
+    # --- cancellation and retries -------------------------------------------------------
 
     def cancel(self, job_id: str) -> JobRow | None:
-        """A queued job is cancelled at once; a running one when the dispatcher sees it."""
+        """A queued job that never ran is cancelled at once; a running one, or a retried one
+        whose shards are on disk, when the dispatcher sees it (it stops the shards, then
+        deletes the uncommitted files). A failed job is the caller's: see `end`."""
         with self.session() as s, s.begin():
             job = s.get(JobRow, job_id)
             if job is None or JobState(job.state).finished:
                 return job
-            if job.state == JobState.QUEUED.value:
-                job.state, job.finished_at = JobState.CANCELLED.value, utcnow()
-            else:
-                job.cancel_requested = True
+            never_ran = job.state == JobState.QUEUED.value and s.scalar(
+                select(ShardRow.index).where(ShardRow.job_id == job_id).limit(1)) is None
+            if not (never_ran and _end(s, job_id, JobState.CANCELLED, JobState.QUEUED)):
+                s.execute(update(JobRow).where(JobRow.id == job_id).values(cancel_requested=True))
         return self.get(job_id)
+
+    def end(self, job_id: str, state: JobState, was: JobState = JobState.RUNNING, **values: Any) -> bool:
+        """Move a job from `was` to a final state (False if it was not in `was`): see `_end`."""
+        with self.session() as s, s.begin():
+            return _end(s, job_id, state, was, **values)
+
+    def retry(self, job_id: str) -> JobRow | None:
+        """Queue a failed job again: its done shards are kept (the dispatcher checks their
+        files first), the others run with fresh attempts, then it commits. None if the job
+        is not failed."""
+        with self.session() as s, s.begin():
+            retried = s.execute(update(JobRow).where(JobRow.id == job_id, JobRow.state == JobState.FAILED.value)
+                                .values(state=JobState.QUEUED.value, error=None, finished_at=None)).rowcount
+            if retried:
+                s.execute(update(ShardRow).where(ShardRow.job_id == job_id, ShardRow.state != "done")
+                          .values(state="queued", attempts=0, updated_at=utcnow()))
+        return self.get(job_id) if retried else None
 
     # --- the dispatcher's side ----------------------------------------------------------
 
@@ -244,6 +287,23 @@ class JobStore:
         """After a restart nothing of ours runs: shards left 'running' go back to the queue."""
         with self.session() as s, s.begin():
             return s.execute(update(ShardRow).where(ShardRow.state == "running").values(state="queued", updated_at=utcnow())).rowcount
+
+
+def _end(s: Session, job_id: str, state: JobState, was: JobState, **values: Any) -> bool:
+    """The job and its shards in one transaction: shards not done wait for a retry
+    ('queued') after a failure and are 'cancelled' after a cancel, which also frees the
+    job's dataset id."""
+    ended = s.execute(update(JobRow).where(JobRow.id == job_id, JobRow.state == was.value)
+                      .values(state=state.value, finished_at=utcnow(), cancel_requested=False, **values)).rowcount
+    if not ended:
+        return False
+    if state != JobState.SUCCEEDED:
+        shard_state = "cancelled" if state == JobState.CANCELLED else "queued"
+        s.execute(update(ShardRow).where(ShardRow.job_id == job_id, ShardRow.state != "done")
+                  .values(state=shard_state, updated_at=utcnow()))
+    if state == JobState.CANCELLED:
+        s.execute(delete(DatasetOwnerRow).where(DatasetOwnerRow.job_id == job_id))
+    return True
 
 
 def view(job: JobRow) -> JobView:

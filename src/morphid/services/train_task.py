@@ -33,8 +33,9 @@ def train_result(registered: RegisteredModel) -> dict[str, Any]:
     from morphid.trainer.report import stop_summary
 
     card = registered.card
+    folder = registered.path.relative_to(registered.path.parents[2])  # models/<name>/<version>: anyone may read a job
     return {
-        "model": registered.name, "version": registered.version, "path": str(registered.path),
+        "model": registered.name, "version": registered.version, "path": str(folder),
         "metrics": card.metrics.get("test_robots"),
         "train_metrics": card.metrics.get("train_robots"),
         "stopped": card.training.stopped,  # "early_stopping" or "epochs"
@@ -43,7 +44,7 @@ def train_result(registered: RegisteredModel) -> dict[str, Any]:
         "best_epoch": card.training.best_epoch,
         "patience": card.training.config.get("patience"),
         "stop_summary": stop_summary(card),
-        "report": str(registered.path / "report.md"),
+        "report": str(folder / "report.md"),
     }
 
 

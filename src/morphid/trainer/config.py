@@ -22,7 +22,7 @@ from morphid.schemas.constants import (
     VALIDATION_FRACTION,
     WEIGHT_DECAY,
 )
-from morphid.schemas.dataset_format import DATASET_ID_PATTERN
+from morphid.schemas.dataset_format import DATASET_ID_PATTERN, NAME_MAX_LENGTH
 
 ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "bl-lstm", "bl-mlp", "mlstm-fcn"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
@@ -39,7 +39,7 @@ def validate_model_name(name: str) -> str:
 
     Same rule as dataset ids: lower-case letters, digits, '.', '_', '-', no '..'.
     """
-    if not DATASET_ID_PATTERN.fullmatch(name) or ".." in name:
+    if len(name) > NAME_MAX_LENGTH or not DATASET_ID_PATTERN.fullmatch(name):
         raise ValueError(
             f"model name {name!r} must be 1-64 characters of a-z, 0-9, '.', '_', '-', "
             "start with a letter or digit and contain no '..'"

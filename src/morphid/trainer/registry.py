@@ -163,7 +163,7 @@ class ModelRegistry:
         """A version (the latest when None); ModelNotFoundError if there is none."""
         versions = self.versions(name)
         if not versions:
-            raise ModelNotFoundError(f"no model named {name!r} in {self.root}")
+            raise ModelNotFoundError(f"no model named {name!r} is registered")
         version = versions[-1] if version is None else version
         if version not in versions:
             raise ModelNotFoundError(f"model {name!r} has no version {version}; it has {versions}")

@@ -10,11 +10,11 @@ from pydantic import ValidationError
 from morphid.schemas.dataset_format import INFO_PATH
 from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
 from morphid.services.api.deps import field_error, require_token, settings, store
-from morphid.services.dispatcher import dataset_root
+from morphid.services.dispatcher import dataset_root, discard_output
 from morphid.services.identify_task import IdentifyPlanError, chosen_robots, resolve_model
 from morphid.services.metrics import JOBS_SUBMITTED
 from morphid.services.settings import Settings
-from morphid.services.store import IdempotencyConflict, JobStore, view
+from morphid.services.store import DatasetTaken, IdempotencyConflict, JobStore, view
 from morphid.services.train_task import train_config
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.registry import ModelNotFoundError
@@ -34,12 +34,14 @@ def _check_limits(spec, config: Settings) -> None:
 
 
 def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
-    if not isinstance(spec, (GenerateJob, RolloutJob)):
+    """The id the job will write, if it names one that is free. That it stays free is the
+    database's to keep (JobStore.submit): this only answers the usual case early."""
+    if not isinstance(spec, (GenerateJob, RolloutJob)) or spec.dataset_id is None:
         return None
-    if spec.dataset_id is None:
-        return None
-    if jobs.dataset_claimed(spec.dataset_id) or (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
-        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists or is being written by another job", 409)
+    if (owner := jobs.dataset_owner(spec.dataset_id)) is not None:
+        raise DatasetTaken(spec.dataset_id, owner)
+    if (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
+        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists on this server", 409)
     return spec.dataset_id
 
 
@@ -77,7 +79,7 @@ def _check_identify(spec, config: Settings) -> None:
     except IdentifyPlanError as e:
         raise field_error(e.field, str(e)) from None
     except (ModelNotFoundError, ValueError) as e:  # no such model, or a name no model can have
-        raise field_error("model", str(e).strip("'\"").replace(f" in {config.models_dir}", " on this server")) from None
+        raise field_error("model", str(e).strip("'\"")) from None
 
 
 def _check_sample_job(spec, jobs: JobStore) -> None:
@@ -112,6 +114,8 @@ def submit_job(
             job, created = existing, False
     except IdempotencyConflict as e:
         raise HTTPException(status.HTTP_409_CONFLICT, str(e)) from None
+    except DatasetTaken as e:
+        raise field_error("dataset_id", str(e), status.HTTP_409_CONFLICT) from None
     if created:
         JOBS_SUBMITTED.labels(spec.kind).inc()
     response.status_code = status.HTTP_202_ACCEPTED if created else status.HTTP_200_OK
@@ -141,11 +145,30 @@ def show_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
 
 
 @router.post("/{job_id}/cancel", response_model=JobView, dependencies=[Depends(require_token)])
-def cancel_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
-    """Stops new shards; the job ends 'cancelled' and its partial output is never committed."""
+def cancel_job(job_id: str, jobs: JobStore = Depends(store), config: Settings = Depends(settings)) -> JobView:
+    """Stops new shards; the job ends 'cancelled' and its partial output is never committed.
+    A failed job's kept shards are deleted and its dataset id is free again."""
     job = jobs.cancel(job_id)
     if job is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
-    if JobState(job.state).finished and job.state != JobState.CANCELLED.value:
+    if job.state == JobState.FAILED.value:
+        discard_output(jobs, config, job)
+        jobs.end(job_id, JobState.CANCELLED, was=JobState.FAILED)
+        job = jobs.get(job_id)
+    if job.state == JobState.SUCCEEDED.value:
         raise HTTPException(status.HTTP_409_CONFLICT, f"job {job_id} already ended {job.state}")
     return view(job)
+
+
+@router.post("/{job_id}/retry", response_model=JobView, status_code=status.HTTP_202_ACCEPTED,
+             dependencies=[Depends(require_token)])
+def retry_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
+    """Queue a failed job again: shards done before (their files intact) are kept, the rest
+    run, then it commits, e.g. after a commit that failed on a full disk."""
+    job = jobs.retry(job_id)
+    if job is not None:
+        return view(job)
+    job = jobs.get(job_id)
+    if job is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
+    raise HTTPException(status.HTTP_409_CONFLICT, f"job {job_id} is {job.state}; only a failed job can be retried")
