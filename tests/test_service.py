@@ -118,7 +118,8 @@ def test_oversized_body_is_413(server):
 
 
 def test_bad_paths_are_4xx(server):
-    assert httpx.get(f"{server.url}/v1/jobs/nope").status_code == 404
+    assert httpx.get(f"{server.url}/v1/jobs/nope").status_code == 422  # not a job id
+    assert httpx.get(f"{server.url}/v1/jobs/00000000-0000-4000-8000-000000000000").status_code == 404
     assert httpx.get(f"{server.url}/v1/datasets/..%2F..%2Fetc").status_code in (404, 422)
     assert httpx.get(f"{server.url}/v1/datasets/Bad!Id").status_code == 422
     assert httpx.get(f"{server.url}/v1/jobs", params={"cursor": "zzz"}).status_code == 422

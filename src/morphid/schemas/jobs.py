@@ -20,6 +20,9 @@ from morphid.schemas.morphology import InvalidCodeError, RobotCode
 
 
 
+JOB_ID_REGEX = r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$"  # a uuid, as the store makes them
+
+
 class _Spec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -37,7 +40,7 @@ class RolloutJob(_Spec):
     """Babble the robots a finished sample job drew, into a dataset."""
 
     kind: Literal["rollout"]
-    sample_job: str = Field(description="id of a succeeded sample job")
+    sample_job: str = Field(pattern=JOB_ID_REGEX, description="id of a succeeded sample job")
     babbling: BabblingSettings = Field(default_factory=BabblingSettings)
     dataset_id: DatasetId | None = None
 

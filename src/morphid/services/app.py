@@ -5,11 +5,14 @@ from __future__ import annotations
 import contextlib
 import gc
 import logging
-import time
-from typing import Any, AsyncIterator
-
 import math
+import signal
+import threading
+import time
+from typing import Any, AsyncIterator, Iterator
+
 import anyio.to_thread
+import ray
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
@@ -20,6 +23,7 @@ from morphid import __version__
 from morphid.services.api import datasets, health, identify, jobs, models, robots
 from morphid.services.dispatcher import Dispatcher
 from morphid.services.prediction import ModelCache
+from morphid.services.renders import Renders
 from morphid.services.metrics import LATENCY, REQUESTS
 from morphid.services.settings import Settings
 from morphid.services.store import JobStore
@@ -30,7 +34,11 @@ log = logging.getLogger("morphid.app")
 
 
 class BodyLimit:
-    """413 for request bodies over the limit, whether or not they declare their length."""
+    """413 for request bodies over the limit, whether or not they declare their length.
+
+    The body is read here, before the app sees it: a limit hit while FastAPI itself reads a
+    chunked body would surface as its 400 "error parsing the body". What is held is at
+    most the limit, once per request."""
 
     def __init__(self, app: ASGIApp, max_bytes: int) -> None:
         self.app, self.max_bytes = app, max_bytes
@@ -41,20 +49,26 @@ class BodyLimit:
         declared = dict(scope.get("headers", [])).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
             return await self._too_large(send)
-        seen = 0
-
-        async def counting() -> Message:
-            nonlocal seen
+        chunks, seen, more = [], 0, True
+        while more:
             message = await receive()
-            seen += len(message.get("body", b""))
+            if message["type"] == "http.disconnect":
+                return
+            chunks.append(message.get("body", b""))
+            seen += len(chunks[-1])
             if seen > self.max_bytes:
-                raise _TooLarge
-            return message
+                return await self._too_large(send)
+            more = message.get("more_body", False)
+        replayed = False
 
-        try:
-            await self.app(scope, counting, send)
-        except _TooLarge:
-            await self._too_large(send)
+        async def replay() -> Message:
+            nonlocal replayed
+            if replayed:
+                return await receive()  # after the body: only the disconnect is left to wait for
+            replayed = True
+            return {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+
+        await self.app(scope, replay, send)
 
     async def _too_large(self, send: Send) -> None:
         response = JSONResponse({"detail": f"request body is over this server's limit of {self.max_bytes} bytes"}, status_code=413)
@@ -103,12 +117,20 @@ class RequestMetrics:
             LATENCY.labels(scope["method"], path).observe(time.perf_counter() - start)
 
 
-class _TooLarge(Exception):
-    pass
-
-
 async def _empty_receive() -> Message:
     return {"type": "http.request", "body": b""}
+
+
+@contextlib.contextmanager
+def _signal_handlers_kept() -> Iterator[None]:
+    """ray.init replaces the SIGTERM handler (with sys.exit, mid-request) and Ray's core
+    worker adds a stack dump on top; the server's own handler (uvicorn drains on SIGTERM
+    as on Ctrl+C) is put back. Only the main thread can set handlers."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    yield
+    if main:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -121,13 +143,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = JobStore(settings.db_url)
         app.state.registry = ModelRegistry(settings.models_dir)
         app.state.model_cache = ModelCache(app.state.registry)
-        ensure_ray(settings.ray_address, settings.ray_num_cpus)
+        app.state.renders = Renders(settings.render_concurrency, settings.render_cache_bytes)
+        started_ray = not ray.is_initialized()
+        with _signal_handlers_kept():
+            ensure_ray(settings.ray_address, settings.ray_num_cpus)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
         app.state.dispatcher.start()
         gc.freeze()  # what start-up built (torch, Ray, pydantic) lives on; full collections skip it
         log.info("morphid coordinator ready, home %s", settings.home)
         yield
-        app.state.dispatcher.stop()
+        app.state.dispatcher.stop()  # first: its tick uses Ray
+        if started_ray:
+            ray.shutdown()  # the local Ray's processes go with the coordinator, not ~45 s later
 
     app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
                   description="Dataset generation, training and prediction for the reconfigurable quadruped family.")

@@ -27,6 +27,8 @@ class Settings(BaseSettings):
     max_shards_in_flight: int | None = Field(None, ge=1, description="default: the CPUs Ray has")
     max_shard_attempts: int = Field(3, ge=1)
     dispatch_interval_s: float = Field(0.5, gt=0)
+    render_concurrency: int = Field(2, ge=1, description="robot pictures rendered at once (Ray tasks); more requests get 503")
+    render_cache_bytes: int = Field(64 * 2**20, ge=0, description="memory for rendered pictures, least recently used dropped first")
     api_threads: int = Field(4, ge=1, description="threads serving blocking endpoints (database reads, predict); "
                              "more only convoy on the GIL")
 

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.seeding import Purpose, rng_for
 from morphid.workers.bullet import pybullet
-from morphid.workers.posture import RestPosture
-from morphid.workers.sim import SimRobot
+from morphid.workers.posture import RestPosture, find_rest_posture
+from morphid.workers.sim import PhysicsSession, SimRobot
 
 WIDTH_PX, HEIGHT_PX = 640, 480
 CAMERA_DISTANCE_M = 0.95
@@ -29,6 +32,17 @@ def render(robot: SimRobot, posture: RestPosture, width: int = WIDTH_PX, height:
         renderer=pybullet.ER_TINY_RENDERER, lightDirection=[1.0, -1.0, 2.0], shadow=1,
     )
     return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+
+
+def standing_png(session: PhysicsSession, code: RobotCode) -> bytes | None:
+    """The robot standing in its rest posture, as PNG bytes; None when it does not stand
+    (the validity filter rejects it). Costs a posture search: seconds of CPU."""
+    result = find_rest_posture(session, code, rng_for(0, Purpose.SAMPLING, 0, 0))
+    if not result.accepted:
+        return None
+    out = io.BytesIO()
+    Image.fromarray(render(session.load(code), result.posture)).save(out, format="PNG")
+    return out.getvalue()
 
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:

@@ -22,9 +22,11 @@ from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_format import DATA_DIR, ShardInfo, TrialRecord, shard_name
 from morphid.schemas.generation import ShardPlan
 from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
 from morphid.workers.babbling import babble_robot
 from morphid.workers.identify import Identification, Prior, identify
 from morphid.workers.posture import FilterResult
+from morphid.workers.render import standing_png
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import accepted_draws, take_accepted
 from morphid.workers.shard_writer import write_shard
@@ -155,3 +157,11 @@ def identify_trials(trials: list[Trial], settings: IdentifySettings, prior: Prio
 # Interactive: a request waits on it, so it takes no CPU slot that queued shards could hold
 # (it would otherwise wait behind a whole generation job).
 identify_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(identify_trials)
+
+
+def render_standing(code: RobotCode) -> bytes | None:
+    return standing_png(worker_session(), code)
+
+
+# Interactive like identify, and bounded by the API (services/renders), not by CPU slots.
+render_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(render_standing)

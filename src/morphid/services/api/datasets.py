@@ -2,24 +2,41 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, HTTPException, status
+from datetime import datetime
+from typing import Annotated
 
-from morphid.schemas.dataset_format import NotADatasetError, validate_dataset_id
-from morphid.services.api.deps import field_error, settings
+from fastapi import APIRouter, Depends, HTTPException, Path, status
+from pydantic import BaseModel
+
+from morphid.schemas.dataset_format import DatasetId, DatasetInfo, NotADatasetError
+from morphid.services.api.deps import errors, settings
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 
 router = APIRouter(prefix="/v1/datasets", tags=["datasets"])
 
 
-def _summary(dataset: Dataset) -> dict:
+class DatasetSummary(BaseModel):
+    id: str
+    created_at: datetime
+    robots: int
+    trials: int
+    shards: int
+    bytes: int
+
+
+class DatasetView(DatasetSummary):
+    info: DatasetInfo  # meta/info.json as committed
+
+
+def _summary(dataset: Dataset) -> DatasetSummary:
     info = dataset.info
-    return {"id": info.dataset_id, "created_at": info.created_at, "robots": info.counts.robots,
-            "trials": info.counts.trials, "shards": len(info.shards), "bytes": sum(s.bytes for s in info.shards)}
+    return DatasetSummary(id=info.dataset_id, created_at=info.created_at, robots=info.counts.robots, trials=info.counts.trials,
+                          shards=len(info.shards), bytes=sum(s.bytes for s in info.shards))
 
 
-@router.get("")
-def list_datasets(config: Settings = Depends(settings)) -> list[dict]:
+@router.get("", response_model=list[DatasetSummary])
+def list_datasets(config: Settings = Depends(settings)) -> list[DatasetSummary]:
     """Folders holding a committed dataset (meta/info.json); partial output is not listed."""
     if not config.datasets_dir.is_dir():
         return []
@@ -32,14 +49,10 @@ def list_datasets(config: Settings = Depends(settings)) -> list[dict]:
     return found
 
 
-@router.get("/{dataset_id}")
-def show_dataset(dataset_id: str, config: Settings = Depends(settings)) -> dict:
-    try:
-        validate_dataset_id(dataset_id)
-    except ValueError as e:
-        raise field_error("dataset_id", str(e), where="path") from None
+@router.get("/{dataset_id}", response_model=DatasetView, responses=errors(404, 422))
+def show_dataset(dataset_id: Annotated[DatasetId, Path()], config: Settings = Depends(settings)) -> DatasetView:
     try:
         dataset = Dataset.open(config.datasets_dir / dataset_id)
     except NotADatasetError:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no dataset {dataset_id!r}") from None
-    return {**_summary(dataset), "info": dataset.info.model_dump(mode="json")}
+    return DatasetView(**_summary(dataset).model_dump(), info=dataset.info)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Response, status
+from pydantic import BaseModel
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from morphid.services.api.deps import store
@@ -13,12 +14,19 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz")
-def healthz() -> dict:
+async def healthz() -> dict:
+    """On the event loop: no thread to wait for when every API thread is busy."""
     return {"status": "ok"}
 
 
-@router.get("/readyz")
-def readyz(response: Response, jobs: JobStore = Depends(store)) -> dict:
+class Readiness(BaseModel):
+    ready: bool
+    ray: bool
+    database: bool
+
+
+@router.get("/readyz", response_model=Readiness, responses={503: {"model": Readiness, "description": "not ready"}})
+def readyz(response: Response, jobs: JobStore = Depends(store)) -> Readiness:
     """Ready when the database answers and Ray is connected."""
     import ray
 
@@ -30,9 +38,9 @@ def readyz(response: Response, jobs: JobStore = Depends(store)) -> dict:
         checks["database"] = False
     if not all(checks.values()):
         response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
-    return {"ready": all(checks.values()), **checks}
+    return Readiness(ready=all(checks.values()), **checks)
 
 
-@router.get("/metrics")
+@router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}})
 def metrics() -> Response:
     return Response(generate_latest(REGISTRY), media_type=CONTENT_TYPE_LATEST)

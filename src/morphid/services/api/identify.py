@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 
 from morphid.schemas.identify import IdentifyRequest, IdentifyResponse
-from morphid.services.api.deps import field_error, require_token
+from morphid.services.api.deps import errors, field_error, require_token
 from morphid.services.identification import model_prior, recording_trials
 from morphid.services.metrics import PREDICTIONS, PREDICT_SECONDS
 from morphid.services.prediction import ModelCache, RecordingError
@@ -22,7 +22,8 @@ def cache(request: Request) -> ModelCache:
     return request.app.state.model_cache
 
 
-@router.post("/identify", response_model=IdentifyResponse, dependencies=[Depends(require_token)])
+@router.post("/identify", response_model=IdentifyResponse, dependencies=[Depends(require_token)],
+             responses=errors(401, 404, 413, 422))
 async def identify_robot(body: IdentifyRequest, models: ModelCache = Depends(cache)) -> IdentifyResponse:
     """The kinematic stage ranks every leg candidate, physics replays certify the best code.
     Runs as a Ray task, so the API stays responsive while it simulates."""

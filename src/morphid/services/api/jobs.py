@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Response, status
+from fastapi import APIRouter, Body, Depends, Header, HTTPException, Path, Query, Response, status
 from pydantic import ValidationError
 
 from morphid.schemas.dataset_format import INFO_PATH
-from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
-from morphid.services.api.deps import field_error, require_token, settings, store
+from morphid.schemas.jobs import JOB_ID_REGEX, GenerateJob, IdentifyJob, JobPage, JobSpec, JobState, JobView, RolloutJob, TrainJob
+from morphid.services.api.deps import errors, field_error, require_token, settings, store
 from morphid.services.dispatcher import dataset_root, discard_output
 from morphid.services.identify_task import IdentifyPlanError, chosen_robots, resolve_model
 from morphid.services.metrics import JOBS_SUBMITTED
@@ -90,9 +90,8 @@ def _check_sample_job(spec, jobs: JobStore) -> None:
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobView, dependencies=[Depends(require_token)],
-             responses={200: {"description": "an earlier job with the same Idempotency-Key and body"},
-                        409: {"description": "Idempotency-Key reused with another body, or dataset_id taken"},
-                        413: {"description": "body or job over this server's limits"}})
+             responses={200: {"model": JobView, "description": "an earlier job with the same Idempotency-Key and body"},
+                        **errors(401, 409, 413, 422)})
 def submit_job(
     response: Response,
     spec: Annotated[JobSpec, Body(examples=[{"kind": "generate", "robots": 20, "seed": 1}])],
@@ -123,7 +122,7 @@ def submit_job(
     return view(job)
 
 
-@router.get("", response_model=JobPage)
+@router.get("", response_model=JobPage, responses=errors(422))
 def list_jobs(
     state: JobState | None = None,
     limit: int = Query(50, ge=1, le=500),
@@ -136,16 +135,20 @@ def list_jobs(
         raise field_error("cursor", str(e), where="query") from None
 
 
-@router.get("/{job_id}", response_model=JobView)
-def show_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
+JobId = Annotated[str, Path(pattern=JOB_ID_REGEX, description="a job's id, as POST /v1/jobs answered it")]
+
+
+@router.get("/{job_id}", response_model=JobView, responses=errors(404, 422))
+def show_job(job_id: JobId, jobs: JobStore = Depends(store)) -> JobView:
     job = jobs.get(job_id)
     if job is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
     return view(job)
 
 
-@router.post("/{job_id}/cancel", response_model=JobView, dependencies=[Depends(require_token)])
-def cancel_job(job_id: str, jobs: JobStore = Depends(store), config: Settings = Depends(settings)) -> JobView:
+@router.post("/{job_id}/cancel", response_model=JobView, dependencies=[Depends(require_token)],
+             responses=errors(401, 404, 409, 413, 422))
+def cancel_job(job_id: JobId, jobs: JobStore = Depends(store), config: Settings = Depends(settings)) -> JobView:
     """Stops new shards; the job ends 'cancelled' and its partial output is never committed.
     A failed job's kept shards are deleted and its dataset id is free again."""
     job = jobs.cancel(job_id)
@@ -161,8 +164,8 @@ def cancel_job(job_id: str, jobs: JobStore = Depends(store), config: Settings = 
 
 
 @router.post("/{job_id}/retry", response_model=JobView, status_code=status.HTTP_202_ACCEPTED,
-             dependencies=[Depends(require_token)])
-def retry_job(job_id: str, jobs: JobStore = Depends(store)) -> JobView:
+             dependencies=[Depends(require_token)], responses=errors(401, 404, 409, 413, 422))
+def retry_job(job_id: JobId, jobs: JobStore = Depends(store)) -> JobView:
     """Queue a failed job again: shards done before (their files intact) are kept, the rest
     run, then it commits, e.g. after a commit that failed on a full disk."""
     job = jobs.retry(job_id)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -21,8 +22,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     overrides = {k: v for k, v in {"home": args.home, "host": args.host, "port": args.port, "ray_address": args.ray_address}.items() if v is not None}
     settings = Settings(**overrides)
+    signal.signal(signal.SIGTERM, _exit_cleanly)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
     return 0
+
+
+def _exit_cleanly(signum: int, frame: object) -> None:
+    """SIGTERM (what Docker, Kubernetes and systemd send) outside uvicorn's own handler:
+    before it starts, or when it re-raises the signal after draining. Exit 0, as Ctrl+C does."""
+    raise SystemExit(0)
 
 
 def _client(args: argparse.Namespace):
