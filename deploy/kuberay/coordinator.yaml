@@ -13,6 +13,7 @@ spec:
     metadata:
       labels: {app: morphid-coordinator}
     spec:
+      terminationGracePeriodSeconds: 60   # SIGTERM drains requests and stops the dispatcher first
       containers:
         - name: coordinator
           image: morphid:0.1.0
@@ -29,12 +30,23 @@ spec:
               valueFrom: {secretKeyRef: {name: morphid-ray-auth, key: auth_token}}
           ports:
             - {containerPort: 8000, name: http}
+          # /healthz answers on the event loop (renders, shards and identify run in Ray), so a
+          # 5 s timeout is headroom, not a guess; three misses in a row are needed to act.
+          startupProbe:                  # start-up migrates the database and joins Ray
+            httpGet: {path: /healthz, port: http}
+            periodSeconds: 5
+            timeoutSeconds: 5
+            failureThreshold: 36         # 3 minutes
           readinessProbe:
-            httpGet: {path: /readyz, port: http}
+            httpGet: {path: /readyz, port: http}   # reads the database: a slow Postgres takes it out of the Service, not the pod down
             periodSeconds: 10
+            timeoutSeconds: 5
+            failureThreshold: 3
           livenessProbe:
             httpGet: {path: /healthz, port: http}
             periodSeconds: 20
+            timeoutSeconds: 5
+            failureThreshold: 3
           volumeMounts:
             - {name: morphid-data, mountPath: /data/morphid}
       volumes:
