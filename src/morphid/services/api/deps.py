@@ -31,6 +31,7 @@ class ErrorBody(BaseModel):
 
 
 _MEANINGS = {
+    400: "the body is not JSON text (e.g. not UTF-8)",
     401: "missing or wrong bearer token",
     404: "no such job, dataset or model",
     409: "conflicts with the server's state (named in the detail)",

@@ -23,7 +23,7 @@ def cache(request: Request) -> ModelCache:
 
 
 @router.post("/identify", response_model=IdentifyResponse, dependencies=[Depends(require_token)],
-             responses=errors(401, 404, 413, 422))
+             responses=errors(400, 401, 404, 413, 422))
 async def identify_robot(body: IdentifyRequest, models: ModelCache = Depends(cache)) -> IdentifyResponse:
     """The kinematic stage ranks every leg candidate, physics replays certify the best code.
     Runs as a Ray task, so the API stays responsive while it simulates."""

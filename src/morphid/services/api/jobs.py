@@ -91,7 +91,7 @@ def _check_sample_job(spec, jobs: JobStore) -> None:
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobView, dependencies=[Depends(require_token)],
              responses={200: {"model": JobView, "description": "an earlier job with the same Idempotency-Key and body"},
-                        **errors(401, 409, 413, 422)})
+                        **errors(400, 401, 409, 413, 422)})
 def submit_job(
     response: Response,
     spec: Annotated[JobSpec, Body(examples=[{"kind": "generate", "robots": 20, "seed": 1}])],
@@ -126,7 +126,7 @@ def submit_job(
 def list_jobs(
     state: JobState | None = None,
     limit: int = Query(50, ge=1, le=500),
-    cursor: str | None = None,
+    cursor: str | None = Query(None, min_length=1, pattern=r"^[A-Za-z0-9_-]+={0,2}$", description="next_cursor of the page before"),
     jobs: JobStore = Depends(store),
 ) -> JobPage:
     try:

@@ -118,14 +118,14 @@ async def _serve(kind: str, name: str, body, handler, models: ModelCache):
 
 
 @router.post("/{name}/predict", response_model=PredictResponse, dependencies=[Depends(require_token)],
-             responses=errors(401, 404, 413, 422))
+             responses=errors(400, 401, 404, 413, 422))
 async def predict_robot(name: ModelName, body: PredictRequest, models: ModelCache = Depends(cache)) -> PredictResponse:
     """The robot's whole configuration from its recording; several trials are combined."""
     return await _serve("predict", name, body, predict, models)
 
 
 @router.post("/{name}/verify", response_model=VerifyResponse, dependencies=[Depends(require_token)],
-             responses=errors(401, 404, 413, 422))
+             responses=errors(400, 401, 404, 413, 422))
 async def verify_robot(name: ModelName, body: VerifyRequest, models: ModelCache = Depends(cache)) -> VerifyResponse:
     """Whether the recording still comes from the expected configuration, and which heads disagree."""
     return await _serve("verify", name, body, verify, models)
