@@ -9,7 +9,11 @@ import httpx
 import pyarrow.parquet as pq
 import pytest
 
+from morphid.schemas.jobs import JobState
 from morphid.services.client import Client
+from morphid.services.dispatcher import discard_output
+from morphid.services.settings import Settings
+from morphid.services.store import JobStore
 from morphid.trainer.dataset import Dataset
 from tests.server import Server
 
@@ -56,9 +60,28 @@ def test_concurrent_claims_of_one_dataset_id_get_one_job(server, client):
     assert all("contested" in r.text and winner in r.text for r in responses if r.status_code == 409)
     client.cancel(winner)
     assert client.wait(winner, timeout_s=60, poll_s=0.2)["state"] == "cancelled"
+    assert {state for _, state, _ in _shards(server, winner)} <= {"cancelled", "done"}  # none left 'running'
     again = httpx.post(f"{server.url}/v1/jobs", json=_generate("contested", seed=99), headers=AUTH)
     assert again.status_code == 202, again.text  # a cancel frees the id
     client.cancel(again.json()["id"])
+
+
+def test_a_cancel_deletes_only_uncommitted_files_it_owns(tmp_path):
+    """A dataset committed into a job's folder by someone else (e.g. `morphid generate
+    --out`) survives that job's cancel; the job's own partial output does not."""
+    settings = Settings(home=tmp_path)
+    store = JobStore(settings.db_url)
+    partial, _ = store.submit("generate", _generate("partial"), "partial", None)
+    committed, _ = store.submit("generate", _generate("committed"), "committed", None)
+    (tmp_path / "datasets" / "partial" / "data").mkdir(parents=True)
+    (tmp_path / "datasets" / "committed" / "meta").mkdir(parents=True)
+    (tmp_path / "datasets" / "committed" / "meta" / "info.json").write_text("{}")
+    for job in (partial, committed):
+        discard_output(store, settings, job)
+        assert store.end(job.id, JobState.CANCELLED, was=JobState.QUEUED)
+    assert not (tmp_path / "datasets" / "partial").exists()
+    assert (tmp_path / "datasets" / "committed" / "meta" / "info.json").exists()
+    assert store.dataset_owner("partial") is None and store.dataset_owner("committed") is None  # both ids free
 
 
 def test_an_id_the_commit_would_refuse_is_refused_at_submission(server):
