@@ -42,6 +42,18 @@ DATASET_KINDS = ("generate", "rollout")
 class _Running:
     job_id: str
     shard: int
+    robots: int
+
+
+@dataclass
+class _Tally:
+    """What the dispatcher keeps of a running job so that a tick reads none of its shard
+    rows: shards and robots done, and the lowest index that may still be queued. Seeded
+    from the database the first time the job is seen (so also after a restart)."""
+
+    shards_done: int
+    robots_done: int
+    next_queued: int = 0
 
 
 def dataset_root(settings: Settings, dataset_id: str) -> Path:
@@ -59,6 +71,7 @@ class Dispatcher:
         self._inflight: dict[ray.ObjectRef, _Running] = {}
         self._boards: dict[str, Any] = {}
         self._identify_plans: dict[str, IdentifyPlan] = {}  # rebuilt from the dataset after a restart
+        self._tallies: dict[str, _Tally] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -83,7 +96,7 @@ class Dispatcher:
                 if shard.state == "done" and not self._output_intact(job, shard.result):
                     self.store.set_shard(job.id, shard.index, state="queued", result=None)
                     requeued += 1
-            self._count_done(job.id)
+            self.store.set_job(job.id, shards_done=self._tally(job.id).shards_done)
         if requeued:
             log.info("reconciled: %d shards back in the queue", requeued)
 
@@ -124,9 +137,8 @@ class Dispatcher:
         self._submit()
         self._collect()
         for job in self.store.running():
-            shards = self.store.shards(job.id)
-            self._update_progress(job, shards)
-            self._finish_if_complete(job, shards)
+            self._update_progress(job)
+            self._finish_if_complete(job)
 
     def _plan(self, job: JobRow) -> None:
         spec = SPECS[job.kind].model_validate(job.spec)
@@ -145,7 +157,7 @@ class Dispatcher:
             return
         if isinstance(spec, RolloutJob):
             sample = self.store.get(spec.sample_job)
-            shards = [(s.index, s.first_robot, s.robots) for s in self.store.shards(sample.id)]
+            shards = [(s.index, s.first_robot, s.robots) for s in self.store.shards(sample.id)]  # once per job
             total = sample.robots_total
         else:
             plans = plan_shards(GenerateSpec(robots=spec.robots, seed=spec.seed, shard_size=spec.shard_size))
@@ -160,24 +172,23 @@ class Dispatcher:
         free = self._limit() - len(self._inflight)
         if free <= 0:
             return
-        busy = {(r.job_id, r.shard) for r in self._inflight.values()}
         for job in self.store.running():
             if job.cancel_requested:
                 continue
-            for shard in self.store.shards(job.id):
-                if free <= 0:
-                    return
-                if shard.state == "done" or (job.id, shard.index) in busy:
-                    continue
+            tally = self._tally(job.id)
+            for shard in self.store.queued_shards(job.id, free, tally.next_queued):
                 try:
                     ref = self._shard_task(job, ShardPlan(shard.index, shard.first_robot, shard.robots))
                 except Exception as error:  # e.g. an identify job's dataset deleted while it ran
                     log.exception("job %s: shard %d could not be submitted", job.id, shard.index)
                     self._end(job, JobState.FAILED, error=f"shard {shard.index}: {type(error).__name__}: {error}")
                     break
-                self._inflight[ref] = _Running(job.id, shard.index)
+                self._inflight[ref] = _Running(job.id, shard.index, shard.robots)
                 self.store.set_shard(job.id, shard.index, state="running", attempts=shard.attempts + 1)
+                tally.next_queued = shard.index + 1
                 free -= 1
+            if free <= 0:
+                return
 
     def _board(self, job_id: str):
         if job_id not in self._boards:
@@ -200,7 +211,7 @@ class Dispatcher:
             out = results_root(self.settings, job.id) / shard.name
             return identify_shard_task.remote(str(dataset_root(self.settings, spec.dataset_id)), shard, spec,
                                               (str(model.path), model.version) if model else None, str(out), self._board(job.id))
-        sampled = next(s for s in self.store.shards(spec.sample_job) if s.index == plan.index)
+        sampled = self.store.shard(spec.sample_job, plan.index)
         return rollout_task.remote(sampled_from_json(sampled.result), spec.babbling, root, self._board(job.id))
 
     def _collect(self) -> None:
@@ -219,21 +230,26 @@ class Dispatcher:
                 self._shard_failed(job, running.shard, error)
                 continue
             result = {"sample": sampled_to_json, "train": dict, "identify": dict}.get(job.kind, result_to_json)(value)
+            tally = self._tally(job.id)  # seeded before this shard counts as done, so it is counted once
             self.store.set_shard(job.id, running.shard, state="done", result=result, error=None)
-            self._count_done(job.id)
+            tally.shards_done += 1
+            tally.robots_done += running.robots
+            self.store.set_job(job.id, shards_done=tally.shards_done)
 
     def _shard_failed(self, job: JobRow, index: int, error: Exception) -> None:
-        shard = next(s for s in self.store.shards(job.id) if s.index == index)
+        shard = self.store.shard(job.id, index)
         message = f"shard {index}: {type(error).__name__}: {str(error).splitlines()[-1] if str(error) else ''}"
         if shard.attempts < self.settings.max_shard_attempts:
             self.store.set_shard(job.id, index, state="queued", error=message)
+            tally = self._tally(job.id)
+            tally.next_queued = min(tally.next_queued, index)
             return
         self._end(job, JobState.FAILED, error=message)
 
-    def _count_done(self, job_id: str) -> None:
-        shards = self.store.shards(job_id)
-        done = [s for s in shards if s.state == "done"]
-        self.store.set_job(job_id, shards_done=len(done))
+    def _tally(self, job_id: str) -> _Tally:
+        if job_id not in self._tallies:
+            self._tallies[job_id] = _Tally(*self.store.done_tally(job_id))
+        return self._tallies[job_id]
 
     def _identify_plan(self, job: JobRow) -> IdentifyPlan:
         """The job's shards and their robots, from the committed dataset (deterministic, so
@@ -247,12 +263,11 @@ class Dispatcher:
     def _train_config(self, spec: TrainJob):
         return train_config(spec.dataset_id, spec.training, self.settings.datasets_dir, self.settings.models_dir)
 
-    def _update_progress(self, job: JobRow, shards: list[ShardRow]) -> None:
+    def _update_progress(self, job: JobRow) -> None:
         if job.kind == "train":
             self._update_epochs(job)
             return
-        robots = sum(s.robots for s in shards if s.state == "done")
-        robots = min(max(robots, self._board_count(job.id) or 0), job.robots_total)
+        robots = min(max(self._tally(job.id).robots_done, self._board_count(job.id) or 0), job.robots_total)
         if robots == job.robots_done:
             return  # the rate is robots over time at the last robot; no write until the next
         elapsed = (utcnow() - _aware(job.started_at)).total_seconds()
@@ -275,8 +290,13 @@ class Dispatcher:
 
     # --- endings ------------------------------------------------------------------------
 
-    def _finish_if_complete(self, job: JobRow, shards: list[ShardRow]) -> None:
-        if not shards or any(s.state != "done" for s in shards):
+    def _finish_if_complete(self, job: JobRow) -> None:
+        """Reads the job's shard rows once: when its tally says they are all done."""
+        if not job.shards_total or self._tally(job.id).shards_done < job.shards_total:
+            return
+        shards = self.store.shards(job.id)
+        if any(s.state != "done" for s in shards):  # the tally drifted (it should not): count again
+            del self._tallies[job.id]
             return
         try:
             result = self._finalize(job, shards)
@@ -333,6 +353,7 @@ class Dispatcher:
 
     def _end(self, job: JobRow, state: JobState, **values: Any) -> None:
         self._identify_plans.pop(job.id, None)
+        self._tallies.pop(job.id, None)
         board = self._boards.pop(job.id, None)
         if board is not None:
             ray.kill(board)

@@ -13,7 +13,7 @@ import uuid
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, create_engine, event, select, text, update
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, create_engine, event, func, select, text, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
@@ -231,6 +231,24 @@ class JobStore:
     def shards(self, job_id: str) -> list[ShardRow]:
         with self.session() as s:
             return list(s.scalars(select(ShardRow).where(ShardRow.job_id == job_id).order_by(ShardRow.index)))
+
+    def shard(self, job_id: str, index: int) -> ShardRow | None:
+        with self.session() as s:
+            return s.get(ShardRow, (job_id, index))
+
+    def queued_shards(self, job_id: str, limit: int, from_index: int = 0) -> list[ShardRow]:
+        """Up to `limit` queued shards of the job in index order, starting at `from_index`
+        (a dispatcher that remembers where it stopped reads only what it submits)."""
+        with self.session() as s:
+            return list(s.scalars(select(ShardRow).where(ShardRow.job_id == job_id, ShardRow.index >= from_index,
+                                                         ShardRow.state == "queued").order_by(ShardRow.index).limit(limit)))
+
+    def done_tally(self, job_id: str) -> tuple[int, int]:
+        """(shards, robots) of the job's done shards, counted by the database."""
+        with self.session() as s:
+            shards, robots = s.execute(select(func.count(), func.coalesce(func.sum(ShardRow.robots), 0))
+                                       .where(ShardRow.job_id == job_id, ShardRow.state == "done")).one()
+        return shards, robots
 
     def set_shard(self, job_id: str, index: int, **values: Any) -> None:
         with self.session() as s, s.begin():

@@ -14,9 +14,11 @@ import ray
 class ProgressBoard:
     def __init__(self) -> None:
         self._robots: dict[int, int] = {}
+        self._total = 0  # sum of _robots, kept so a poll costs the same at 10 shards or 10,000
 
     def report(self, shard: int, robots_done: int) -> None:
+        self._total += robots_done - self._robots.get(shard, 0)
         self._robots[shard] = robots_done
 
     def robots_done(self) -> int:
-        return sum(self._robots.values())
+        return self._total
