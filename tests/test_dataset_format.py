@@ -43,7 +43,9 @@ from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.dataset import Dataset
-from morphid.workers.shard_writer import commit_dataset, rows_to_table, write_shard
+from morphid.workers.shard_codec import result_from_json, result_to_json
+from morphid.workers.shard_writer import FeatureMoments, commit_dataset, records_table, rows_to_table, write_shard
+from morphid.workers.tasks import ShardResult
 
 STEPS = 2
 T = STEPS * SUBSTEPS_PER_STEP
@@ -290,6 +292,45 @@ def test_commit_refuses_a_missing_shard_and_wrong_counts(tmp_path: Path) -> None
     wrong = info.model_copy(update={"counts": DatasetCounts(robots=5, trials=99)})
     with pytest.raises(ValueError, match="counts say 5 robots and 99 trials"):
         commit_dataset(tmp_path, wrong, robots_table(codes), shards[:1])
+    assert not (tmp_path / INFO_PATH).exists()
+
+
+def writers_moments(shards: list, records: list[TrialRecord]) -> list[FeatureMoments]:
+    """What each shard's writer takes of it, through the JSON the coordinator keeps it in."""
+    moments, start = [], 0
+    for shard, count in zip(shards, ROBOTS_PER_SHARD):
+        table = records_table([r for r in records if start <= r.robot_index < start + count])
+        result = ShardResult(shard, [], {}, 0, moments=FeatureMoments.of(table))
+        moments.append(result_from_json(json.loads(json.dumps(result_to_json(result)))).moments)
+        start += count
+    return moments
+
+
+def test_a_commit_from_the_writers_moments_equals_one_that_reads_every_shard(tmp_path: Path, committed) -> None:
+    """Bit for bit: the merged per-shard moments are the stats a full read-back gives."""
+    codes = make_codes()
+    shards, records = write_shards(tmp_path / "fast", codes)
+    moments = writers_moments(shards, records)
+    commit_dataset(tmp_path / "fast", make_info(codes), robots_table(codes), shards, moments)
+    assert (tmp_path / "fast" / STATS_PATH).read_bytes() == (committed.root / STATS_PATH).read_bytes()
+
+
+def test_a_commit_from_the_writers_moments_still_refuses_missing_resized_or_foreign_shards(tmp_path: Path) -> None:
+    codes = make_codes()
+    shards, records = write_shards(tmp_path, codes)
+    moments = writers_moments(shards, records)
+    (tmp_path / "data/shard-00001.parquet").unlink()
+    with pytest.raises(ShardIntegrityError, match="shard-00001.parquet is missing"):
+        commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments)
+    write_shards(tmp_path, codes)
+    resized = [shards[0].model_copy(update={"bytes": shards[0].bytes + 1}), shards[1]]
+    with pytest.raises(ShardIntegrityError, match="shard-00000.parquet has"):
+        commit_dataset(tmp_path, make_info(codes), robots_table(codes), resized, moments)
+    others = robots_table(make_codes()[::-1])
+    with pytest.raises(ValueError, match="codes disagree with robots.parquet"):
+        commit_dataset(tmp_path, make_info(codes), others, shards, moments)
+    with pytest.raises(ValueError, match="1 shard moments for 2 shards"):
+        commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments[:1])
     assert not (tmp_path / INFO_PATH).exists()
 
 

@@ -108,9 +108,10 @@ def file_sha256(filesystem: pafs.FileSystem, path: str) -> str:
     return digest.hexdigest()
 
 
-def verify_shard(filesystem: pafs.FileSystem, base: str, shard: ShardInfo) -> None:
+def verify_shard(filesystem: pafs.FileSystem, base: str, shard: ShardInfo, *, content: bool = True) -> None:
     """Raise ShardIntegrityError unless the shard file exists with the recorded size and
-    sha256; both the committer and the reader call this, so they agree on what 'intact' is."""
+    sha256; both the committer and the reader call this, so they agree on what 'intact' is.
+    Without `content` the size only: for a commit whose writers hashed the bytes they wrote."""
     path = posixpath.join(base, shard_path(shard.name))
     found = filesystem.get_file_info(path)
     if found.type != pafs.FileType.File:
@@ -119,6 +120,8 @@ def verify_shard(filesystem: pafs.FileSystem, base: str, shard: ShardInfo) -> No
         raise ShardIntegrityError(
             f"shard {shard.name} has {found.size} bytes, {shard.bytes} were recorded ({path})"
         )
+    if not content:
+        return
     actual = file_sha256(filesystem, path)
     if actual != shard.sha256:
         raise ShardIntegrityError(

@@ -104,7 +104,9 @@ def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardRe
             dropped_for_falls=sum(r.dropped_for_falls for r in results),
         ),
     )
-    return commit_dataset(root, info, rows_to_table(rows, robots_schema()), [r.shard for r in results])
+    moments = [r.moments for r in results]
+    writers_moments = moments if all(m is not None for m in moments) else None  # else the commit reads them back
+    return commit_dataset(root, info, rows_to_table(rows, robots_schema()), [r.shard for r in results], writers_moments)
 
 
 def refuse_existing(root: str) -> None:

@@ -10,6 +10,7 @@ from morphid.schemas.dataset_format import ShardInfo
 from morphid.schemas.generation import ShardPlan
 from morphid.schemas.morphology import RobotCode
 from morphid.workers.posture import FilterResult, RestPosture
+from morphid.workers.shard_writer import FeatureMoments
 from morphid.workers.tasks import RobotRow, SampledShard, ShardResult
 
 
@@ -41,9 +42,11 @@ def sampled_from_json(data: dict[str, Any]) -> SampledShard:
 def result_to_json(result: ShardResult) -> dict[str, Any]:
     return {"shard": result.shard.model_dump(), "robots": [dataclasses.asdict(r) for r in result.robots],
             "rejected": result.rejected, "dropped_for_falls": result.dropped_for_falls, "seconds": result.seconds,
-            "node_id": result.node_id}
+            "node_id": result.node_id, "moments": result.moments.to_json() if result.moments else None}
 
 
 def result_from_json(data: dict[str, Any]) -> ShardResult:
     robots = [RobotRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()}) for r in data["robots"]]
-    return ShardResult(ShardInfo(**data["shard"]), robots, data["rejected"], data["dropped_for_falls"], data["seconds"], data["node_id"])
+    moments = FeatureMoments.from_json(data["moments"]) if data.get("moments") else None  # absent: written before they were kept
+    return ShardResult(ShardInfo(**data["shard"]), robots, data["rejected"], data["dropped_for_falls"], data["seconds"],
+                       data["node_id"], moments)

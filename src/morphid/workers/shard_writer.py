@@ -13,6 +13,7 @@ import posixpath
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -59,7 +60,7 @@ def write_shard(
     such as data/shard-00000.parquet. Records are laid out with the trial schema their
     own shapes imply.
     """
-    table = data if isinstance(data, pa.Table) else _records_table(list(data))
+    table = data if isinstance(data, pa.Table) else records_table(list(data))
     if table.num_rows == 0:
         raise ValueError(f"{os.fspath(path)}: a shard holds at least one trial, got none")
     filesystem, path = (filesystem, os.fspath(path)) if filesystem else resolve_path(path)
@@ -81,6 +82,7 @@ def commit_dataset(
     info: DatasetInfo,
     robots_table: pa.Table,
     shards: Sequence[ShardInfo],
+    moments: Sequence[FeatureMoments] | None = None,
 ) -> DatasetInfo:
     """Publish a dataset: check the shards, write robots.parquet and stats.json, then
     info.json last. Returns the info as written (with `shards` as its shard list).
@@ -88,6 +90,11 @@ def commit_dataset(
     Refuses (ShardIntegrityError or ValueError) when a shard is missing or altered, when
     the counts in `info` disagree with the files, or when robot indices are not unique
     and shared by robots.parquet and the shards.
+
+    `moments`, one per shard in `shards`' order, are what the writers took of each shard
+    as they wrote it (and they hashed the very buffer they wrote): given them, the commit
+    reads each shard's robot columns and size only, instead of all its bytes twice (hash,
+    then features), which at the paper's 160k robots would be ~1 h of the head node.
     """
     filesystem, base = resolve_path(root)
     final = DatasetInfo.model_validate(
@@ -95,11 +102,13 @@ def commit_dataset(
     )
     if not final.shards:
         raise ValueError(f"dataset {final.dataset_id}: nothing to commit, no shards given")
+    if moments is not None and len(moments) != len(final.shards):
+        raise ValueError(f"{len(moments)} shard moments for {len(final.shards)} shards")
     for shard in final.shards:
-        verify_shard(filesystem, base, shard)
+        verify_shard(filesystem, base, shard, content=moments is None)
     robots = robots_table.cast(robots_schema())
     _check_counts(final, robots, sum(s.rows for s in final.shards))
-    stats = _feature_stats(filesystem, base, final, robots)
+    stats = _feature_stats(filesystem, base, final, robots, moments)
     _atomic_write(filesystem, posixpath.join(base, ROBOTS_PATH), _parquet_bytes(robots))
     _atomic_write(filesystem, posixpath.join(base, STATS_PATH), stats.model_dump_json(indent=2).encode())
     _atomic_write(filesystem, posixpath.join(base, INFO_PATH), final.model_dump_json(indent=2).encode())
@@ -107,58 +116,78 @@ def commit_dataset(
 
 
 @dataclass
-class _Moments:
-    """Mean and sum of squared deviations, merged batch by batch (Chan et al.), in float64,
-    so stats over millions of sub-steps need one shard in memory and lose no precision."""
+class FeatureMoments:
+    """Count, mean and sum of squared deviations of each feature, in float64, merged shard
+    by shard (Chan et al.), so stats over millions of sub-steps need one shard in memory
+    and lose no precision. A writer takes them of its shard while the trials are in
+    memory; the commit merges them in shard order, which gives the same numbers, bit for
+    bit, as reading the shards back."""
 
     count: int = 0
     mean: np.ndarray = field(default_factory=lambda: np.zeros(NUM_FEATURES))
     m2: np.ndarray = field(default_factory=lambda: np.zeros(NUM_FEATURES))
 
-    def add(self, batch: np.ndarray) -> None:
-        batch = np.asarray(batch, dtype=np.float64)
-        n = len(batch)
-        if n == 0:
+    @classmethod
+    def of(cls, table: pa.Table) -> FeatureMoments:
+        """Of the features of a table of trials (trial_schema columns)."""
+        batch = table_features(table).reshape(-1, NUM_FEATURES).astype(np.float64)
+        if len(batch) == 0:
+            return cls()
+        mean = batch.mean(axis=0)
+        return cls(len(batch), mean, ((batch - mean) ** 2).sum(axis=0))
+
+    def merge(self, other: FeatureMoments) -> None:
+        if other.count == 0:
             return
-        batch_mean = batch.mean(axis=0)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        self.m2 = self.m2 + ((batch - batch_mean) ** 2).sum(axis=0) + delta**2 * self.count * n / total
-        self.mean = self.mean + delta * n / total
+        total = self.count + other.count
+        delta = other.mean - self.mean
+        self.m2 = self.m2 + other.m2 + delta**2 * self.count * other.count / total
+        self.mean = self.mean + delta * other.count / total
         self.count = total
 
     def stats(self) -> FeatureStats:
         std = np.sqrt(self.m2 / self.count)
         return FeatureStats(count=self.count, mean=self.mean.tolist(), std=std.tolist())
 
+    def to_json(self) -> dict[str, Any]:
+        return {"count": self.count, "mean": self.mean.tolist(), "m2": self.m2.tolist()}
 
-_STATS_COLUMNS = ["robot_index", "code", "targets", "base_position", "base_orientation", "joint_positions"]
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> FeatureMoments:
+        return cls(int(data["count"]), np.array(data["mean"], dtype=np.float64), np.array(data["m2"], dtype=np.float64))
+
+
+_ROBOT_COLUMNS = ["robot_index", "code"]
+_STATS_COLUMNS = [*_ROBOT_COLUMNS, "targets", "base_position", "base_orientation", "joint_positions"]
 
 
 def _feature_stats(
-    filesystem: pafs.FileSystem, base: str, info: DatasetInfo, robots: pa.Table
+    filesystem: pafs.FileSystem, base: str, info: DatasetInfo, robots: pa.Table,
+    moments: Sequence[FeatureMoments] | None,
 ) -> FeatureStats:
-    """Per-feature moments over every shard, read one at a time; on the way, check that
-    the trials belong to the robots of robots.parquet and that every robot has trials."""
+    """Per-feature moments over every shard, one shard at a time (the writers' `moments`
+    when given, else taken of the shard's trials); on the way, check that the trials
+    belong to the robots of robots.parquet and that every robot has trials."""
     robot_index = column_array(robots, "robot_index")
     order = np.argsort(robot_index, kind="stable")
     known = _RobotIndex(robot_index[order], np.array(robots.column("code").to_pylist(), dtype=object)[order])
     seen = np.zeros(robots.num_rows, dtype=bool)
-    moments = _Moments()
-    for shard in info.shards:
-        path = posixpath.join(base, shard_path(shard.name))
-        table = pq.read_table(path, columns=_STATS_COLUMNS, filesystem=filesystem)
-        seen[_check_robots(shard.name, table, known)] = True
-        features = table_features(table)
-        if features.shape[1] != info.generation.babbling.substeps:
+    total = FeatureMoments()
+    for k, shard in enumerate(info.shards):
+        with filesystem.open_input_file(posixpath.join(base, shard_path(shard.name))) as source:
+            parquet = pq.ParquetFile(source)
+            substeps = field_shape(parquet.schema_arrow.field("targets"))[0]
+            table = parquet.read(columns=_ROBOT_COLUMNS if moments is not None else _STATS_COLUMNS)
+        if substeps != info.generation.babbling.substeps:
             raise ValueError(
-                f"shard {shard.name}: trials have {features.shape[1]} sub-steps, the babbling "
+                f"shard {shard.name}: trials have {substeps} sub-steps, the babbling "
                 f"settings give {info.generation.babbling.substeps}"
             )
-        moments.add(features.reshape(-1, NUM_FEATURES))
+        seen[_check_robots(shard.name, table, known)] = True
+        total.merge(moments[k] if moments is not None else FeatureMoments.of(table))
     if not seen.all():
         raise ValueError(f"robots without trials in any shard: robot_index {known.index[~seen].tolist()}")
-    return moments.stats()
+    return total.stats()
 
 
 @dataclass(frozen=True)
@@ -194,7 +223,8 @@ def _check_counts(info: DatasetInfo, robots: pa.Table, rows: int) -> None:
         )
 
 
-def _records_table(records: list[TrialRecord]) -> pa.Table:
+def records_table(records: list[TrialRecord]) -> pa.Table:
+    """Trials as a table of the trial schema their own shapes imply."""
     return rows_to_table(records, trial_schema(records[0].steps) if records else trial_schema())
 
 

@@ -27,7 +27,7 @@ from morphid.workers.identify import Identification, Prior, identify
 from morphid.workers.posture import FilterResult
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import accepted_draws, take_accepted
-from morphid.workers.shard_writer import write_shard
+from morphid.workers.shard_writer import FeatureMoments, records_table, write_shard
 from morphid.workers.sim import PhysicsSession
 
 TASK_RETRIES = 3  # retries after a worker dies mid-task
@@ -78,6 +78,7 @@ class ShardResult:
     dropped_for_falls: int
     seconds: float = 0.0
     node_id: str = ""  # the Ray node that wrote the shard
+    moments: FeatureMoments | None = None  # of the shard's features, for the commit; None from before they were kept
 
 
 @dataclass(frozen=True)
@@ -131,9 +132,10 @@ def rollout_shard(
         if progress is not None:
             progress.report.remote(plan.index, len(rows))
         _maybe_crash(crash, plan.index, len(rows))
-    info = write_shard(records, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
+    table = records_table(records)
+    info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
-    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node)
+    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node, FeatureMoments.of(table))
 
 
 def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:
