@@ -6,7 +6,7 @@ logs what each dispatcher tick cost. Started by bench/scale.py as a subprocess:
 Only the physics is replaced (the dispatcher's submit_shard, patched here, not through a
 production hook). Each line of the log is one tick: wall and thread-CPU seconds, the SQL
 statements it ran, the ORM rows it loaded, the SQLite VM steps (thousands) they took, and
-the shards done when it ended; plus one line per planned job.
+the shards done when it ended; plus one line per planned job and per commit.
 """
 
 from __future__ import annotations
@@ -89,6 +89,14 @@ def instrument(counters: TickCounters, log_path: Path) -> None:
         plan(self, job)
         log.write(json.dumps({"plan_s": time.perf_counter() - start, "job": job.id}) + "\n")
 
+    def timed_commit(*args, **kwargs):
+        start = time.perf_counter()
+        info = commit(*args, **kwargs)
+        log.write(json.dumps({"commit_s": time.perf_counter() - start}) + "\n")
+        return info
+
+    commit = dispatcher_module.commit
+    dispatcher_module.commit = timed_commit
     dispatcher_module.Dispatcher.tick = timed_tick
     dispatcher_module.Dispatcher._plan = timed_plan
     dispatcher_module.submit_shard = standin_submit

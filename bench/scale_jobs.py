@@ -11,9 +11,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import statistics
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -23,7 +21,7 @@ import httpx
 
 from bench.latency import percentiles_ms
 from bench.memory import rss_bytes
-from morphid.services.demo import free_port
+from tests.server import Server
 
 REPO = Path(__file__).resolve().parents[1]
 POLL_S = 0.25  # a client polling its job (GET job, list jobs) this often while it runs
@@ -53,33 +51,11 @@ class JobFigures:
     notes: list[str] = field(default_factory=list)
 
 
-def _start(home: Path, log: Path, port: int, robots: int) -> subprocess.Popen:
-    env = {**os.environ, "MORPHID_RAY_NUM_CPUS": "2", "MORPHID_MAX_ROBOTS_PER_JOB": str(max(robots, 100_000)),
-           "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}  # Ray workers import bench.standin
-    out = open(home / "server.log", "ab")
-    process = subprocess.Popen([sys.executable, str(REPO / "bench" / "scale_coordinator.py"), "--home", str(home),
-                                "--port", str(port), "--log", str(log)], env=env, stdout=out, stderr=subprocess.STDOUT,
-                               start_new_session=True)
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise RuntimeError(f"coordinator exited {process.returncode}; see {home / 'server.log'}")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                return process
-        except httpx.TransportError:
-            pass
-        time.sleep(0.5)
-    raise TimeoutError(f"coordinator not ready after {READY_TIMEOUT_S} s")
-
-
-def _stop(process: subprocess.Popen) -> None:
-    os.killpg(process.pid, signal.SIGTERM)
-    try:
-        process.wait(timeout=60)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
+def _start(home: Path, log: Path, robots: int) -> Server:
+    server = Server(home, MORPHID_MAX_ROBOTS_PER_JOB=str(max(robots, 100_000)),
+                    PYTHONPATH=f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")  # Ray workers import bench.standin
+    return server.start(READY_TIMEOUT_S, [sys.executable, str(REPO / "bench" / "scale_coordinator.py"), "--home", str(home),
+                                          "--port", str(server.port), "--log", str(log)])
 
 
 def _fifths(ticks: list[dict], shards: int, key: str, scale: float = 1.0) -> dict[str, float]:
@@ -97,12 +73,10 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
     shutil.rmtree(home, ignore_errors=True)
     home.mkdir(parents=True)
     log = home / "ticks.jsonl"
-    port = free_port()
-    process = _start(home, log, port, robots)
-    base = f"http://127.0.0.1:{port}"
+    server = _start(home, log, robots)
     rss, gets, lists = 0, [], []
     try:
-        with httpx.Client(base_url=base, timeout=60) as http:
+        with httpx.Client(base_url=server.url, timeout=60) as http:
             spec = {"kind": "generate", "robots": robots, "seed": 1, "shard_size": SHARD_SIZE, "babbling": {"trials": trials}}
             start = time.perf_counter()
             response = http.post("/v1/jobs", json=spec)
@@ -112,7 +86,7 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
             state, finished = "queued", None
             while finished is None:
                 time.sleep(POLL_S)
-                rss = max(rss, rss_bytes(process.pid))
+                rss = max(rss, rss_bytes(server.process.pid))
                 t = time.perf_counter()
                 job = http.get(f"/v1/jobs/{job_id}").json()
                 gets.append(time.perf_counter() - t)
@@ -128,7 +102,7 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
             job_s = time.perf_counter() - start
             result = job.get("result") or {}
     finally:
-        _stop(process)
+        server.stop()
     lines = [json.loads(line) for line in log.read_text().splitlines()]
     ticks = [line for line in lines if "wall_s" in line]
     plan_s = next((line["plan_s"] for line in lines if "plan_s" in line), float("nan"))
@@ -138,7 +112,7 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
     dataset_bytes = sum(p.stat().st_size for p in dataset.rglob("*") if p.is_file()) if dataset.exists() else 0
     figures = JobFigures(
         robots=robots, shards=shards, finished=finished, submit_ms=submit_ms, plan_s=plan_s, job_s=job_s,
-        commit_s=max(t["wall_s"] for t in ticks) if finished == "succeeded" else float("nan"),
+        commit_s=next((line["commit_s"] for line in lines if "commit_s" in line), float("nan")),
         tick_cpu_ms=_fifths(ticks, shards, "cpu_s", 1000), statements=_fifths(ticks, shards, "statements"),
         rows=_fifths(ticks, shards, "rows"), vm_kilosteps=_fifths(ticks, shards, "vm_kilosteps"),
         rss_mb=rss / 2**20, db_mb=db / 2**20, get_ms=percentiles_ms(gets), list_ms=percentiles_ms(lists),

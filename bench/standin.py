@@ -24,7 +24,7 @@ from morphid.schemas.dataset_format import DATA_DIR, shard_name, trial_schema
 from morphid.schemas.generation import GenerateSpec, ShardPlan
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.workers.gait import draw_gait_parameters, gait_targets
-from morphid.workers.shard_writer import write_shard
+from morphid.workers.shard_writer import FeatureMoments, write_shard
 from morphid.workers.tasks import RobotRow, ShardResult
 
 STANDIN_SEED = 15  # mixes with the job seed and shard index, so shards differ and repeat exactly
@@ -75,7 +75,8 @@ def standin_rollout(plan: ShardPlan, spec: GenerateSpec, root: str) -> ShardResu
                      (0.0, 0.0, 0.12), (0.0, 0.0, 0.0, 1.0), hashlib.sha256(str(code).encode()).hexdigest(), 1, 0)
             for k, code in enumerate(codes)]
     info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
-    return ShardResult(info, rows, {}, 0, 0.0, ray.get_runtime_context().get_node_id() if ray.is_initialized() else "")
+    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
+    return ShardResult(info, rows, {}, 0, 0.0, node, FeatureMoments.of(table))
 
 
 standin_task = ray.remote(num_cpus=1)(standin_rollout)

@@ -23,11 +23,12 @@ class Server:
         self.env = {**os.environ, "MORPHID_RAY_NUM_CPUS": "2", **env}
         self.process: subprocess.Popen | None = None
 
-    def start(self, timeout_s: float = 120) -> Server:
+    def start(self, timeout_s: float = 120, command: list[str] | None = None) -> Server:
+        """`morphid serve` on this home and port, or `command` (which must bind them)."""
         home = self.home
         home.mkdir(parents=True, exist_ok=True)
         log = open(home / f"server-{self.port}.log", "ab")
-        self.process = subprocess.Popen([MORPHID, "serve", "--home", str(home), "--port", str(self.port)],
+        self.process = subprocess.Popen(command or [MORPHID, "serve", "--home", str(home), "--port", str(self.port)],
                                         env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:

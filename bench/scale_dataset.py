@@ -1,0 +1,109 @@
+"""Commit and open against shard count, on stand-in shards written in this process.
+
+For each shard count a dataset of that many stand-in shards (ROBOTS_PER_SHARD robots,
+each with the job's trials) is written once, then committed twice side by side with the
+production commit: as a job commits now (the writers' hashes and feature moments) and as
+it did before (re-hash every shard, read every shard back for the feature stats). Then
+meta/ sizes and the time to open it: Dataset.open, a Ray Data dataset over its shards
+(built and counted), and DuckDB counting its rows.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from bench.standin import standin_rollout
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.dataset_format import INFO_PATH, ROBOTS_PATH, STATS_PATH, DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.generation import GenerateSpec, plan_shards
+from morphid.trainer.dataset import Dataset
+from morphid.workers.generate import physics_settings
+from morphid.workers.shard_writer import commit_dataset, rows_to_table
+from morphid.workers.tasks import ShardResult
+
+ROBOTS_PER_SHARD = 1  # the shard count is what is measured; bytes per shard come from the coordinator runs
+
+
+@dataclass
+class DatasetFigures:
+    shards: int
+    robots: int
+    data_mb: float
+    write_s: float
+    commit_s: float  # from the writers' hashes and moments (now)
+    commit_reading_s: float  # re-hashing and reading every shard back (before)
+    info_kb: float
+    robots_kb: float
+    stats_kb: float
+    open_s: float
+    ray_data_s: float
+    duckdb_s: float
+
+
+def _write(root: Path, spec: GenerateSpec) -> tuple[list[ShardResult], float]:
+    start = time.perf_counter()
+    results = [standin_rollout(plan, spec, str(root)) for plan in plan_shards(spec)]
+    return results, time.perf_counter() - start
+
+
+def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], with_moments: bool) -> float:
+    for meta in (INFO_PATH, ROBOTS_PATH, STATS_PATH):
+        (root / meta).unlink(missing_ok=True)
+    rows = [row for r in results for row in r.robots]
+    info = DatasetInfo(generator_version="scale-bench", created_at=datetime.now(timezone.utc), dataset_id=root.name,
+                       physics=physics_settings(), generation=spec,
+                       counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)))
+    start = time.perf_counter()
+    commit_dataset(str(root), info, rows_to_table(rows, robots_schema()), [r.shard for r in results],
+                   [r.moments for r in results] if with_moments else None)
+    return time.perf_counter() - start
+
+
+def _timed(work) -> float:
+    start = time.perf_counter()
+    work()
+    return time.perf_counter() - start
+
+
+def _ray_data(root: Path) -> None:
+    dataset = Dataset.open(root).ray_dataset(columns=["robot_index"])
+    dataset.count()
+
+
+def _duckdb(root: Path) -> None:
+    import duckdb
+
+    paths = Dataset.open(root).shard_paths()
+    duckdb.sql("SELECT count(*), count(DISTINCT robot_index) FROM read_parquet($paths)", params={"paths": paths}).fetchall()
+
+
+def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
+    import ray
+    import ray.data
+
+    root = workdir / f"dataset-{shards}"
+    shutil.rmtree(root, ignore_errors=True)
+    spec = GenerateSpec(robots=shards * ROBOTS_PER_SHARD, seed=3, shard_size=ROBOTS_PER_SHARD,
+                        babbling=BabblingSettings(trials=trials))
+    results, write_s = _write(root, spec)
+    commit_reading_s = _commit(root, spec, results, with_moments=False)
+    commit_s = _commit(root, spec, results, with_moments=True)
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="warning")
+        ray.data.DataContext.get_current().enable_progress_bars = False
+    _ray_data(root)  # the first pass also starts Ray Data's workers (and the first DuckDB call
+    _duckdb(root)  # loads its library); the second of each is timed
+    figures = DatasetFigures(
+        shards=shards, robots=spec.robots, data_mb=sum(r.shard.bytes for r in results) / 1e6, write_s=write_s,
+        commit_s=commit_s, commit_reading_s=commit_reading_s,
+        info_kb=(root / INFO_PATH).stat().st_size / 1e3, robots_kb=(root / ROBOTS_PATH).stat().st_size / 1e3,
+        stats_kb=(root / STATS_PATH).stat().st_size / 1e3,
+        open_s=_timed(lambda: Dataset.open(root)), ray_data_s=_timed(lambda: _ray_data(root)),
+        duckdb_s=_timed(lambda: _duckdb(root)),
+    )
+    shutil.rmtree(root)
+    return figures
