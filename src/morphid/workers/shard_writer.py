@@ -177,7 +177,10 @@ def _feature_stats(
         with filesystem.open_input_file(posixpath.join(base, shard_path(shard.name))) as source:
             parquet = pq.ParquetFile(source)
             substeps = field_shape(parquet.schema_arrow.field("targets"))[0]
-            table = parquet.read(columns=_ROBOT_COLUMNS if moments is not None else _STATS_COLUMNS)
+            if moments is not None:  # two small columns: Arrow's thread pool would cost more than the read (2 ms vs 0.7)
+                table = parquet.read(columns=_ROBOT_COLUMNS, use_threads=False)
+            else:
+                table = parquet.read(columns=_STATS_COLUMNS)
         if substeps != info.generation.babbling.substeps:
             raise ValueError(
                 f"shard {shard.name}: trials have {substeps} sub-steps, the babbling "
