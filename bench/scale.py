@@ -135,27 +135,33 @@ def plot(args: argparse.Namespace) -> None:
 
     now, before = load(args.workdir / "scale-coordinator.json"), load(args.before / "scale-coordinator.json")
     datasets = load(args.workdir / "scale-dataset.json")
-    fig, (ticks, totals) = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, (ticks, times, sizes) = plt.subplots(1, 3, figsize=(16, 5))
     for runs, style, when in ((before, "--", "before"), (now, "-", "now")):
         robots = [r["robots"] for r in runs]
         ticks.plot(robots, [last(r["tick_cpu_ms"]) for r in runs], "o" + style, color="C0", label=f"tick CPU, ms ({when})")
         ticks.plot(robots, [last(r["rows"]) for r in runs], "s" + style, color="C1", label=f"shard rows read per tick ({when})")
-    ticks.set(xscale="log", yscale="log", xlabel="robots in the job (25 per shard)", title="dispatcher, per tick (last fifth of the job)")
+    ticks.set(xscale="log", yscale="log", xlabel="robots in the job (25 per shard)",
+              title="dispatcher, per tick (last fifth reached;\nthe 160k job before was cut at 7%)")
     ticks.legend(fontsize=8)
     robots = [r["robots"] for r in now]
-    totals.plot(robots, [r["commit_s"] for r in now], "o-", label="commit, s (coordinator job)")
-    totals.plot(robots, [r["db_mb"] for r in now], "s-", label="database, MB")
-    totals.plot(robots, [r["rss_mb"] for r in now], "^-", label="coordinator RSS, MB")
+    times.plot(robots, [r["plan_s"] for r in now], "s-", label="planning (coordinator job)")
+    times.plot(robots, [r["commit_s"] for r in now], "o-", label="commit (coordinator job, 25-robot shards)")
+    sizes.plot(robots, [r["db_mb"] for r in now], "s-", label="job database, MB")
+    sizes.plot(robots, [r["rss_mb"] for r in now], "^-", label="coordinator RSS, MB")
+    sizes.plot(robots, [r["dataset_mb"] / 1000 for r in now], "o-", label="dataset, GB (2 trials per robot)")
     if datasets:
         robots = [d["robots"] for d in datasets]
-        totals.plot(robots, [d["commit_s"] for d in datasets], "o:", label="commit, s (1-robot shards, now)")
-        totals.plot(robots, [d["commit_reading_s"] for d in datasets], "x:", label="commit, s (1-robot shards, before)")
-        totals.plot(robots, [d["info_kb"] for d in datasets], "d:", label="meta/info.json, kB")
-        totals.plot(robots, [d["open_s"] for d in datasets], "v:", label="Dataset.open, s")
-        totals.plot(robots, [d["ray_data_s"] for d in datasets], "<:", label="Ray Data count, s")
-        totals.plot(robots, [d["duckdb_s"] for d in datasets], ">:", label="DuckDB count, s")
-    totals.set(xscale="log", yscale="log", xlabel="robots", title="per job or dataset (stand-in physics)")
-    totals.legend(fontsize=7)
+        times.plot(robots, [d["commit_s"] for d in datasets], "o:", label="commit now (1-robot shards)")
+        times.plot(robots, [d["commit_reading_s"] for d in datasets], "x:", label="commit before (1-robot shards)")
+        times.plot(robots, [d["open_s"] for d in datasets], "v:", label="Dataset.open")
+        times.plot(robots, [d["ray_data_s"] for d in datasets], "<:", label="Ray Data build + count")
+        times.plot(robots, [d["duckdb_s"] for d in datasets], ">:", label="DuckDB count")
+        sizes.plot(robots, [d["info_kb"] / 1000 for d in datasets], "d:", label="meta/info.json, MB")
+        sizes.plot(robots, [d["robots_kb"] / 1000 for d in datasets], "p:", label="meta/robots.parquet, MB")
+    times.set(xscale="log", yscale="log", xlabel="robots", ylabel="seconds", title="time per job or dataset")
+    sizes.set(xscale="log", yscale="log", xlabel="robots", title="size")
+    for ax in (times, sizes):
+        ax.legend(fontsize=7)
     fig.suptitle("morphid's own costs against job size; physics replaced by a stand-in writing real-schema shards")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -117,7 +117,9 @@ def _remove(group: Path) -> None:
 def _spilled_bytes() -> int:
     from ray._private.internal_api import memory_summary
 
-    for line in memory_summary(stats_only=True).splitlines():
+    import ray
+
+    for line in memory_summary(address=ray.get_runtime_context().gcs_address, stats_only=True).splitlines():
         if line.startswith("Spilled"):
             return int(float(line.split()[1]) * 2**20)  # "Spilled N MiB, M objects, ..."
     return 0

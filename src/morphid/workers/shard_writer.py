@@ -94,7 +94,7 @@ def commit_dataset(
     `moments`, one per shard in `shards`' order, are what the writers took of each shard
     as they wrote it (and they hashed the very buffer they wrote): given them, the commit
     reads each shard's robot columns and size only, instead of all its bytes twice (hash,
-    then features), which at the paper's 160k robots would be ~1 h of the head node.
+    then features), minutes of the head node's CPU at the paper's 160k robots.
     """
     filesystem, base = resolve_path(root)
     final = DatasetInfo.model_validate(
