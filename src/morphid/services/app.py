@@ -14,6 +14,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi_offline import FastAPIOffline
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from morphid import __version__
@@ -128,8 +129,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         log.info("morphid coordinator ready, home %s", settings.home)
         yield
         app.state.dispatcher.stop()
+        app.state.store.close()
 
-    app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
+    # /docs and /redoc with Swagger UI's and ReDoc's files served from the package, not a CDN
+    app = FastAPIOffline(title="morphid", version=__version__, lifespan=lifespan,
                   description="Dataset generation, training and prediction for the reconfigurable quadruped family.")
     app.state.settings = settings
     for router in (jobs.router, datasets.router, models.router, identify.router, robots.router, health.router):

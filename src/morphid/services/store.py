@@ -125,6 +125,15 @@ class JobStore:
     def session(self) -> Session:
         return self._sessions()
 
+    def close(self) -> None:
+        """Fold the write-ahead log into the database and close every pooled connection: SQLite
+        deletes jobs.db-wal and -shm when the last connection closes, so a clean stop leaves
+        one file behind, as a backup or a copy expects."""
+        if self.engine.dialect.name == "sqlite":
+            with self.engine.connect() as connection:
+                connection.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
+        self.engine.dispose()
+
     def ping(self) -> None:
         with self.session() as s:
             s.execute(text("SELECT 1"))
