@@ -1,23 +1,32 @@
-"""Predict endpoint latency and throughput against calling the model in-process.
+"""Predict over HTTP, with a JSON and with an Arrow body, against the predictor in-process.
 
     .venv/bin/python bench/predict.py [--home HOME --model NAME --dataset DIR] [--requests 200]
 
 Without --home, it first makes a small registry: 6 robots babbled with the default
 10 x 10 protocol (160-sub-step windows) and OM (H = 64) trained for 2 epochs, which is
-enough to time serving. In-process means the same predict() the endpoint runs, on the
-same cached model, without HTTP and JSON.
+enough to time serving. In-process is the endpoint's own predict() on the cached model,
+called one request after another, without HTTP or parsing, with the server's torch
+threads and with torch's default; the better is the reference. Over HTTP each body is
+encoded once, so the client's cost is the HTTP exchange alone; concurrency 1 gives the
+latency (p50, p99), concurrency 8 the throughput. The Arrow body is timed again on a
+server that gives every request its own forward pass (MORPHID_PREDICT_BATCH_WINDOWS=1),
+which is what batching concurrent requests saves.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import httpx
+import numpy as np
+import orjson
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.latency import percentiles_ms  # noqa: E402
@@ -25,11 +34,18 @@ from tests.server import Server  # noqa: E402
 
 from morphid.schemas.generation import GenerateSpec  # noqa: E402
 from morphid.schemas.predict import PredictRequest  # noqa: E402
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow  # noqa: E402
 from morphid.services.prediction import ModelCache, predict  # noqa: E402
 from morphid.services.recordings import recording_json, robot_trials  # noqa: E402
+from morphid.services.settings import Settings  # noqa: E402
 from morphid.trainer.config import TrainConfig  # noqa: E402
 from morphid.trainer.dataset import Dataset  # noqa: E402
 from morphid.trainer.registry import ModelRegistry  # noqa: E402
+
+WARMUP_REQUESTS = 20
+CONCURRENCY = 8  # the throughput target's
+TRIAL_COUNTS = (1, 10)  # trials per request
+ROUNDS = 5  # every path is timed in turn, round after round, so that a change in the machine's load hits them all
 
 
 def make_registry(home: Path) -> tuple[str, Path]:
@@ -42,34 +58,58 @@ def make_registry(home: Path) -> tuple[str, Path]:
     return "bench-om", root
 
 
-def in_process(cache: ModelCache, model: str, body: dict, requests: int) -> list[float]:
+def in_process(cache: ModelCache, model: str, body: dict, requests: int, threads: int) -> float:
+    """Requests per second of predict() called back to back on `threads` torch threads."""
     registered, predictor = cache.get(model)
     request = PredictRequest(**body)
-    latencies = []
+    torch.set_num_threads(threads)
+    predict(registered, predictor, request)
+    start = time.perf_counter()
     for _ in range(requests):
-        start = time.perf_counter()
         predict(registered, predictor, request)
-        latencies.append(time.perf_counter() - start)
-    return latencies
+    return requests / (time.perf_counter() - start)
 
 
-async def over_http(url: str, model: str, body: dict, requests: int, concurrency: int) -> tuple[list[float], float]:
+async def over_http(http: httpx.AsyncClient, model: str, content: bytes, content_type: str, requests: int,
+                    concurrency: int) -> tuple[list[float], float]:
+    """(latencies in s, requests per second) of `requests` requests, `concurrency` at a time."""
     latencies: list[float] = []
-    queue = list(range(requests))
+    left = requests
 
-    async def worker(http: httpx.AsyncClient) -> None:
-        while queue:
-            queue.pop()
+    async def worker() -> None:
+        nonlocal left
+        while left > 0:
+            left -= 1
             start = time.perf_counter()
-            response = await http.post(f"/v1/models/{model}/predict", json=body)
+            response = await http.post(f"/v1/models/{model}/predict", content=content, headers={"Content-Type": content_type})
             response.raise_for_status()
             latencies.append(time.perf_counter() - start)
 
-    async with httpx.AsyncClient(base_url=url, timeout=120) as http:
-        await http.post(f"/v1/models/{model}/predict", json=body)  # load the model once
-        start = time.perf_counter()
-        await asyncio.gather(*(worker(http) for _ in range(concurrency)))
-        return latencies, requests / (time.perf_counter() - start)
+    start = time.perf_counter()
+    await asyncio.gather(*(worker() for _ in range(concurrency)))
+    return latencies, requests / (time.perf_counter() - start)
+
+
+class HttpPath:
+    """One way of asking a server, timed round after round."""
+
+    def __init__(self, label: str, url: str, model: str, content: bytes, content_type: str) -> None:
+        self.label, self.url, self.model, self.content, self.content_type = label, url, model, content, content_type
+        self.alone: list[float] = []
+        self.rates: list[float] = []
+
+    async def round(self, requests: int) -> None:
+        limits = httpx.Limits(max_connections=CONCURRENCY, max_keepalive_connections=CONCURRENCY)
+        async with httpx.AsyncClient(base_url=self.url, timeout=120, limits=limits) as http:
+            await over_http(http, self.model, self.content, self.content_type, WARMUP_REQUESTS, CONCURRENCY)
+            self.alone += (await over_http(http, self.model, self.content, self.content_type, requests, 1))[0]
+            self.rates.append((await over_http(http, self.model, self.content, self.content_type, requests, CONCURRENCY))[1])
+
+    def row(self, reference: float) -> str:
+        p50, p99 = percentiles_ms(self.alone)
+        rate = statistics.median(self.rates)
+        return (f"| {self.label} | {len(self.content) / 1e3:.0f} kB | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | "
+                f"{rate:.0f} req/s ({rate / reference:.2f}) |")
 
 
 def main() -> None:
@@ -77,32 +117,41 @@ def main() -> None:
     parser.add_argument("--home", type=Path)
     parser.add_argument("--model")
     parser.add_argument("--dataset", type=Path)
-    parser.add_argument("--requests", type=int, default=200)
+    parser.add_argument("--requests", type=int, default=200, help="timed requests per path, concurrency and trial count")
     args = parser.parse_args()
+    per_round = max(1, args.requests // ROUNDS)
 
     with tempfile.TemporaryDirectory() as tmp:
         home = args.home or Path(tmp)
         model, root = (args.model, args.dataset) if args.home else make_registry(home)
         dataset = Dataset.open(root)
-        code = dataset.robots().column("code")[0].as_py()
-        trials = robot_trials(dataset, code)
-        bodies = {1: recording_json({k: v[:1] for k, v in trials.items()}), 10: recording_json({k: v[:10] for k, v in trials.items()})}
+        trials = robot_trials(dataset, dataset.robots().column("code")[0].as_py())
         cache = ModelCache(ModelRegistry(home / "models"))
-        server = Server(home).start()
+        threads, default_threads = Settings().predict_threads, torch.get_num_threads()
+        print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {per_round * ROUNDS} requests a path in "
+              f"{ROUNDS} rounds; HTTP: p50 / p99 at concurrency 1, median throughput at concurrency {CONCURRENCY}")
+        batched, alone = Server(home).start(), Server(home, MORPHID_PREDICT_BATCH_WINDOWS="1").start()
         try:
-            print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {args.requests} requests each")
-            for windows, body in bodies.items():
-                local = in_process(cache, model, body, args.requests)
-                p50, p99 = percentiles_ms(local)
-                local_rate = len(local) / sum(local)
-                print(f"{windows:>2} trial(s) in-process:          p50 {p50:7.1f} ms  p99 {p99:7.1f} ms  {local_rate:7.1f} req/s")
-                for concurrency in (1, 8, 32):
-                    remote, rate = asyncio.run(over_http(server.url, model, body, args.requests, concurrency))
-                    p50, p99 = percentiles_ms(remote)
-                    print(f"{windows:>2} trial(s) HTTP, concurrency {concurrency:>2}: p50 {p50:7.1f} ms  p99 {p99:7.1f} ms  "
-                          f"{rate:7.1f} req/s  ({rate / local_rate:.2f} of in-process)")
+            for count in TRIAL_COUNTS:
+                shown = {name: np.resize(array, (count, *array.shape[1:])) for name, array in trials.items()}  # repeated as needed
+                body, arrow = recording_json(shown), trials_to_arrow(shown)
+                paths = [HttpPath("HTTP, JSON body", batched.url, model, orjson.dumps(body), "application/json"),
+                         HttpPath("HTTP, Arrow body", batched.url, model, arrow, ARROW_STREAM),
+                         HttpPath("HTTP, Arrow body, one forward pass a request", alone.url, model, arrow, ARROW_STREAM)]
+                local: list[float] = []
+                default = in_process(cache, model, body, per_round, default_threads)
+                for _ in range(ROUNDS):
+                    local.append(in_process(cache, model, body, per_round, threads))
+                    for path in paths:
+                        asyncio.run(path.round(per_round))
+                reference = statistics.median(local)
+                print(f"\n{count} trial(s) a request\n\n| path | body | c=1 p50 / p99 | c={CONCURRENCY} throughput (of in-process) |\n|---|---|---|---|")
+                print(f"| in-process, torch threads {threads} (the reference) | - | - | {reference:.0f} req/s |")
+                print(f"| in-process, torch threads {default_threads} (torch's default), one round | - | - | {default:.0f} req/s |")
+                print("\n".join(path.row(reference) for path in paths))
         finally:
-            server.stop()
+            batched.stop()
+            alone.stop()
 
 
 if __name__ == "__main__":

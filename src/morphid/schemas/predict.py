@@ -51,11 +51,17 @@ class RecordingIn(_Strict):
         return self
 
 
-class PredictRequest(RecordingIn):
+class PredictOptions(_Strict):
+    """What to answer: fields of a JSON body, query parameters beside an Arrow body."""
+
     version: int | None = Field(None, ge=1, description="default: the latest version")
-    top_k: int = Field(3, ge=1, le=30)
-    include_urdf: bool = False
-    include_latent: bool = False
+    top_k: int = Field(3, ge=1, le=30, description="alternatives listed per head, most probable first")
+    include_urdf: bool = Field(False, description="add the predicted robot's URDF")
+    include_latent: bool = Field(False, description="add the mean latent vector z over the windows")
+
+
+class PredictRequest(RecordingIn, PredictOptions):
+    """A JSON predict body: the recording and the options."""
 
 
 class VerifyRequest(RecordingIn):

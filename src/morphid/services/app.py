@@ -10,6 +10,7 @@ from typing import Any, AsyncIterator
 
 import math
 import anyio.to_thread
+import torch
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
@@ -19,6 +20,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from morphid import __version__
 from morphid.services.api import datasets, health, identify, jobs, models, robots
+from morphid.services.batching import ForwardBatcher
 from morphid.services.dispatcher import Dispatcher
 from morphid.services.prediction import ModelCache
 from morphid.services.metrics import LATENCY, REQUESTS
@@ -122,6 +124,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = JobStore(settings.db_url)
         app.state.registry = ModelRegistry(settings.models_dir)
         app.state.model_cache = ModelCache(app.state.registry)
+        app.state.forward_batcher = ForwardBatcher(settings.predict_batch_windows)
+        torch.set_num_threads(settings.predict_threads)
         ensure_ray(settings.ray_address, settings.ray_num_cpus)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
         app.state.dispatcher.start()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import collections
 import threading
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from morphid.schemas.predict import (
     Alternative,
     Disagreement,
     HeadPrediction,
+    PredictOptions,
     PredictRequest,
     PredictResponse,
     RecordingIn,
@@ -65,31 +67,46 @@ def recording_features(recording: RecordingIn, predictor: Predictor) -> np.ndarr
     Feature windows (K, T, 30) carry no absolute pose: they serve the models that do not
     read it, and a model that does asks for raw trials.
     """
-    window = predictor.window
     if recording.features is not None:
         features = recording_array("features", recording.features, 3)
         if features.ndim != 3 or features.shape[2] != NUM_FEATURES:
             raise RecordingError(f"features must be (K, T, {NUM_FEATURES}), got {features.shape}")
         if predictor.reads_pose:
             raise RecordingError("this model reads the base's absolute pose: send raw trials, not feature windows")
-        features = widen_features(features)
-    else:
-        windows = []
-        for i, trial in enumerate(recording.trials):
-            quaternion = trial.base_orientation is not None
-            features_of = trial_inputs if quaternion else trial_inputs_from_euler
-            names = ("targets", "base_position", "base_orientation" if quaternion else "base_euler", "joint_positions")
-            try:
-                windows.append(features_of(*(recording_array(f"trials[{i}].{n}", getattr(trial, n), 2) for n in names)))
-            except ValueError as e:
-                raise RecordingError(f"trials[{i}]: {e}") from None
-        if len({w.shape for w in windows}) > 1:
-            raise RecordingError(f"trials have different lengths: {sorted({w.shape[0] for w in windows})} sub-steps")
-        features = np.stack(windows)
+        return _model_inputs(widen_features(features), predictor)
+    windows = []
+    for i, trial in enumerate(recording.trials):
+        fields = {name: value for name, value in trial if value is not None}
+        try:
+            windows.append(_trial_inputs({n: recording_array(f"trials[{i}].{n}", v, 2) for n, v in fields.items()}))
+        except ValueError as e:
+            raise RecordingError(f"trials[{i}]: {e}") from None
+    if len({w.shape for w in windows}) > 1:
+        raise RecordingError(f"trials have different lengths: {sorted({w.shape[0] for w in windows})} sub-steps")
+    return _model_inputs(np.stack(windows), predictor)
+
+
+def trials_features(trials: Mapping[str, np.ndarray], predictor: Predictor) -> np.ndarray:
+    """(K, T, 33) model inputs of trials given as (K, rows, width) arrays by field name (an
+    Arrow body's), checked as a JSON body's are."""
+    try:
+        return _model_inputs(_trial_inputs(trials), predictor)
+    except ValueError as e:
+        raise RecordingError(str(e)) from None
+
+
+def _trial_inputs(arrays: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Model inputs of trials recorded with either orientation (a quaternion or Euler angles)."""
+    if "base_orientation" in arrays:
+        return trial_inputs(arrays["targets"], arrays["base_position"], arrays["base_orientation"], arrays["joint_positions"])
+    return trial_inputs_from_euler(arrays["targets"], arrays["base_position"], arrays["base_euler"], arrays["joint_positions"])
+
+
+def _model_inputs(features: np.ndarray, predictor: Predictor) -> np.ndarray:
     if not np.isfinite(features).all():
         raise RecordingError("features contain NaN or inf")
-    if features.shape[1] != window:
-        raise RecordingError(f"this model reads windows of {window} sub-steps, the recording has {features.shape[1]}")
+    if features.shape[1] != predictor.window:
+        raise RecordingError(f"this model reads windows of {predictor.window} sub-steps, the recording has {features.shape[1]}")
     return features
 
 
@@ -115,16 +132,23 @@ def _head(name: str, p: np.ndarray, top_k: int) -> HeadPrediction:
 
 def predict(model: RegisteredModel, predictor: Predictor, request: PredictRequest) -> PredictResponse:
     features = recording_features(request, predictor)
-    probabilities = robot_probabilities(predictor.log_probs(features))
-    heads = [_head(name, p, request.top_k) for name, p in zip(HEAD_NAMES, probabilities)]
+    return predict_response(model, predictor, features, predictor.log_probs(features), request)
+
+
+def predict_response(model: RegisteredModel, predictor: Predictor, features: np.ndarray, log_probs: list[np.ndarray],
+                     options: PredictOptions) -> PredictResponse:
+    """The answer from the windows' per-head log-probabilities, which the server computes
+    for several requests in one forward pass."""
+    probabilities = robot_probabilities(log_probs)
+    heads = [_head(name, p, options.top_k) for name, p in zip(HEAD_NAMES, probabilities)]
     labels = Labels(heads[0].value, tuple(h.value for h in heads[1:]))  # type: ignore[arg-type]
     code = RobotCode.from_labels(labels)
     urdf = latent = None
-    if request.include_urdf:
+    if options.include_urdf:
         from morphid.workers.urdf import urdf_xml
 
         urdf = urdf_xml(code)
-    if request.include_latent:
+    if options.include_latent:
         latent = predictor.latent(features).mean(axis=0).tolist()
     return PredictResponse(
         model=model.name, version=model.version, code=str(code), leg_faces=LEG_PAIRS[labels.leg],
@@ -134,14 +158,19 @@ def predict(model: RegisteredModel, predictor: Predictor, request: PredictReques
 
 
 def verify(model: RegisteredModel, predictor: Predictor, request: VerifyRequest) -> VerifyResponse:
+    features = recording_features(request, predictor)
+    return verify_response(model, predictor, features, predictor.log_probs(features), request)
+
+
+def verify_response(model: RegisteredModel, predictor: Predictor, features: np.ndarray, log_probs: list[np.ndarray],
+                    request: VerifyRequest) -> VerifyResponse:
     """How likely the recording still comes from `expected_code`, and which heads disagree
     (the paper's motivation: noticing a changed or damaged body)."""
     try:
         expected = RobotCode.parse(request.expected_code)
     except InvalidCodeError as e:
         raise RecordingError(f"expected_code: {e}") from None
-    features = recording_features(request, predictor)
-    probabilities = robot_probabilities(predictor.log_probs(features))
+    probabilities = robot_probabilities(log_probs)
     want = (expected.labels.leg, *expected.labels.joints)
     got = tuple(int(p.argmax()) for p in probabilities)
     disagreements = [

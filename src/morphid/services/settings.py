@@ -29,6 +29,10 @@ class Settings(BaseSettings):
     dispatch_interval_s: float = Field(0.5, gt=0)
     api_threads: int = Field(4, ge=1, description="threads serving blocking endpoints (database reads, predict); "
                              "more only convoy on the GIL")
+    predict_batch_windows: int = Field(256, ge=1, description="windows that concurrent predict and verify requests "
+                                       "share in one forward pass at most (1: every request alone)")
+    predict_threads: int = Field(1, ge=1, description="torch threads of one forward pass; one pass runs at a time "
+                                 "per model, and more threads fight the request handlers for the cores")
 
     @property
     def db_url(self) -> str:

@@ -4,15 +4,22 @@ from __future__ import annotations
 
 import time
 
-from fastapi import APIRouter, Depends, HTTPException, Request, status
+from typing import Annotated
+
+import numpy as np
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 
 from morphid.schemas.features import FEATURE_NAMES
-from morphid.schemas.predict import PredictRequest, PredictResponse, VerifyRequest, VerifyResponse
+from morphid.schemas.predict import PredictOptions, PredictRequest, PredictResponse, VerifyRequest, VerifyResponse
+from morphid.schemas.recording_arrow import trials_from_arrow
 from morphid.services.api.deps import field_error, require_token
+from morphid.services.api.recording_body import Body, is_arrow, json_body, openapi_body
+from morphid.services.batching import ForwardBatcher
 from morphid.services.metrics import PREDICTIONS, PREDICT_SECONDS
-from morphid.services.prediction import ModelCache, RecordingError, predict, verify
-from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
+from morphid.services.prediction import ModelCache, predict_response, recording_features, trials_features, verify_response
+from morphid.trainer.predict import Predictor
+from morphid.trainer.registry import ModelNotFoundError, ModelRegistry, RegisteredModel
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 
@@ -59,27 +66,84 @@ def show_model(name: str, models: ModelRegistry = Depends(registry)) -> dict:
     }
 
 
-async def _serve(kind: str, name: str, body, handler, models: ModelCache):
-    start = time.perf_counter()
+def batcher(request: Request) -> ForwardBatcher:
+    return request.app.state.forward_batcher
+
+
+def _model(models: ModelCache, name: str, version: int | None) -> tuple[RegisteredModel, Predictor]:
     try:
-        registered, predictor = await run_in_threadpool(models.get, name, body.version)
-        response = await run_in_threadpool(handler, registered, predictor, body)
+        return models.get(name, version)
     except ModelNotFoundError as e:
         raise _not_found(e) from None
-    except (RecordingError, ValueError) as e:  # a bad recording, or a model name that cannot exist
-        raise field_error("", str(e)) from None
+    except ValueError as e:  # a model name that cannot exist
+        raise field_error("name", str(e), where="path") from None
+
+
+def _recording_error(error: ValueError) -> HTTPException:
+    return field_error("", str(error))
+
+
+def _from_arrow(models: ModelCache, name: str, options: PredictOptions, body: bytes) -> tuple[RegisteredModel, Predictor, np.ndarray]:
+    """The model and the inputs of an Arrow body; the model first, as its window is what
+    the body's columns are checked against before they are read."""
+    registered, predictor = _model(models, name, options.version)
+    try:
+        return registered, predictor, trials_features(trials_from_arrow(body, predictor.window), predictor)
+    except ValueError as e:  # ArrowBodyError, RecordingError
+        raise _recording_error(e) from None
+
+
+def _from_json(models: ModelCache, name: str, request: Request, body: bytes, model: type[Body]):
+    """(the model, the body as `model`, its inputs) of a JSON body, which carries its options
+    as fields: query parameters beside it are refused, so none is silently ignored."""
+    if request.query_params:
+        raise field_error("", f"query parameters {sorted(request.query_params)} go with an Arrow body; "
+                              "a JSON body carries its options as fields", where="query")
+    parsed = json_body(body, model)
+    registered, predictor = _model(models, name, parsed.version)
+    try:
+        return registered, predictor, parsed, recording_features(parsed, predictor)
+    except ValueError as e:  # RecordingError
+        raise _recording_error(e) from None
+
+
+async def _answer(kind: str, name: str, started: float, respond, *args):
+    try:
+        response = await run_in_threadpool(respond, *args)
+    except ValueError as e:  # verify's expected code
+        raise _recording_error(e) from None
     PREDICTIONS.labels(kind, name).inc()
-    PREDICT_SECONDS.labels(kind).observe(time.perf_counter() - start)
+    PREDICT_SECONDS.labels(kind).observe(time.perf_counter() - started)
     return response
 
 
-@router.post("/{name}/predict", response_model=PredictResponse, dependencies=[Depends(require_token)])
-async def predict_robot(name: str, body: PredictRequest, models: ModelCache = Depends(cache)) -> PredictResponse:
-    """The robot's whole configuration from its recording; several trials are combined."""
-    return await _serve("predict", name, body, predict, models)
+@router.post("/{name}/predict", response_model=PredictResponse, dependencies=[Depends(require_token)],
+             openapi_extra=openapi_body(PredictRequest, "The trials; the options go in the query."))
+async def predict_robot(name: str, request: Request, options: Annotated[PredictOptions, Query()],
+                        models: ModelCache = Depends(cache), forward: ForwardBatcher = Depends(batcher)) -> PredictResponse:
+    """The robot's whole configuration from its recording; several trials are combined.
+
+    The body is JSON (the recording and the options as fields) or, several times cheaper
+    to parse, an Arrow IPC stream of the trial rows (application/vnd.apache.arrow.stream)
+    with the options as query parameters."""
+    started = time.perf_counter()
+    if is_arrow(request):
+        registered, predictor, features = await run_in_threadpool(_from_arrow, models, name, options, await request.body())
+    else:
+        registered, predictor, options, features = await run_in_threadpool(
+            _from_json, models, name, request, await request.body(), PredictRequest)
+    log_probs = await forward.log_probs(predictor, features)
+    return await _answer("predict", name, started, predict_response, registered, predictor, features, log_probs, options)
 
 
-@router.post("/{name}/verify", response_model=VerifyResponse, dependencies=[Depends(require_token)])
-async def verify_robot(name: str, body: VerifyRequest, models: ModelCache = Depends(cache)) -> VerifyResponse:
+@router.post("/{name}/verify", response_model=VerifyResponse, dependencies=[Depends(require_token)],
+             openapi_extra=openapi_body(VerifyRequest))
+async def verify_robot(name: str, request: Request, models: ModelCache = Depends(cache),
+                       forward: ForwardBatcher = Depends(batcher)) -> VerifyResponse:
     """Whether the recording still comes from the expected configuration, and which heads disagree."""
-    return await _serve("verify", name, body, verify, models)
+    started = time.perf_counter()
+    is_arrow(request, arrow_too=False)
+    registered, predictor, body, features = await run_in_threadpool(
+        _from_json, models, name, request, await request.body(), VerifyRequest)
+    log_probs = await forward.log_probs(predictor, features)
+    return await _answer("verify", name, started, verify_response, registered, predictor, features, log_probs, body)
