@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import Any, Callable
 
 import httpx
+import numpy as np
+
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow
 
 FINISHED = ("succeeded", "failed", "cancelled")
 
@@ -63,6 +67,12 @@ class Client:
 
     def post(self, path: str, body: Any) -> Any:
         return self._call("POST", path, json=body)
+
+    def predict(self, model: str, trials: Mapping[str, np.ndarray], **options: Any) -> dict[str, Any]:
+        """The predict endpoint's answer for trials given as (K, rows, width) arrays, sent as an
+        Arrow stream (a fraction of the JSON's bytes and parsing), the options as query parameters."""
+        return self._call("POST", f"/v1/models/{model}/predict", content=trials_to_arrow(trials),
+                          headers={"Content-Type": ARROW_STREAM}, params={k: v for k, v in options.items() if v is not None})
 
     def wait(self, job_id: str, on_update: Callable[[dict[str, Any]], None] | None = None, poll_s: float = 1.0, timeout_s: float | None = None) -> dict[str, Any]:
         """Poll until the job ends; returns its final view."""

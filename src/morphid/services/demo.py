@@ -9,7 +9,6 @@ plots and renders are, and shuts the coordinator down.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ import uvicorn
 
 from morphid.services.app import create_app
 from morphid.services.cli.jobs import wait_with_bar
+from morphid.services.cli.progress import progress_bar
 from morphid.services.client import Client
 from morphid.services.recordings import recording_json, robot_trials
 from morphid.services.settings import Settings
@@ -63,10 +63,8 @@ def free_port() -> int:
 
 
 def _train(client: Client, dataset_id: str, epochs: int) -> dict:
-    from tqdm import tqdm
-
     job = client.submit({"kind": "train", "dataset_id": dataset_id, "training": {"name": DEMO_MODEL, "epochs": epochs, **DEMO_TRAINING}})
-    with tqdm(total=epochs, unit="epoch", file=sys.stderr, desc="train (starting Ray Train)") as bar:
+    with progress_bar(epochs, "epochs", "train (starting Ray Train)") as bar:
         def update(view: dict) -> None:
             if view["progress"]["epochs_done"]:
                 bar.set_description("train")
@@ -99,9 +97,9 @@ def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[
     print(f"  {'true code':<40} {'classifier':<40} {'right':>5}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
     totals = {"classifier": 0, "identify": 0, "certified": 0}
     for code in codes:
-        body = recording_json(robot_trials(dataset, code))
-        predicted = client.post(f"/v1/models/{model}/predict", body)["code"]
-        found = client.post("/v1/identify", body)
+        trials = robot_trials(dataset, code)
+        predicted = client.predict(model, trials)["code"]
+        found = client.post("/v1/identify", recording_json(trials))
         totals["classifier"] += predicted == code
         totals["identify"] += found["code"] == code
         totals["certified"] += found["certified"]

@@ -16,8 +16,26 @@ from morphid.services.cli.errors import UsageError
 COMMAND_GROUPS = (robot, generate, jobs, train, predict, identify, demo)
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help texts followed by their defaults, except where the help names its default
+    already or the default is None or False (for None, the help says what happens)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of morphid and of each of its commands (subparsers take their parent's class)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="morphid", description="Identify a reconfigurable quadruped from its motion.")
+    parser = Parser(prog="morphid", description="Identify a reconfigurable quadruped from its motion.")
     parser.add_argument("--version", action="version", version=f"morphid {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     for group in COMMAND_GROUPS:

@@ -13,14 +13,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_ROBOTS = 400  # 2 trials each: about 10 minutes of physics on 2 cores
+DEMO_ROBOTS = 400  # 2 trials each: about 10 of the demo's 11 minutes on 2 cores are their physics
 DEMO_EPOCHS = 60
+DEMO_MINUTES = 11  # the whole demo on 2 cores with the defaults (docs/results.md: 10 min 57 s)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    p = commands.add_parser("demo", help="run the whole pipeline on embedded defaults (about 11 minutes on 2 cores)")
+    p = commands.add_parser("demo", help=f"run the whole pipeline on embedded defaults (about {DEMO_MINUTES} minutes on 2 cores)",
+                            description=f"Generate a dataset, train a classifier, evaluate it and ask the predict and "
+                                        f"identify endpoints about held-out robots, on a coordinator started in this "
+                                        f"process: about {DEMO_MINUTES} minutes on 2 cores with the defaults, most of "
+                                        f"them the robots' physics (the time grows with --robots). A dataset made by an "
+                                        f"earlier run with the same --robots and --seed is reused.")
     p.add_argument("--home", type=Path, default=Path(".morphid-demo"), help="home folder of the demo's coordinator")
-    p.add_argument("--robots", type=int, default=DEMO_ROBOTS, help=f"robots to generate (default {DEMO_ROBOTS})")
-    p.add_argument("--epochs", type=int, default=DEMO_EPOCHS, help=f"at most, early stopping may end sooner (default {DEMO_EPOCHS})")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robots", type=int, default=DEMO_ROBOTS, help="robots to generate, 2 trials each (a fifth are held out)")
+    p.add_argument("--epochs", type=int, default=DEMO_EPOCHS, help="training epochs at most; early stopping may end sooner")
+    p.add_argument("--seed", type=int, default=0, help="seed of the dataset (and of its reuse)")
     p.set_defaults(func=cmd_demo)

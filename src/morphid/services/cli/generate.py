@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from morphid.schemas.constants import DEFAULT_STEPS, DEFAULT_TRIALS
@@ -24,10 +23,9 @@ def _generate_spec(args: argparse.Namespace):
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from morphid.schemas.dataset_format import validate_dataset_id
-    from morphid.workers.generate import DatasetExistsError, run_generation
+    from morphid.services.cli.progress import progress_bar
+    from morphid.workers.generate import DatasetExistsError, refuse_existing, run_generation
 
     spec = _generate_spec(args)
     out = args.out.resolve()
@@ -35,15 +33,17 @@ def cmd_generate(args: argparse.Namespace) -> int:
         dataset_id = validate_dataset_id(args.id or out.name)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    with tqdm(total=spec.robots, unit="robot", file=sys.stderr) as bar:
-        def progress(p) -> None:
-            bar.update(p.robots_done - bar.n)
-            bar.set_postfix(shards=f"{p.shards_done}/{p.shards_total}", rate=f"{p.robots_per_s:.2f}/s")
+    try:
+        refuse_existing(str(out))  # before the bar and Ray's start, so the refusal comes alone
+        with progress_bar(spec.robots, "robots", "generate (starting Ray)") as bar:
+            def progress(p) -> None:
+                bar.set_description("generate", refresh=False)
+                bar.update(p.robots_done - bar.n)
+                bar.set_postfix(shards=f"{p.shards_done}/{p.shards_total}", rate=f"{p.robots_per_s:.2f} robots/s")
 
-        try:
             info = run_generation(spec, str(out), dataset_id, args.ray_address, args.workers, progress)
-        except DatasetExistsError as e:
-            raise UsageError(str(e)) from None
+    except DatasetExistsError as e:
+        raise UsageError(str(e)) from None
     megabytes = sum(s.bytes for s in info.shards) / 1e6
     rejected = ", ".join(f"{k} {v}" for k, v in sorted(info.counts.rejected.items())) or "none"
     print(f"{info.dataset_id}: {info.counts.robots} robots accepted, {info.counts.trials} trials; "
@@ -57,10 +57,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--robots", type=int, required=True, help="robots in the dataset")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, help="babbling trials per robot")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="gait cycles per trial")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the robots and their babbling (the same seed gives the same bytes)")
     p.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE, help="robots per shard")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (must not hold a dataset yet)")
     p.add_argument("--id", help="dataset id (default: the folder name)")
     p.add_argument("--workers", type=int, help="CPUs of the local Ray (default: all)")
-    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: RAY_ADDRESS or local)")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: $RAY_ADDRESS, else a local Ray)")
     p.set_defaults(func=cmd_generate)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_REPLAY_SUBSTEPS
@@ -38,8 +37,8 @@ def _request(body: dict, args: argparse.Namespace):
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
-    from tqdm import tqdm
 
+    from morphid.services.cli.progress import progress_bar
     from morphid.services.identification import model_prior, recording_trials
     from morphid.services.prediction import ModelCache, RecordingError
     from morphid.services.settings import Settings
@@ -61,7 +60,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         message = validation_message(e) if isinstance(e, ValidationError) else str(e).strip("'\"")
         raise UsageError(message) from None
     with PhysicsSession() as session:
-        for (true_code, request, trials), prior in tqdm(list(zip(work, priors)), unit="robot", file=sys.stderr, disable=len(work) < 2):
+        for (true_code, request, trials), prior in progress_bar(len(work), "robots", "identify", zip(work, priors), disable=len(work) < 2):
             out = identify(session, trials, request.settings(), prior).response(len(trials), args.model).model_dump(exclude_none=True)
             if true_code is not None:
                 out["true_code"] = true_code

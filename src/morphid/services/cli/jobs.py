@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
+from morphid.services.cli import remote
 from morphid.services.cli.errors import UsageError
-
-DEFAULT_SERVER = "http://127.0.0.1:8000"
+from morphid.services.cli.job_summary import job_summary
+from morphid.services.cli.progress import progress_bar
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -23,12 +23,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
     settings = Settings(**overrides)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
     return 0
-
-
-def _client(args: argparse.Namespace):
-    from morphid.services.client import Client
-
-    return Client(args.server, args.token)
 
 
 def _spec(text: str) -> dict:
@@ -48,9 +42,7 @@ def _spec(text: str) -> dict:
 
 def wait_with_bar(client, job: dict) -> dict:
     """Poll a job to its end with a progress bar of robots done."""
-    from tqdm import tqdm
-
-    with tqdm(total=job["progress"]["robots_total"] or None, unit="robot", file=sys.stderr, desc=job["kind"]) as bar:
+    with progress_bar(job["progress"]["robots_total"] or None, "robot", job["kind"]) as bar:
         def update(view: dict) -> None:
             progress = view["progress"]
             bar.total = progress["robots_total"] or bar.total
@@ -60,13 +52,8 @@ def wait_with_bar(client, job: dict) -> dict:
         return client.wait(job["id"], update)
 
 
-def _print(view: dict) -> None:
-    print(json.dumps(view, indent=2))
-    if view.get("kind") == "identify" and view.get("state") == "succeeded" and view.get("result"):
-        result, m = view["result"], view["result"]["metrics"]
-        print(f"identified {result['robots']} robots of {result['dataset_id']}: exact {m['exact_rate']:.3f}, "
-              f"Tot-Acc {m['tot_acc']:.3f}, certified {m['certified_rate']:.3f} ({m['wrong_certified']} wrong), "
-              f"p50 {m['seconds_p50']:.2f} CPU s; results in <home>/{result['results']}", file=sys.stderr)
+def _print(view: dict, args: argparse.Namespace) -> None:
+    print(json.dumps(view, indent=2) if args.json else job_summary(view))
 
 
 def _run(call) -> int:
@@ -80,11 +67,11 @@ def _run(call) -> int:
 
 def cmd_submit(args: argparse.Namespace) -> int:
     def call() -> int:
-        client = _client(args)
+        client = remote.client(args)
         job = client.submit(_spec(args.spec), args.idempotency_key)
         if args.wait:
             job = wait_with_bar(client, job)
-        _print(job)
+        _print(job, args)
         return 0 if job["state"] != "failed" else 1
 
     return _run(call)
@@ -92,9 +79,9 @@ def cmd_submit(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     def call() -> int:
-        page = _client(args).jobs(args.state, args.limit, args.cursor)
+        page = remote.client(args).jobs(args.state, args.limit, args.cursor)
         if not page["jobs"]:
-            print(f"no {args.state + ' ' if args.state else ''}jobs on {args.server}", file=sys.stderr)
+            print(f"no {args.state + ' ' if args.state else ''}jobs on {remote.server_url(args)}", file=sys.stderr)
         for job in page["jobs"]:
             p = job["progress"]
             print(f"{job['id']}  {job['kind']:<8} {job['state']:<9} robots {p['robots_done']}/{p['robots_total']}  {job['created_at']}")
@@ -107,44 +94,51 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     def call() -> int:
-        client = _client(args)
+        client = remote.client(args)
         job = client.job(args.job_id)
-        _print(wait_with_bar(client, job) if args.wait else job)
+        _print(wait_with_bar(client, job) if args.wait else job, args)
         return 0
 
     return _run(call)
 
 
 def cmd_cancel(args: argparse.Namespace) -> int:
-    return _run(lambda: _print(_client(args).cancel(args.job_id)) or 0)
+    return _run(lambda: _print(remote.client(args).cancel(args.job_id), args) or 0)
+
+
+JOB_KINDS = "sample, rollout, generate, train or identify"
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("serve", help="run the coordinator (REST API, job queue, dispatcher)")
-    p.add_argument("--home", type=Path, help="MORPHID_HOME: datasets, models, job database")
-    p.add_argument("--host", help="bind address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, help="port (default 8000)")
-    p.add_argument("--ray-address", help="join this Ray cluster (default: start a local Ray)")
+    p.add_argument("--home", type=Path, help="MORPHID_HOME: datasets, models, job database (default: $MORPHID_HOME or ~/.morphid)")
+    p.add_argument("--host", help="bind address (default: $MORPHID_HOST or 127.0.0.1)")
+    p.add_argument("--port", type=int, help="port (default: $MORPHID_PORT or 8000)")
+    p.add_argument("--ray-address", help="join this Ray cluster (default: $MORPHID_RAY_ADDRESS, else start a local Ray)")
     p.set_defaults(func=cmd_serve)
 
     jobs = commands.add_parser("jobs", help="submit and follow jobs on a coordinator")
-    jobs.add_argument("--server", default=os.environ.get("MORPHID_SERVER", DEFAULT_SERVER))
-    jobs.add_argument("--token", default=os.environ.get("MORPHID_API_TOKEN"))
+    remote.add_server_arguments(jobs, f"the coordinator's URL (default: ${remote.SERVER_ENV} or {remote.DEFAULT_SERVER})")
     verbs = jobs.add_subparsers(dest="jobs_command", required=True)
     p = verbs.add_parser("submit", help="submit a job spec (inline JSON, a file, or - for stdin)")
-    p.add_argument("spec")
-    p.add_argument("--idempotency-key")
+    p.add_argument("spec", help=f"the job as JSON, e.g. '{{\"kind\": \"generate\", \"robots\": 50}}', or a file holding "
+                   f"it, or - to read stdin; kind is {JOB_KINDS} (the fields: GET /docs on the coordinator)")
+    p.add_argument("--idempotency-key", help="submitting again with the same key and body returns the first job "
+                   "instead of a second one (a retry after a lost answer); with another body it is refused")
     p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
     p.set_defaults(func=cmd_submit)
     p = verbs.add_parser("list", help="list jobs, newest first")
-    p.add_argument("--state", choices=["queued", "running", "succeeded", "failed", "cancelled"])
-    p.add_argument("--limit", type=int, default=50)
-    p.add_argument("--cursor")
+    p.add_argument("--state", choices=["queued", "running", "succeeded", "failed", "cancelled"], help="only jobs in this state")
+    p.add_argument("--limit", type=int, default=50, help="jobs per page")
+    p.add_argument("--cursor", help="the page after the one that printed it")
     p.set_defaults(func=cmd_list)
     p = verbs.add_parser("show", help="show one job")
-    p.add_argument("job_id")
-    p.add_argument("--wait", action="store_true")
+    p.add_argument("job_id", help="the id submit printed")
+    p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
     p.set_defaults(func=cmd_show)
     p = verbs.add_parser("cancel", help="cancel a job")
-    p.add_argument("job_id")
+    p.add_argument("job_id", help="the id submit printed")
+    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
     p.set_defaults(func=cmd_cancel)

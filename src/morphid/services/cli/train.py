@@ -76,8 +76,8 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 def cmd_train(args: argparse.Namespace) -> int:
     import ray
     from ray.train import TrainingFailedError
-    from tqdm import tqdm
 
+    from morphid.services.cli.progress import progress_bar
     from morphid.services.gallery import gallery_hook
     from morphid.trainer.metrics import Metrics
     from morphid.trainer.report import stop_summary, summary_line
@@ -91,7 +91,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if local and config.workers > cpus:  # a cluster may scale up; a local Ray would wait forever
         raise UsageError(f"--workers {config.workers} needs {config.workers} CPUs; the local Ray has {cpus}")
     _quiet_ray()
-    with tqdm(total=config.epochs, unit="epoch", file=sys.stderr, desc=config.model_name) as bar:
+    with progress_bar(config.epochs, "epochs", config.model_name) as bar:
         def progress(epoch: int, epochs: int, metrics: Mapping[str, float]) -> None:
             bar.n = epoch
             if metrics.get("stopped_early") and epoch < epochs:  # the last epoch: say why the bar ends short
@@ -143,26 +143,34 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default(field: str) -> object:
+    """TrainConfig's default for a flag left unset (the flag's own default is None, so that
+    an unset flag leaves the config's)."""
+    from morphid.trainer.config import TrainConfig
+
+    return TrainConfig.model_fields[field].default
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("train", help="train a classifier on Ray Train and register it")
     p.add_argument("--dataset", required=True, help="dataset folder or URI")
     p.add_argument("--model", default="om", choices=get_args(ArchitectureName), help="architecture")
-    p.add_argument("--epochs", type=int, help="maximum epochs (early stopping may end sooner)")
-    p.add_argument("--workers", type=int, help="Ray Train workers")
+    p.add_argument("--epochs", type=int, help=f"maximum epochs; early stopping may end sooner (default: {_default('epochs')})")
+    p.add_argument("--workers", type=int, help=f"Ray Train workers (default: {_default('workers')})")
     p.add_argument("--name", help="registered model name (default: the architecture)")
-    p.add_argument("--width", type=int, help="H (the authors used 512)")
-    p.add_argument("--batch-size", type=int, help=f"default {BATCH_SIZE}")
-    p.add_argument("--lr", type=float, help=f"Adam learning rate, default {LEARNING_RATE}")
-    p.add_argument("--noise", type=float, help="training-time observation noise, in feature stds")
+    p.add_argument("--width", type=int, help=f"H, the encoder's and latent's width; the authors used 512 (default: {_default('width')})")
+    p.add_argument("--batch-size", type=int, help=f"windows per step (default: {BATCH_SIZE})")
+    p.add_argument("--lr", type=float, help=f"Adam learning rate (default: {LEARNING_RATE})")
+    p.add_argument("--noise", type=float, help=f"training-time observation noise, in feature stds (default: {_default('noise_std')})")
     p.add_argument("--mirror", action="store_true", default=None, help="train on mirrored recordings too (legs 1<->4, 2<->3)")
-    p.add_argument("--seed", type=int, help="split seed")
-    p.add_argument("--patience", type=int, help="epochs without a better validation loss before stopping")
+    p.add_argument("--seed", type=int, help=f"seed of the train / validation / test split by robot (default: {_default('split_seed')})")
+    p.add_argument("--patience", type=int, help=f"epochs without a better validation loss before stopping (default: {_default('patience')})")
     p.add_argument("--bf16", action="store_true", default=None, help="bfloat16 autocast")
-    p.add_argument("--gpu", action=argparse.BooleanOptionalAction, default=None, help="default: if the cluster has GPUs")
+    p.add_argument("--gpu", action=argparse.BooleanOptionalAction, default=None, help="train on GPUs (default: when the cluster has them)")
     p.add_argument("--fresh", action="store_true", help="discard checkpoints of an interrupted identical run")
     p.add_argument("--gallery", type=int, help="robots in the render gallery (default: nine, as in the paper; 0: none)")
     p.add_argument("--registry", type=Path, help=f"model registry (default ${HOME_ENV}/models)")
-    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: RAY_ADDRESS or local)")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: $RAY_ADDRESS, else a local Ray)")
     p.set_defaults(func=cmd_train)
     p = commands.add_parser("evaluate", help="evaluate a registered model on held-out robots; write its report")
     p.add_argument("--model", required=True, help="NAME or NAME:VERSION")
