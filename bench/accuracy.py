@@ -92,7 +92,8 @@ def main() -> None:
               f"{w.exact_rate:.3f} | {w.err_dist_mean_all:.3f} | {r.tot_acc:.3f} | {r.exact_rate:.3f} | "
               f"{_cell(PAPER_LEG_ACC.get(label))} | {_cell(PAPER_JNT_ACC_MEAN.get(label))} | "
               f"{_cell(PAPER_ERR_DIST_MEAN_ALL.get(label))} |")
-    figure = accuracy_bars({label: (label, w) for label, w, _ in results.values()}, args.out / "accuracy.png")
+    figure = accuracy_bars({label: (label, w) for label, w, _ in results.values()}, args.out / "accuracy.png",
+                           f"per model on {test_robots} held-out robots' windows of {dataset.info.dataset_id}, beside the paper")
     print(f"\nFig. 4: {figure}")
 
 

@@ -158,6 +158,9 @@ def plot(rows: list[dict], path: Path, model: str | None) -> None:
         if part:
             x = [where[r["level"]] for r in part]
             ax.plot(x, [r["exact"] for r in part], "o" + style, color="C0", label=f"identify, exact robot ({ground} ground)")
+            if ground == "known":
+                for xi, r in zip(x, part):
+                    ax.annotate(f"{r['exact']:.2f}", (xi, r["exact"]), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
             ax.plot(x, [r["certified"] for r in part], "s" + style, color="C2", alpha=0.7, label=f"identify, certified ({ground} ground)")
     part = [r for r in rows if "classifier_exact" in r]
     if part:

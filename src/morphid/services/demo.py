@@ -27,6 +27,11 @@ from morphid.trainer.registry import ModelRegistry
 SHOWN_ROBOTS = 8
 DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
 DEMO_MODEL = "om-pose-demo"
+TABLE_LEGEND = """  right: how many of the code's 16 integers (4 legs x face and 3 joint codes) match the true code's
+  conf.: the classifier's confidence, its probability that the whole code is right (the product of its 7
+         heads' probabilities: near 0 says it is guessing, even where some values are right)
+  certified: a physics replay of identify's answer reproduces the recording and the next-best codes' do not
+  s: identify's seconds for the robot"""
 DEMO_TRAINING = {"architecture": "om-pose", "mirror": True, "learning_rate": 1e-3, "width": 64, "patience": 10}
 
 
@@ -94,21 +99,21 @@ def _values_right(code: str, answer: str) -> int:
 def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[str]) -> None:
     """The classifier (predict) and identify on the same raw recordings, side by side."""
     print(f"\n{len(codes)} held-out robots' raw recordings: the classifier ({model}) beside identify (no model)")
-    print(f"  {'true code':<40} {'classifier':<40} {'right':>5}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
+    print(f"  {'true code':<40} {'classifier':<40} {'right':>5} {'conf.':>7}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
     totals = {"classifier": 0, "identify": 0, "certified": 0}
     for code in codes:
         trials = robot_trials(dataset, code)
-        predicted = client.predict(model, trials)["code"]
+        predicted = client.predict(model, trials)
         found = client.post("/v1/identify", recording_json(trials))
-        totals["classifier"] += predicted == code
+        totals["classifier"] += predicted["code"] == code
         totals["identify"] += found["code"] == code
         totals["certified"] += found["certified"]
-        print(f"  {code:<40} {predicted:<40} {_values_right(code, predicted):>2}/16  {found['code']:<40} "
-              f"{_values_right(code, found['code']):>2}/16 {'yes' if found['certified'] else 'no':>9} {found['seconds']:>5.1f}")
+        print(f"  {code:<40} {predicted['code']:<40} {_values_right(code, predicted['code']):>2}/16 {predicted['confidence']:>7.1e}  "
+              f"{found['code']:<40} {_values_right(code, found['code']):>2}/16 {'yes' if found['certified'] else 'no':>9} "
+              f"{found['seconds']:>5.1f}")
     print(f"  whole robot right: classifier {totals['classifier']}/{len(codes)}, identify {totals['identify']}/{len(codes)} "
           f"({totals['certified']} certified by replay)")
-    print("  right: code values that match the true code, of 16; certified: a physics replay of the answer"
-          " reproduces the recording")
+    print(TABLE_LEGEND)
 
 
 def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:

@@ -40,9 +40,10 @@ def write_report(folder: Path, evaluation: Evaluation, card: ModelCard, history:
     file name in the folder, e.g. the services' render gallery) are linked as well."""
     folder.mkdir(parents=True, exist_ok=True)
     label = card.architecture.label
-    accuracy_bars({f"{card.name} v{card.version}": (label, evaluation.windows)}, folder / FIGURES["accuracy"])
+    accuracy_bars({f"{card.name} v{card.version}": (label, evaluation.windows)}, folder / FIGURES["accuracy"],
+                  f"{card.name} v{card.version} on {evaluation.robots.count} held-out robots' windows, beside the paper")
     confusion_plot(evaluation.leg_confusion, folder / FIGURES["leg_confusion"])
-    learning_curves(history, folder / FIGURES["learning_curves"])
+    learning_curves(history, folder / FIGURES["learning_curves"], card.training.best_epoch)
     figures = {**FIGURES, **(extra_figures or {})}
     report = {
         "model": {"name": card.name, "version": card.version, "architecture": card.architecture.model_dump(),
