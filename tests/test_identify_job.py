@@ -56,12 +56,14 @@ def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id)
 def test_cli_identifies_a_chosen_robot(server, dataset_id):
     code = Dataset.open(server.home / "datasets" / dataset_id).robots().column("code")[1].as_py()
     spec = {"kind": "identify", "dataset_id": dataset_id, "robots": [code], "trials_per_robot": 1}
-    done = subprocess.run([MORPHID, "jobs", "--server", server.url, "submit", json.dumps(spec), "--wait"],
+    done = subprocess.run([MORPHID, "jobs", "--server", server.url, "submit", json.dumps(spec), "--wait", "--json"],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     job = json.loads(done.stdout)
     assert job["state"] == "succeeded" and job["progress"]["shards_total"] == 1 and job["result"]["robots"] == 1
-    assert "identified 1 robots" in done.stderr and "exact 1.000" in done.stderr
+    shown = subprocess.run([MORPHID, "jobs", "--server", server.url, "show", job["id"]], capture_output=True, text=True, timeout=60)
+    assert f"job {job['id']} (identify) succeeded" in shown.stdout
+    assert "identified 1 robots" in shown.stdout and "exact 1.000" in shown.stdout
     table = pq.read_table(server.home / job["result"]["results"])
     assert table.column("identified_code").to_pylist() == [code]
 

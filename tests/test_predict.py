@@ -177,3 +177,143 @@ def test_train_job_through_the_api_registers_a_new_version(served):
     assert final["progress"]["epochs_total"] == 2 and final["progress"]["epochs_done"] == 2
     assert final["result"]["model"] == "tiny-om" and final["result"]["version"] == model.version + 1
     assert httpx.get(f"{server.url}/v1/models/tiny-om").json()["versions"][-1]["version"] == model.version + 1
+
+
+# --- Arrow bodies ---------------------------------------------------------------------------
+
+
+def _arrow(trials: dict) -> bytes:
+    from morphid.schemas.recording_arrow import trials_to_arrow
+
+    return trials_to_arrow(trials)
+
+
+def _post_arrow(server, body: bytes, params=None, model="tiny-om"):
+    from morphid.schemas.recording_arrow import ARROW_STREAM
+
+    return httpx.post(f"{server.url}/v1/models/{model}/predict", content=body, params=params,
+                      headers={"Content-Type": ARROW_STREAM}, timeout=60)
+
+
+def test_an_arrow_body_gets_the_json_answer_with_its_options_in_the_query(served):
+    server, model, dataset = served
+    code = sorted(model.split().test)[0]
+    trials = robot_trials(dataset, code)
+    by_json = _post(server, "/v1/models/tiny-om/predict", {**recording_json(trials), "top_k": 2, "include_latent": True,
+                                                           "version": model.version}).json()
+    response = _post_arrow(server, _arrow(trials), {"top_k": 2, "include_latent": "true", "version": model.version})
+    assert response.status_code == 200, response.text
+    by_arrow = response.json()
+    assert by_arrow["code"] == by_json["code"] and by_arrow["windows"] == 4 and len(by_arrow["leg"]["top_k"]) == 2
+    assert math.isclose(by_arrow["confidence"], by_json["confidence"], rel_tol=1e-4)
+    assert np.allclose(by_arrow["latent"], by_json["latent"], atol=1e-5)
+    euler = {k: v for k, v in trials.items() if k != "base_orientation"}
+    euler["base_euler"] = euler_from_quaternion(trials["base_orientation"])
+    assert _post_arrow(server, _arrow(euler), {"version": model.version}).json()["code"] == by_json["code"]
+
+
+def _compressed(trials: dict, rows: int) -> bytes:
+    """A zstd-compressed stream of `rows` copies of the first trial: a few kB that would
+    decompress to rows x 8 kB."""
+    import pyarrow as pa
+
+    table = pa.ipc.open_stream(_arrow({k: np.repeat(v[:1], rows, axis=0) for k, v in trials.items()})).read_all()
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema, options=pa.ipc.IpcWriteOptions(compression="zstd")) as writer:
+        writer.write_table(table)
+    return sink.getvalue().to_pybytes()
+
+
+def _file_format(trials: dict) -> bytes:
+    import pyarrow as pa
+
+    table = pa.ipc.open_stream(_arrow(trials)).read_all()
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_file(sink, table.schema) as writer:
+        writer.write_table(table)
+    return sink.getvalue().to_pybytes()
+
+
+def _with(trials: dict, **changes) -> dict:
+    return {k: v for k, v in {**trials, **changes}.items() if v is not None}
+
+
+def _nan(array: np.ndarray) -> np.ndarray:
+    array = array.copy()
+    array[1, 5, 2] = np.nan
+    return array
+
+
+@pytest.mark.parametrize(
+    "body, status, fragment",
+    [
+        (lambda t: b"not arrow at all", 422, "not an Arrow IPC stream"),
+        (lambda t: b"", 422, "the body is empty"),
+        (lambda t: _arrow(t)[:3000], 422, "the stream breaks off"),
+        (lambda t: _file_format(t), 422, "Arrow IPC file"),
+        (lambda t: _arrow(_with(t, code=np.zeros((4, 1, 1)))), 422, "unexpected columns ['code']"),
+        (lambda t: _arrow(_with(t, joint_positions=None)), 422, "missing columns ['joint_positions']"),
+        (lambda t: _arrow(_with(t, base_euler=np.zeros((4, 33, 3)))), 422, "exactly one of base_orientation"),
+        (lambda t: _arrow(_with(t, targets=t["targets"][:, :16])), 422, "column targets holds 192 numbers per trial"),
+        (lambda t: _arrow(_with(t, base_position=_nan(t["base_position"]))), 422, "base_position contains NaN or inf (first in trial 1, row 5, column 2)"),
+        (lambda t: _arrow({k: np.repeat(v[:1], 101, axis=0) for k, v in t.items()}), 422, "at most 100 trials"),
+        (lambda t: _compressed(t, 5000), 422, "at most 100 trials"),
+        (lambda t: _arrow(t) + bytes(1_000_000), 413, "over this server's limit"),
+    ],
+)
+def test_malformed_arrow_bodies_get_4xx_naming_the_problem(served, body, status, fragment):
+    server, model, dataset = served
+    response = _post_arrow(server, body(robot_trials(dataset, sorted(model.split().test)[0])))
+    assert response.status_code == status, response.text
+    assert fragment in response.text
+
+
+def test_other_content_types_and_json_with_query_options_are_refused(served):
+    server, model, dataset = served
+    body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
+    text = httpx.post(f"{server.url}/v1/models/tiny-om/predict", content=json.dumps(body), headers={"Content-Type": "text/plain"})
+    assert text.status_code == 415 and "application/vnd.apache.arrow.stream" in text.text
+    query = httpx.post(f"{server.url}/v1/models/tiny-om/predict", params={"top_k": 2}, json=body, timeout=60)
+    assert query.status_code == 422 and "top_k" in query.text and "Arrow body" in query.text
+    bad_option = _post_arrow(server, _arrow(robot_trials(dataset, sorted(model.split().test)[0])), {"top_k": 0})
+    assert bad_option.status_code == 422 and "top_k" in bad_option.text
+
+
+def test_concurrent_requests_share_forward_passes_and_each_gets_its_own_answer(served):
+    """Every robot asked 4 times at once, interleaved: a batched pass that mixed up whose
+    windows are whose would give some request another robot's answer."""
+    server, model, dataset = served
+    codes = sorted(model.split().train | model.split().test)
+    bodies = {code: _arrow(robot_trials(dataset, code)) for code in codes}
+    alone = {code: _post_arrow(server, body).json() for code, body in bodies.items()}
+    asked = [code for _ in range(4) for code in codes]
+    with concurrent.futures.ThreadPoolExecutor(16) as pool:
+        answers = list(pool.map(lambda code: _post_arrow(server, bodies[code]).json(), asked))
+    for code, answer in zip(asked, answers):
+        assert answer["code"] == alone[code]["code"]
+        assert math.isclose(answer["confidence"], alone[code]["confidence"], rel_tol=1e-4)
+
+
+def test_predict_cli_asks_a_server_with_arrow(served, capsys):
+    server, model, dataset = served
+    shard = dataset.shard_paths()[0]
+    reference = f"tiny-om:{model.version}"
+    assert main(["predict", "--model", reference, "--home", str(server.home), shard]) == 0
+    here = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert main(["predict", "--model", reference, "--server", server.url, "--top-k", "2", shard]) == 0
+    remote = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["code"] for r in remote] == [h["code"] for h in here] and [r["true_code"] for r in remote] == [h["true_code"] for h in here]
+    assert all(len(r["leg"]["top_k"]) == 2 for r in remote)
+    assert main(["predict", "--model", "missing", "--server", server.url, shard]) == 2
+    assert "HTTP 404" in capsys.readouterr().err
+
+
+def test_openapi_documents_both_predict_bodies(served):
+    server, _, _ = served
+    operation = httpx.get(f"{server.url}/openapi.json").json()["paths"]["/v1/models/{name}/predict"]["post"]
+    content = operation["requestBody"]["content"]
+    assert set(content) == {"application/json", "application/vnd.apache.arrow.stream"}
+    json_schema = content["application/json"]["schema"]
+    assert {"trials", "features", "top_k"} <= set(json_schema["properties"]) and "$ref" not in json.dumps(json_schema)
+    assert "targets" in content["application/vnd.apache.arrow.stream"]["schema"]["description"]
+    assert {p["name"] for p in operation["parameters"] if p["in"] == "query"} == {"version", "top_k", "include_urdf", "include_latent"}

@@ -132,8 +132,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         gc.freeze()  # what start-up built (torch, Ray, pydantic) lives on; full collections skip it
         log.info("morphid coordinator ready, home %s", settings.home)
         yield
-        app.state.dispatcher.stop()
-        app.state.store.close()
+        try:
+            app.state.dispatcher.stop()
+        finally:
+            app.state.store.close()
 
     # /docs and /redoc with Swagger UI's and ReDoc's files served from the package, not a CDN
     app = FastAPIOffline(title="morphid", version=__version__, lifespan=lifespan,

@@ -42,7 +42,7 @@ def _spec(text: str) -> dict:
 
 def wait_with_bar(client, job: dict) -> dict:
     """Poll a job to its end with a progress bar of robots done."""
-    with progress_bar(job["progress"]["robots_total"] or None, "robot", job["kind"]) as bar:
+    with progress_bar(job["progress"]["robots_total"] or None, "robots", job["kind"]) as bar:
         def update(view: dict) -> None:
             progress = view["progress"]
             bar.total = progress["robots_total"] or bar.total

@@ -1,0 +1,67 @@
+"""A newcomer's coordinator: /docs offline, `jobs submit --wait` readable, a clean stop tidy.
+
+One real server (uvicorn, local Ray, SQLite); the last test stops it.
+"""
+
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+
+import httpx
+import pytest
+
+from tests.server import MORPHID, Server
+
+TINY = {"kind": "generate", "robots": 2, "seed": 7, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("home")).start()
+    yield s
+    s.stop()
+
+
+@pytest.mark.parametrize("page", ["/docs", "/redoc"])
+def test_docs_pages_load_only_files_the_server_serves(server, page):
+    html = httpx.get(f"{server.url}{page}").text
+    assets = re.findall(r'(?:src|href)="([^"]+)"', html)
+    assert any(a.endswith(".js") for a in assets), html
+    assert all(a.startswith("/") for a in assets), assets  # no CDN: nothing outside this server
+    for asset in [*assets, "/openapi.json"]:
+        response = httpx.get(f"{server.url}{asset}")
+        assert response.status_code == 200 and len(response.content) > 100, asset
+    assert "/openapi.json" in html
+
+
+def _jobs(server, *args):
+    return subprocess.run([MORPHID, "jobs", "--server", server.url, *args], capture_output=True, text=True, timeout=300)
+
+
+def test_submit_wait_prints_a_summary_and_json_on_request(server):
+    done = _jobs(server, "submit", json.dumps(TINY), "--wait")
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert re.fullmatch(r"job [0-9a-f-]{36} \(generate\) succeeded after \d+ (min \d+ )?s", lines[0]), lines
+    assert re.search(r"dataset generate-[0-9a-f]{8}: 2 robots, 2 trials", done.stdout) and len(lines) <= 4
+    assert "\r" not in done.stderr and "generate: 2/2 robot" in done.stderr  # stderr is a pipe: plain lines
+    job_id = lines[0].split()[1]
+    view = json.loads(_jobs(server, "show", job_id, "--json").stdout)
+    assert view["state"] == "succeeded" and view["result"]["robots"] == 2
+
+
+def test_a_clean_stop_folds_the_wal_into_the_database(server):
+    """Ctrl+C (SIGINT to the process group, as a terminal sends it): jobs.db alone remains."""
+    wal = server.home / "jobs.db-wal"
+    assert wal.exists()  # SQLite in WAL mode while the server runs
+    os.killpg(server.process.pid, signal.SIGINT)
+    try:
+        assert server.process.wait(timeout=120) == 0
+    finally:
+        os.killpg(server.process.pid, signal.SIGKILL)  # whatever of its local Ray is left
+    assert not wal.exists() and not (server.home / "jobs.db-shm").exists()
+    with sqlite3.connect(server.home / "jobs.db") as db:
+        assert db.execute("SELECT state FROM jobs").fetchall() == [("succeeded",)]
