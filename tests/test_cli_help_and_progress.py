@@ -75,9 +75,9 @@ def test_a_log_gets_a_plain_line_a_period_not_redraws(monkeypatch):
 def test_generate_into_a_log_prints_lines_and_a_refusal_alone(tmp_path):
     command = [MORPHID, "generate", "--robots", "2", "--trials", "1", "--steps", "1", "--shard-size", "1",
                "--workers", "2", "--out", str(tmp_path / "d")]
-    first = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    first = subprocess.run(command, capture_output=True, timeout=600)  # bytes: text mode would turn "\r" into "\n"
     assert first.returncode == 0, first.stderr
-    assert "\r" not in first.stderr and "generate: 2/2 robots (100%)" in first.stderr
+    assert b"\r" not in first.stderr and b"generate: 2/2 robots (100%)" in first.stderr
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 2
     assert again.stderr.splitlines() == [f"morphid: error: {tmp_path / 'd'} already holds a committed dataset "

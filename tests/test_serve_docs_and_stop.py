@@ -3,6 +3,7 @@
 One real server (uvicorn, local Ray, SQLite); the last test stops it.
 """
 
+import contextlib
 import json
 import os
 import re
@@ -38,18 +39,19 @@ def test_docs_pages_load_only_files_the_server_serves(server, page):
 
 
 def _jobs(server, *args):
-    return subprocess.run([MORPHID, "jobs", "--server", server.url, *args], capture_output=True, text=True, timeout=300)
+    done = subprocess.run([MORPHID, "jobs", "--server", server.url, *args], capture_output=True, timeout=300)
+    return done.returncode, done.stdout.decode(), done.stderr  # stderr as bytes: text mode would turn "\r" into "\n"
 
 
 def test_submit_wait_prints_a_summary_and_json_on_request(server):
-    done = _jobs(server, "submit", json.dumps(TINY), "--wait")
-    assert done.returncode == 0, done.stderr
-    lines = done.stdout.splitlines()
+    code, out, err = _jobs(server, "submit", json.dumps(TINY), "--wait")
+    assert code == 0, err
+    lines = out.splitlines()
     assert re.fullmatch(r"job [0-9a-f-]{36} \(generate\) succeeded after \d+ (min \d+ )?s", lines[0]), lines
-    assert re.search(r"dataset generate-[0-9a-f]{8}: 2 robots, 2 trials", done.stdout) and len(lines) <= 4
-    assert "\r" not in done.stderr and "generate: 2/2 robot" in done.stderr  # stderr is a pipe: plain lines
+    assert re.search(r"dataset generate-[0-9a-f]{8}: 2 robots, 2 trials", out) and len(lines) <= 4
+    assert b"\r" not in err and b"generate: 2/2 robots (100%)" in err  # stderr is a pipe: plain lines
     job_id = lines[0].split()[1]
-    view = json.loads(_jobs(server, "show", job_id, "--json").stdout)
+    view = json.loads(_jobs(server, "show", job_id, "--json")[1])
     assert view["state"] == "succeeded" and view["result"]["robots"] == 2
 
 
@@ -61,7 +63,8 @@ def test_a_clean_stop_folds_the_wal_into_the_database(server):
     try:
         assert server.process.wait(timeout=120) == 0
     finally:
-        os.killpg(server.process.pid, signal.SIGKILL)  # whatever of its local Ray is left
+        with contextlib.suppress(ProcessLookupError):  # whatever of its local Ray is left
+            os.killpg(server.process.pid, signal.SIGKILL)
     assert not wal.exists() and not (server.home / "jobs.db-shm").exists()
     with sqlite3.connect(server.home / "jobs.db") as db:
         assert db.execute("SELECT state FROM jobs").fetchall() == [("succeeded",)]

@@ -51,7 +51,8 @@ class LogLines(tqdm):
 
     def _line(self) -> None:
         self._last_line = self._time()
-        text = self.format_meter(**{**self.format_dict, "bar_format": LINE_FORMAT if self.total else LINE_FORMAT_NO_TOTAL})
+        layout = LINE_FORMAT if self.total else LINE_FORMAT_NO_TOTAL
+        text = self.format_meter(**{**self.format_dict, "bar_format": layout, "prefix": self.desc.removesuffix(": ")})
         if text != self._last_text:  # the closing count, unless the last line said it already
             self.fp.write(text + "\n")
             self.fp.flush()
