@@ -6,7 +6,8 @@ Without --home, it first makes a small registry: 6 robots babbled with the defau
 10 x 10 protocol (160-sub-step windows) and OM (H = 64) trained for 2 epochs, which is
 enough to time serving. In-process is the endpoint's own predict() on the cached model,
 called one request after another, without HTTP or parsing, with the server's torch
-threads and with torch's default; the better is the reference. Over HTTP each body is
+threads (the reference) and, for one round, torch's default; its own p50 / p99 show what
+the machine alone does to latency. Over HTTP each body is
 encoded once, so the client's cost is the HTTP exchange alone; concurrency 1 gives the
 latency (p50, p99), concurrency 8 the throughput. The Arrow body is timed again on a
 server that gives every request its own forward pass (MORPHID_PREDICT_BATCH_WINDOWS=1),
@@ -26,6 +27,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import orjson
+import ray
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -58,16 +60,23 @@ def make_registry(home: Path) -> tuple[str, Path]:
     return "bench-om", root
 
 
-def in_process(cache: ModelCache, model: str, body: dict, requests: int, threads: int) -> float:
-    """Requests per second of predict() called back to back on `threads` torch threads."""
+def in_process(cache: ModelCache, model: str, body: dict, requests: int, threads: int) -> list[float]:
+    """Seconds of each predict() called back to back on `threads` torch threads."""
     registered, predictor = cache.get(model)
     request = PredictRequest(**body)
     torch.set_num_threads(threads)
     predict(registered, predictor, request)
-    start = time.perf_counter()
+    latencies = []
     for _ in range(requests):
+        start = time.perf_counter()
         predict(registered, predictor, request)
-    return requests / (time.perf_counter() - start)
+        latencies.append(time.perf_counter() - start)
+    return latencies
+
+
+def in_process_row(label: str, latencies: list[float], rate: float) -> str:
+    p50, p99 = percentiles_ms(latencies)
+    return f"| {label} | - | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | {rate:.0f} req/s |"
 
 
 async def over_http(http: httpx.AsyncClient, model: str, content: bytes, content_type: str, requests: int,
@@ -130,7 +139,9 @@ def main() -> None:
         threads, default_threads = Settings().predict_threads, torch.get_num_threads()
         print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {per_round * ROUNDS} requests a path in "
               f"{ROUNDS} rounds; HTTP: p50 / p99 at concurrency 1, median throughput at concurrency {CONCURRENCY}")
-        batched, alone = Server(home).start(), Server(home, MORPHID_PREDICT_BATCH_WINDOWS="1").start()
+        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # one Ray for both servers, started once
+        shared = {"MORPHID_RAY_ADDRESS": ray.get_runtime_context().gcs_address}
+        batched, alone = Server(home, **shared).start(), Server(home, **shared, MORPHID_PREDICT_BATCH_WINDOWS="1").start()
         try:
             for count in TRIAL_COUNTS:
                 shown = {name: np.resize(array, (count, *array.shape[1:])) for name, array in trials.items()}  # repeated as needed
@@ -138,20 +149,24 @@ def main() -> None:
                 paths = [HttpPath("HTTP, JSON body", batched.url, model, orjson.dumps(body), "application/json"),
                          HttpPath("HTTP, Arrow body", batched.url, model, arrow, ARROW_STREAM),
                          HttpPath("HTTP, Arrow body, one forward pass a request", alone.url, model, arrow, ARROW_STREAM)]
-                local: list[float] = []
+                local, rates = [], []
                 default = in_process(cache, model, body, per_round, default_threads)
                 for _ in range(ROUNDS):
-                    local.append(in_process(cache, model, body, per_round, threads))
+                    latencies = in_process(cache, model, body, per_round, threads)
+                    local += latencies
+                    rates.append(len(latencies) / sum(latencies))
                     for path in paths:
                         asyncio.run(path.round(per_round))
-                reference = statistics.median(local)
+                reference = statistics.median(rates)
                 print(f"\n{count} trial(s) a request\n\n| path | body | c=1 p50 / p99 | c={CONCURRENCY} throughput (of in-process) |\n|---|---|---|---|")
-                print(f"| in-process, torch threads {threads} (the reference) | - | - | {reference:.0f} req/s |")
-                print(f"| in-process, torch threads {default_threads} (torch's default), one round | - | - | {default:.0f} req/s |")
+                print(in_process_row(f"in-process, torch threads {threads}: the reference, back to back", local, reference))
+                print(in_process_row(f"in-process, torch threads {default_threads} (torch's default), one round", default,
+                                     len(default) / sum(default)))
                 print("\n".join(path.row(reference) for path in paths))
         finally:
             batched.stop()
             alone.stop()
+            ray.shutdown()
 
 
 if __name__ == "__main__":
