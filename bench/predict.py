@@ -36,8 +36,9 @@ from tests.server import Server  # noqa: E402
 
 from morphid.schemas.generation import GenerateSpec  # noqa: E402
 from morphid.schemas.predict import PredictRequest  # noqa: E402
-from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow  # noqa: E402
-from morphid.services.prediction import ModelCache, predict  # noqa: E402
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow, trials_to_arrow  # noqa: E402
+from morphid.services.api.recording_body import json_body  # noqa: E402
+from morphid.services.prediction import ModelCache, predict, recording_features, trials_features  # noqa: E402
 from morphid.services.recordings import recording_json, robot_trials  # noqa: E402
 from morphid.services.settings import Settings  # noqa: E402
 from morphid.trainer.config import TrainConfig  # noqa: E402
@@ -121,6 +122,34 @@ class HttpPath:
                 f"{rate:.0f} req/s ({rate / reference:.2f}) |")
 
 
+def stage_costs(cache: ModelCache, model: str, trials: dict, repeats: int) -> None:
+    """Median ms of each step a one-trial request costs the server, and of the forward pass
+    alone and in a batch: where the time goes, and what batching can save."""
+    import json
+
+    registered, predictor = cache.get(model)
+    one = {name: array[:1] for name, array in trials.items()}
+    raw, arrow = orjson.dumps(recording_json(one)), trials_to_arrow(one)
+    request, features = json_body(raw, PredictRequest), trials_features(trials_from_arrow(arrow, predictor.window), predictor)
+    steps = {
+        "JSON body: json.loads + validation (FastAPI's own parsing)": lambda: PredictRequest.model_validate(json.loads(raw)),
+        "JSON body: orjson + validation (the endpoint's)": lambda: json_body(raw, PredictRequest),
+        "JSON body: the validated lists to model inputs": lambda: recording_features(request, predictor),
+        "Arrow body: read, check, model inputs": lambda: trials_features(trials_from_arrow(arrow, predictor.window), predictor),
+        "forward pass, 1 window": lambda: predictor.log_probs(features),
+        "forward pass, 8 windows (per window)": lambda: predictor.log_probs(np.repeat(features, 8, axis=0)),
+    }
+    print("\n| step of a one-trial request | median ms |\n|---|---|")
+    for label, step in steps.items():
+        step()
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            step()
+            times.append(time.perf_counter() - start)
+        print(f"| {label} | {statistics.median(times) * 1000 / (8 if '8 windows' in label else 1):.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--home", type=Path)
@@ -137,6 +166,8 @@ def main() -> None:
         trials = robot_trials(dataset, dataset.robots().column("code")[0].as_py())
         cache = ModelCache(ModelRegistry(home / "models"))
         threads, default_threads = Settings().predict_threads, torch.get_num_threads()
+        torch.set_num_threads(threads)
+        stage_costs(cache, model, trials, args.requests)
         print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {per_round * ROUNDS} requests a path in "
               f"{ROUNDS} rounds; HTTP: p50 / p99 at concurrency 1, median throughput at concurrency {CONCURRENCY}")
         ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # one Ray for both servers, started once
