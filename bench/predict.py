@@ -9,7 +9,9 @@ called one request after another, without HTTP or parsing, with the server's tor
 threads (the reference) and, for one round, torch's default; its own p50 / p99 show what
 the machine alone does to latency. Over HTTP each body is
 encoded once, so the client's cost is the HTTP exchange alone; concurrency 1 gives the
-latency (p50, p99), concurrency 8 the throughput. The Arrow body is timed again on a
+latency (p50, p99), concurrency 8 the throughput. The load generator is aiohttp: on the
+same 2 cores, httpx's own CPU per request halved the throughput measured (155 against
+275 requests/s of one-trial Arrow bodies, side by side). The Arrow body is timed again on a
 server that gives every request its own forward pass (MORPHID_PREDICT_BATCH_WINDOWS=1),
 which is what batching concurrent requests saves.
 """
@@ -24,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import httpx
+import aiohttp
 import numpy as np
 import orjson
 import ray
@@ -80,7 +82,7 @@ def in_process_row(label: str, latencies: list[float], rate: float) -> str:
     return f"| {label} | - | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | {rate:.0f} req/s |"
 
 
-async def over_http(http: httpx.AsyncClient, model: str, content: bytes, content_type: str, requests: int,
+async def over_http(http: aiohttp.ClientSession, model: str, content: bytes, content_type: str, requests: int,
                     concurrency: int) -> tuple[list[float], float]:
     """(latencies in s, requests per second) of `requests` requests, `concurrency` at a time."""
     latencies: list[float] = []
@@ -91,8 +93,9 @@ async def over_http(http: httpx.AsyncClient, model: str, content: bytes, content
         while left > 0:
             left -= 1
             start = time.perf_counter()
-            response = await http.post(f"/v1/models/{model}/predict", content=content, headers={"Content-Type": content_type})
-            response.raise_for_status()
+            async with http.post(f"/v1/models/{model}/predict", data=content, headers={"Content-Type": content_type}) as response:
+                response.raise_for_status()
+                await response.read()
             latencies.append(time.perf_counter() - start)
 
     start = time.perf_counter()
@@ -109,8 +112,7 @@ class HttpPath:
         self.rates: list[float] = []
 
     async def round(self, requests: int) -> None:
-        limits = httpx.Limits(max_connections=CONCURRENCY, max_keepalive_connections=CONCURRENCY)
-        async with httpx.AsyncClient(base_url=self.url, timeout=120, limits=limits) as http:
+        async with aiohttp.ClientSession(self.url, connector=aiohttp.TCPConnector(limit=CONCURRENCY)) as http:
             await over_http(http, self.model, self.content, self.content_type, WARMUP_REQUESTS, CONCURRENCY)
             self.alone += (await over_http(http, self.model, self.content, self.content_type, requests, 1))[0]
             self.rates.append((await over_http(http, self.model, self.content, self.content_type, requests, CONCURRENCY))[1])

@@ -10,7 +10,7 @@ from morphid.services.settings import Settings
 from morphid.services.store import JobStore
 
 
-def settings(request: Request) -> Settings:
+async def settings(request: Request) -> Settings:  # async: a plain def would cost a thread-pool hop per request
     return request.app.state.settings
 
 
@@ -18,7 +18,7 @@ def store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-def require_token(request: Request, config: Settings = Depends(settings)) -> None:
+async def require_token(request: Request, config: Settings = Depends(settings)) -> None:
     """Mutating endpoints need 'Authorization: Bearer <token>' when a token is configured."""
     if config.api_token is None:
         return

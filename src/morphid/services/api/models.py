@@ -24,11 +24,11 @@ from morphid.trainer.registry import ModelNotFoundError, ModelRegistry, Register
 router = APIRouter(prefix="/v1/models", tags=["models"])
 
 
-def registry(request: Request) -> ModelRegistry:
+async def registry(request: Request) -> ModelRegistry:
     return request.app.state.registry
 
 
-def cache(request: Request) -> ModelCache:
+async def cache(request: Request) -> ModelCache:
     return request.app.state.model_cache
 
 
@@ -66,7 +66,7 @@ def show_model(name: str, models: ModelRegistry = Depends(registry)) -> dict:
     }
 
 
-def batcher(request: Request) -> ForwardBatcher:
+async def batcher(request: Request) -> ForwardBatcher:
     return request.app.state.forward_batcher
 
 
@@ -107,9 +107,11 @@ def _from_json(models: ModelCache, name: str, request: Request, body: bytes, mod
         raise _recording_error(e) from None
 
 
-async def _answer(kind: str, name: str, started: float, respond, *args):
+async def _answer(kind: str, name: str, started: float, respond, *args, heavy: bool = False):
+    """The response, on the thread pool when `heavy` (a URDF or a latent pass to compute),
+    else here: a thread hop costs more than the ~0.1 ms of building it."""
     try:
-        response = await run_in_threadpool(respond, *args)
+        response = await run_in_threadpool(respond, *args) if heavy else respond(*args)
     except ValueError as e:  # verify's expected code
         raise _recording_error(e) from None
     PREDICTIONS.labels(kind, name).inc()
@@ -127,13 +129,14 @@ async def predict_robot(name: str, request: Request, options: Annotated[PredictO
     to parse, an Arrow IPC stream of the trial rows (application/vnd.apache.arrow.stream)
     with the options as query parameters."""
     started = time.perf_counter()
-    if is_arrow(request):
-        registered, predictor, features = await run_in_threadpool(_from_arrow, models, name, options, await request.body())
+    if is_arrow(request):  # cheap (buffer copies, ~0.3 ms a trial): here, sparing a thread hop
+        registered, predictor, features = _from_arrow(models, name, options, await request.body())
     else:
         registered, predictor, options, features = await run_in_threadpool(
             _from_json, models, name, request, await request.body(), PredictRequest)
     log_probs = await forward.log_probs(predictor, features)
-    return await _answer("predict", name, started, predict_response, registered, predictor, features, log_probs, options)
+    return await _answer("predict", name, started, predict_response, registered, predictor, features, log_probs, options,
+                         heavy=options.include_urdf or options.include_latent)
 
 
 @router.post("/{name}/verify", response_model=VerifyResponse, dependencies=[Depends(require_token)],
