@@ -10,8 +10,8 @@ threads (the reference) and, for one round, torch's default; its own p50 / p99 s
 the machine alone does to latency. Over HTTP each body is
 encoded once, so the client's cost is the HTTP exchange alone; concurrency 1 gives the
 latency (p50, p99), concurrency 8 the throughput. The load generator is aiohttp: on the
-same 2 cores, httpx's own CPU per request halved the throughput measured (155 against
-275 requests/s of one-trial Arrow bodies, side by side). The Arrow body is timed again on a
+same 2 cores, httpx's own CPU per request halved the throughput measured (about 155
+against 275 requests/s of one-trial Arrow bodies, side by side). The Arrow body is timed again on a
 server that gives every request its own forward pass (MORPHID_PREDICT_BATCH_WINDOWS=1),
 which is what batching concurrent requests saves.
 """
