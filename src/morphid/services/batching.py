@@ -3,7 +3,7 @@
 A request that finds its model idle goes straight through; requests that arrive while a
 forward pass runs wait for it to end and then go through together, in one pass. Nobody
 waits for a batch to fill, so one client alone sees no added latency, and under load a
-window costs what it costs in a batch (OM-pose, H = 64, one thread: 0.94 ms alone, 0.48 ms
+window costs what it costs in a batch (OM-pose, H = 64, one thread: 0.86 ms alone, 0.46 ms
 in a batch of 8; docs/benchmarks.md).
 """
 

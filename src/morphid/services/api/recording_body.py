@@ -1,7 +1,7 @@
 """Recording bodies in two encodings: JSON, parsed with orjson, or an Arrow IPC stream.
 
 FastAPI's own body parsing knows JSON only and parses it with the standard library, which
-spends 1.2 ms on a single trial's ~5,000 numbers (orjson: 0.37); these endpoints read the raw body and
+spends 1.2 ms on a single trial's ~5,000 numbers (orjson: 0.29); these endpoints read the raw body and
 parse it themselves, raising the errors FastAPI would, and document both encodings in
 the OpenAPI document with `openapi_body`.
 """
