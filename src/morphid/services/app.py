@@ -13,14 +13,17 @@ from typing import Any, AsyncIterator, Iterator
 
 import anyio.to_thread
 import ray
+import torch
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi_offline import FastAPIOffline
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from morphid import __version__
 from morphid.services.api import datasets, health, identify, jobs, models, robots
+from morphid.services.batching import ForwardBatcher
 from morphid.services.dispatcher import Dispatcher
 from morphid.services.prediction import ModelCache
 from morphid.services.renders import Renders
@@ -147,16 +150,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         started_ray = not ray.is_initialized()
         with _signal_handlers_kept():
             ensure_ray(settings.ray_address, settings.ray_num_cpus)
+        app.state.forward_batcher = ForwardBatcher(settings.predict_batch_windows)
+        torch.set_num_threads(settings.predict_threads)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
         app.state.dispatcher.start()
         gc.freeze()  # what start-up built (torch, Ray, pydantic) lives on; full collections skip it
         log.info("morphid coordinator ready, home %s", settings.home)
         yield
-        app.state.dispatcher.stop()  # first: its tick uses Ray
+        try:
+            app.state.dispatcher.stop()  # first: its tick uses Ray
+        finally:
+            app.state.store.close()
         if started_ray:
             ray.shutdown()  # the local Ray's processes go with the coordinator, not ~45 s later
 
-    app = FastAPI(title="morphid", version=__version__, lifespan=lifespan,
+    # /docs and /redoc with Swagger UI's and ReDoc's files served from the package, not a CDN
+    app = FastAPIOffline(title="morphid", version=__version__, lifespan=lifespan,
                   description="Dataset generation, training and prediction for the reconfigurable quadruped family.")
     app.state.settings = settings
     for router in (jobs.router, datasets.router, models.router, identify.router, robots.router, health.router):

@@ -9,7 +9,6 @@ plots and renders are, and shuts the coordinator down.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ import uvicorn
 
 from morphid.services.app import create_app
 from morphid.services.cli.jobs import wait_with_bar
+from morphid.services.cli.progress import progress_bar
 from morphid.services.client import Client
 from morphid.services.recordings import recording_json, robot_trials
 from morphid.services.settings import Settings
@@ -31,6 +31,11 @@ DEMO_MODEL = "stats-demo"
 # H = 512, mirror augmentation, the best epoch by validation accuracy.
 DEMO_TRAINING = {"architecture": "stats-mlp", "mirror": True, "learning_rate": 1e-3, "width": 512,
                  "monitor": "val_tot_acc", "patience": 15}
+TABLE_LEGEND = """  right: how many of the code's 16 integers (4 legs x face and 3 joint codes) match the true code's
+  conf.: the classifier's confidence, its probability that the whole code is right (the product of its 7
+         heads' probabilities: near 0 says it is guessing, even where some values are right)
+  certified: a physics replay of identify's answer reproduces the recording and the next-best codes' do not
+  s: identify's seconds for the robot"""
 
 
 class EmbeddedServer:
@@ -66,10 +71,8 @@ def free_port() -> int:
 
 
 def _train(client: Client, dataset_id: str, epochs: int) -> dict:
-    from tqdm import tqdm
-
     job = client.submit({"kind": "train", "dataset_id": dataset_id, "training": {"name": DEMO_MODEL, "epochs": epochs, **DEMO_TRAINING}})
-    with tqdm(total=epochs, unit="epoch", file=sys.stderr, desc="train (starting Ray Train)") as bar:
+    with progress_bar(epochs, "epochs", "train (starting Ray Train)") as bar:
         def update(view: dict) -> None:
             if view["progress"]["epochs_done"]:
                 bar.set_description("train")
@@ -99,21 +102,21 @@ def _values_right(code: str, answer: str) -> int:
 def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[str]) -> None:
     """The classifier (predict) and identify on the same raw recordings, side by side."""
     print(f"\n{len(codes)} held-out robots' raw recordings: the classifier ({model}) beside identify (no model)")
-    print(f"  {'true code':<40} {'classifier':<40} {'right':>5}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
+    print(f"  {'true code':<40} {'classifier':<40} {'right':>5} {'conf.':>7}  {'identify':<40} {'right':>5} {'certified':>9} {'s':>5}")
     totals = {"classifier": 0, "identify": 0, "certified": 0}
     for code in codes:
-        body = recording_json(robot_trials(dataset, code))
-        predicted = client.post(f"/v1/models/{model}/predict", body)["code"]
-        found = client.post("/v1/identify", body)
-        totals["classifier"] += predicted == code
+        trials = robot_trials(dataset, code)
+        predicted = client.predict(model, trials)
+        found = client.post("/v1/identify", recording_json(trials))
+        totals["classifier"] += predicted["code"] == code
         totals["identify"] += found["code"] == code
         totals["certified"] += found["certified"]
-        print(f"  {code:<40} {predicted:<40} {_values_right(code, predicted):>2}/16  {found['code']:<40} "
-              f"{_values_right(code, found['code']):>2}/16 {'yes' if found['certified'] else 'no':>9} {found['seconds']:>5.1f}")
+        print(f"  {code:<40} {predicted['code']:<40} {_values_right(code, predicted['code']):>2}/16 {predicted['confidence']:>7.1e}  "
+              f"{found['code']:<40} {_values_right(code, found['code']):>2}/16 {'yes' if found['certified'] else 'no':>9} "
+              f"{found['seconds']:>5.1f}")
     print(f"  whole robot right: classifier {totals['classifier']}/{len(codes)}, identify {totals['identify']}/{len(codes)} "
           f"({totals['certified']} certified by replay)")
-    print("  right: code values that match the true code, of 16; certified: a physics replay of the answer"
-          " reproduces the recording")
+    print(TABLE_LEGEND)
 
 
 def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:

@@ -31,6 +31,10 @@ class Settings(BaseSettings):
     render_cache_bytes: int = Field(64 * 2**20, ge=0, description="memory for rendered pictures, least recently used dropped first")
     api_threads: int = Field(4, ge=1, description="threads serving blocking endpoints (database reads, predict); "
                              "more only convoy on the GIL")
+    predict_batch_windows: int = Field(256, ge=1, description="windows that concurrent predict and verify requests "
+                                       "share in one forward pass at most (1: every request alone)")
+    predict_threads: int = Field(1, ge=1, description="torch threads of one forward pass; one pass runs at a time "
+                                 "per model, and more threads fight the request handlers for the cores")
 
     @property
     def db_url(self) -> str:

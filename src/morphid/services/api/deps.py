@@ -46,7 +46,7 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
     return {code: {"model": ErrorBody, "description": _MEANINGS[code]} for code in codes}
 
 
-def settings(request: Request) -> Settings:
+async def settings(request: Request) -> Settings:  # async: a plain def would cost a thread-pool hop per request
     return request.app.state.settings
 
 
@@ -54,7 +54,7 @@ def store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-def require_token(credentials: HTTPAuthorizationCredentials | None = Depends(bearer),
+async def require_token(credentials: HTTPAuthorizationCredentials | None = Depends(bearer),
                   config: Settings = Depends(settings)) -> None:
     """Mutating endpoints need 'Authorization: Bearer <token>' when a token is configured."""
     if config.api_token is None:
