@@ -2,7 +2,6 @@
 
 import argparse
 import io
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -56,8 +55,7 @@ def test_help_names_formats_defaults_and_environment(capsys, monkeypatch):
 def test_readme_and_the_demo_help_give_the_same_duration():
     readme = (REPO / "README.md").read_text()
     assert f"(~{DEMO_MINUTES} min on 2 cores)" in readme
-    stated = re.search(r"our run: (\d+) min (\d+) s on 2 cores", readme)
-    assert stated and round(int(stated[1]) + int(stated[2]) / 60) == DEMO_MINUTES
+    assert f"What it shows (about {DEMO_MINUTES} minutes on 2 cores" in readme
 
 
 def test_a_log_gets_a_plain_line_a_period_not_redraws(monkeypatch):

@@ -13,9 +13,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_ROBOTS = 400  # 2 trials each: about 10 of the demo's 11 minutes on 2 cores are their physics
+DEMO_ROBOTS = 400  # 2 trials each: about 9 of the demo's 13 minutes on 2 cores are their physics
 DEMO_EPOCHS = 60
-DEMO_MINUTES = 11  # the whole demo on 2 cores with the defaults (docs/results.md: 10 min 57 s)
+DEMO_MINUTES = 13  # the whole demo on 2 cores with the defaults: ~9 min of generation, ~4 of the rest (docs/results.md)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
