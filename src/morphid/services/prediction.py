@@ -47,12 +47,22 @@ class ModelCache:
         self._lock = threading.Lock()
 
     def get(self, name: str, version: int | None = None) -> tuple[RegisteredModel, Predictor]:
+        return self.cached(name, version) or self._load(name, version)
+
+    def cached(self, name: str, version: int | None = None) -> tuple[RegisteredModel, Predictor] | None:
+        """The model if it is loaded already, else None: resolving the version reads only
+        model.json, so an event loop may ask, where loading weights would stall it."""
         registered = self.registry.get(name, version)  # ModelNotFoundError names what is missing
         key = (registered.name, registered.version)
         with self._lock:
             if key in self._models:
                 self._models.move_to_end(key)
                 return self._models[key]
+        return None
+
+    def _load(self, name: str, version: int | None) -> tuple[RegisteredModel, Predictor]:
+        registered = self.registry.get(name, version)
+        key = (registered.name, registered.version)
         loaded = (registered, Predictor.load(registered.path))
         with self._lock:
             self._models[key] = loaded

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
-
+from collections.abc import Iterator
 from typing import Annotated
 
 import numpy as np
@@ -70,25 +71,36 @@ async def batcher(request: Request) -> ForwardBatcher:
     return request.app.state.forward_batcher
 
 
-def _model(models: ModelCache, name: str, version: int | None) -> tuple[RegisteredModel, Predictor]:
+@contextlib.contextmanager
+def _model_errors() -> Iterator[None]:
     try:
-        return models.get(name, version)
+        yield
     except ModelNotFoundError as e:
         raise _not_found(e) from None
     except ValueError as e:  # a model name that cannot exist
         raise field_error("name", str(e), where="path") from None
 
 
+def _model(models: ModelCache, name: str, version: int | None) -> tuple[RegisteredModel, Predictor]:
+    with _model_errors():
+        return models.get(name, version)
+
+
+async def _served_model(models: ModelCache, name: str, version: int | None) -> tuple[RegisteredModel, Predictor]:
+    """A loaded model here; one whose weights must be read, on the thread pool."""
+    with _model_errors():
+        cached = models.cached(name, version)
+    return cached or await run_in_threadpool(_model, models, name, version)
+
+
 def _recording_error(error: ValueError) -> HTTPException:
     return field_error("", str(error))
 
 
-def _from_arrow(models: ModelCache, name: str, options: PredictOptions, body: bytes) -> tuple[RegisteredModel, Predictor, np.ndarray]:
-    """The model and the inputs of an Arrow body; the model first, as its window is what
-    the body's columns are checked against before they are read."""
-    registered, predictor = _model(models, name, options.version)
+def _arrow_features(body: bytes, predictor: Predictor) -> np.ndarray:
+    """The inputs of an Arrow body, checked against the model's window before it is read."""
     try:
-        return registered, predictor, trials_features(trials_from_arrow(body, predictor.window), predictor)
+        return trials_features(trials_from_arrow(body, predictor.window), predictor)
     except ValueError as e:  # ArrowBodyError, RecordingError
         raise _recording_error(e) from None
 
@@ -130,7 +142,8 @@ async def predict_robot(name: str, request: Request, options: Annotated[PredictO
     with the options as query parameters."""
     started = time.perf_counter()
     if is_arrow(request):  # cheap (buffer copies, ~0.3 ms a trial): here, sparing a thread hop
-        registered, predictor, features = _from_arrow(models, name, options, await request.body())
+        registered, predictor = await _served_model(models, name, options.version)
+        features = _arrow_features(await request.body(), predictor)
     else:
         registered, predictor, options, features = await run_in_threadpool(
             _from_json, models, name, request, await request.body(), PredictRequest)
