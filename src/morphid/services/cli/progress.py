@@ -35,8 +35,9 @@ class LogLines(tqdm):
         super().__init__(*args, mininterval=LOG_INTERVAL_S, leave=False, **kwargs)
 
     def refresh(self, nolock: bool = False, lock_args: tuple | None = None) -> bool:
-        """tqdm refreshes on every new postfix or description; a log gets one line a period."""
-        if self._time() - self._last_line >= LOG_INTERVAL_S:
+        """tqdm refreshes on every new postfix or description; a log gets one line a period.
+        A disabled bar (tqdm sets up no clock for it) writes nothing."""
+        if not self.disable and self._time() - self._last_line >= LOG_INTERVAL_S:
             self._line()
         return True
 
