@@ -205,7 +205,7 @@ def test_a_job_runs_on_the_two_node_cluster_and_uses_both_nodes(tmp_path):
     try:
         server.start()
         client = Client(server.url)
-        job = client.submit({"kind": "generate", "robots": 4, "seed": 2, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}})
+        job = client.submit({"kind": "generate", "robots": 8, "seed": 2, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}})  # 8 short shards: both nodes get work even if one joins late
         try:
             final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
         except ApiError:
