@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 
 from morphid.services.demo import free_port
 
@@ -54,3 +55,11 @@ class Server:
                 self.process.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 self.kill()
+
+
+@pytest.fixture(scope="module", name="server")
+def module_server(tmp_path_factory):
+    """One real coordinator for a test module: import it into the module to use it."""
+    s = Server(tmp_path_factory.mktemp("home")).start()
+    yield s
+    s.stop()

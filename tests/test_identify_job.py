@@ -9,16 +9,10 @@ import pytest
 
 from morphid.services.client import Client
 from morphid.trainer.dataset import Dataset
-from tests.server import MORPHID, Server
+from tests.server import MORPHID, module_server  # noqa: F401 (the module's `server` fixture)
 
 TINY = {"kind": "generate", "robots": 2, "seed": 5, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
 
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    s = Server(tmp_path_factory.mktemp("home")).start()
-    yield s
-    s.stop()
 
 
 @pytest.fixture(scope="module")

@@ -14,16 +14,10 @@ import subprocess
 import httpx
 import pytest
 
-from tests.server import MORPHID, Server
+from tests.server import MORPHID, module_server  # noqa: F401 (the module's `server` fixture)
 
 TINY = {"kind": "generate", "robots": 2, "seed": 7, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
 
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    s = Server(tmp_path_factory.mktemp("home")).start()
-    yield s
-    s.stop()
 
 
 @pytest.mark.parametrize("page", ["/docs", "/redoc"])
