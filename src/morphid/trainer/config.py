@@ -74,7 +74,7 @@ class TrainConfig(BaseModel):
         "val_loss", description="what early stopping and the best weights follow: the validation loss, or the "
         "validation 7-head accuracy (a wide model's loss turns up long before its accuracy stops rising)",
     )
-    restore_best: bool = Field(True, description="register the best-validation-loss weights, not the last")
+    restore_best: bool = Field(True, description="register the weights of the best epoch by `monitor`, not the last")
     bf16: bool = Field(False, description="bfloat16 autocast (CPU or GPU)")
     workers: int = Field(1, ge=1, le=1024, description="Ray Train workers")
     use_gpu: bool | None = Field(None, description="None: use GPUs when the cluster has them")
