@@ -1,4 +1,4 @@
-# make test: create .venv, install morphid with its test extras, run the suite.
+# make test: create .venv, install morphid with its test extras, lint, run the suite.
 # make demo: the main job on embedded defaults (grows with the pipeline).
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_HOME ?= $(CURDIR)/.morphid-demo
 
-.PHONY: test test-cluster demo bench clean
+.PHONY: test lint format test-cluster demo bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "morphid needs Python 3.11 (PyBullet wheels)"'
@@ -15,8 +15,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
-test: $(STAMP)
+test: lint
 	$(BIN)/python -m pytest -q
+
+# ruff's rules and format live in pyproject.toml; `make format` applies both.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
 
 # Only the two-node Ray cluster test (deploy/local-cluster.sh); `make test` runs it too.
 test-cluster: $(STAMP)

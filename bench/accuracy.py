@@ -70,30 +70,50 @@ def main() -> None:
     dataset = dataset_for(args)
     results: dict[str, tuple[str, Metrics, Metrics]] = {}
     for name in args.models.split(","):
-        config = TrainConfig(dataset=dataset.root, registry=str((args.out / "models").resolve()), architecture=name,
-                             width=args.width, epochs=args.epochs, batch_size=args.batch_size, workers=args.workers,
-                             split_seed=args.seed)
-        registered = run_training(config, lambda e, n, m, name=name: print(
-            f"  {name} epoch {e}/{n}: loss {m['train_loss']:.3f} val {m['val_loss']:.3f} val Tot-Acc {m['val_tot_acc']:.3f}",
-            flush=True))
+        config = TrainConfig(
+            dataset=dataset.root,
+            registry=str((args.out / "models").resolve()),
+            architecture=name,
+            width=args.width,
+            epochs=args.epochs,
+            batch_size=args.batch_size,
+            workers=args.workers,
+            split_seed=args.seed,
+        )
+        registered = run_training(
+            config,
+            lambda e, n, m, name=name: print(
+                f"  {name} epoch {e}/{n}: loss {m['train_loss']:.3f} val {m['val_loss']:.3f} val Tot-Acc {m['val_tot_acc']:.3f}",
+                flush=True,
+            ),
+        )
         label = ARCHITECTURES[name].label
         metrics = registered.card.metrics
         results[name] = (label, Metrics.from_dict(metrics["test_windows"]), Metrics.from_dict(metrics["test_robots"]))
         print(f"{name}: registered v{registered.version}, report {registered.path / 'report.md'}", flush=True)
 
     test_robots = next(iter(results.values()))[2].count
-    print(f"\n{dataset.info.dataset_id}: {dataset.info.counts.robots} robots, {test_robots} held out; "
-          f"H = {args.width}, {args.epochs} epochs max. Per window; robot = all its trials combined.")
-    print("| model | Leg-Acc | Leg-Acc 15 | Jnt-Acc | Tot-Acc | exact | Err-Dist | robot Tot-Acc | robot exact "
-          "| paper Leg-Acc | paper Jnt-Acc | paper Err-Dist |")
+    print(
+        f"\n{dataset.info.dataset_id}: {dataset.info.counts.robots} robots, {test_robots} held out; "
+        f"H = {args.width}, {args.epochs} epochs max. Per window; robot = all its trials combined."
+    )
+    print(
+        "| model | Leg-Acc | Leg-Acc 15 | Jnt-Acc | Tot-Acc | exact | Err-Dist | robot Tot-Acc | robot exact "
+        "| paper Leg-Acc | paper Jnt-Acc | paper Err-Dist |"
+    )
     print("|---" * 12 + "|")
     for label, w, r in results.values():
-        print(f"| {label} | {w.leg_acc:.3f} | {w.leg_acc_unordered:.3f} | {w.jnt_acc_mean:.3f} | {w.tot_acc:.3f} | "
-              f"{w.exact_rate:.3f} | {w.err_dist_mean_all:.3f} | {r.tot_acc:.3f} | {r.exact_rate:.3f} | "
-              f"{_cell(PAPER_LEG_ACC.get(label))} | {_cell(PAPER_JNT_ACC_MEAN.get(label))} | "
-              f"{_cell(PAPER_ERR_DIST_MEAN_ALL.get(label))} |")
-    figure = accuracy_bars({label: (label, w) for label, w, _ in results.values()}, args.out / "accuracy.png",
-                           f"per model on {test_robots} held-out robots' windows of {dataset.info.dataset_id}, beside the paper")
+        print(
+            f"| {label} | {w.leg_acc:.3f} | {w.leg_acc_unordered:.3f} | {w.jnt_acc_mean:.3f} | {w.tot_acc:.3f} | "
+            f"{w.exact_rate:.3f} | {w.err_dist_mean_all:.3f} | {r.tot_acc:.3f} | {r.exact_rate:.3f} | "
+            f"{_cell(PAPER_LEG_ACC.get(label))} | {_cell(PAPER_JNT_ACC_MEAN.get(label))} | "
+            f"{_cell(PAPER_ERR_DIST_MEAN_ALL.get(label))} |"
+        )
+    figure = accuracy_bars(
+        {label: (label, w) for label, w, _ in results.values()},
+        args.out / "accuracy.png",
+        f"per model on {test_robots} held-out robots' windows of {dataset.info.dataset_id}, beside the paper",
+    )
     print(f"\nFig. 4: {figure}")
 
 

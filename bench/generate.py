@@ -24,7 +24,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import ray
-
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.workers.babbling import babble_robot
 from morphid.workers.generate import run_generation
@@ -41,7 +40,9 @@ def bare_shard(spec: GenerateSpec, plan: ShardPlan) -> None:
     draws = accepted_draws(_session, spec.seed, collections.Counter(), plan.index)
     kept = 0
     for draw, result in itertools.islice(draws, plan.robots * 4):
-        recording = babble_robot(_session.load(result.code), result.posture, spec.babbling, spec.seed, (plan.index, draw))
+        recording = babble_robot(
+            _session.load(result.code), result.posture, spec.babbling, spec.seed, (plan.index, draw)
+        )
         kept += not recording.dropped
         if kept == plan.robots:
             return
@@ -91,13 +92,21 @@ def main() -> None:
     robots = args.robots * args.rounds
     bare_one, one, bare_many, many = (robots / s for s in seconds.values())
     bare_one_s, one_s, bare_many_s, many_s = seconds.values()
-    print(f"robots: {args.robots} ({args.shard_size} per shard) x {args.rounds} rounds, "
-          f"trials x steps: {spec.babbling.trials} x {spec.babbling.steps}")
+    print(
+        f"robots: {args.robots} ({args.shard_size} per shard) x {args.rounds} rounds, "
+        f"trials x steps: {spec.babbling.trials} x {spec.babbling.steps}"
+    )
     print(f"bare loop, 1 process:          {bare_one:.3f} robots/s ({bare_one_s:.1f} s)")
-    print(f"bare loop, {w} processes:        {bare_many:.3f} robots/s ({bare_many_s:.1f} s), {bare_many / bare_one:.2f}x")
-    print(f"pipeline, 1 worker:            {one:.3f} robots/s ({one_s:.1f} s), {one / bare_one:.3f} of ideal (bare, 1 process)")
-    print(f"pipeline, {w} workers:           {many:.3f} robots/s ({many_s:.1f} s), {many / bare_many:.3f} of ideal "
-          f"(bare, {w} processes); {many / (w * bare_one):.3f} of {w} x bare, 1 process")
+    print(
+        f"bare loop, {w} processes:        {bare_many:.3f} robots/s ({bare_many_s:.1f} s), {bare_many / bare_one:.2f}x"
+    )
+    print(
+        f"pipeline, 1 worker:            {one:.3f} robots/s ({one_s:.1f} s), {one / bare_one:.3f} of ideal (bare, 1 process)"
+    )
+    print(
+        f"pipeline, {w} workers:           {many:.3f} robots/s ({many_s:.1f} s), {many / bare_many:.3f} of ideal "
+        f"(bare, {w} processes); {many / (w * bare_one):.3f} of {w} x bare, 1 process"
+    )
     print(f"scaling 1 -> {w} workers:        {many / one:.2f}x")
     print(f"MB per 1,000 robots:           {size / args.robots * 1000 / 1e6:.1f}")
 

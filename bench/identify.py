@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-
 from morphid.schemas.dataset_format import column_array
 from morphid.schemas.features import trial_inputs
 from morphid.schemas.identify import IdentifySettings
@@ -47,8 +46,11 @@ class Robot:
 
 
 def scaled(level: float) -> NoiseModel:
-    return NoiseModel(position_std_m=level * CAMERA.position_std_m, orientation_std_rad=level * CAMERA.orientation_std_rad,
-                      joint_std_rad=level * CAMERA.joint_std_rad)
+    return NoiseModel(
+        position_std_m=level * CAMERA.position_std_m,
+        orientation_std_rad=level * CAMERA.orientation_std_rad,
+        joint_std_rad=level * CAMERA.joint_std_rad,
+    )
 
 
 def draw_robots(folder: Path, count: int, seed: int, skip_shards: int, shards_drawn_from: int) -> list[Robot]:
@@ -76,7 +78,9 @@ def observed(robot: Robot, noise: NoiseModel, rng: np.random.Generator) -> Trial
     return Trial(t.targets, *add_noise(t.base_position, t.base_orientation, t.joint_positions, noise, rng))
 
 
-def nearest_wrong_error(session: PhysicsSession, trial: Trial, true_code: str, legs, settings: IdentifySettings) -> float:
+def nearest_wrong_error(
+    session: PhysicsSession, trial: Trial, true_code: str, legs, settings: IdentifySettings
+) -> float:
     """Replay error of the best-ranked code that is not the truth: what certification
     must refuse."""
     for code, ground in ranked_codes(*legs, None):
@@ -90,8 +94,10 @@ def noisy_trials(robots: list[Robot], level: float, known_ground: bool, seed: in
     the classifier. An unknown ground lifts the frame: it is not the simulator's."""
     rng = np.random.default_rng([seed, int(level * 1000), not known_ground])
     lift = np.array([0.0, 0.0, 0.0 if known_ground else 0.25])
-    return [Trial(t.targets, t.base_position + lift, t.base_orientation, t.joint_positions)
-            for t in (observed(robot, scaled(level), rng) for robot in robots)]
+    return [
+        Trial(t.targets, t.base_position + lift, t.base_orientation, t.joint_positions)
+        for t in (observed(robot, scaled(level), rng) for robot in robots)
+    ]
 
 
 def _inputs(trial: Trial) -> np.ndarray:
@@ -107,10 +113,16 @@ def classifier_level(robots: list[Robot], level: float, seed: int, predictor) ->
         leg_right += answer.labels.leg == truth.leg
         joints_right += sum(a == b for a, b in zip(answer.labels.joints, truth.joints))
     n = len(robots)
-    return {"classifier_exact": exact / n, "classifier_leg_acc": leg_right / n, "classifier_jnt_acc": joints_right / (6 * n)}
+    return {
+        "classifier_exact": exact / n,
+        "classifier_leg_acc": leg_right / n,
+        "classifier_jnt_acc": joints_right / (6 * n),
+    }
 
 
-def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int, prior_model=None) -> dict:
+def run_level(
+    session: PhysicsSession, robots: list[Robot], level: float, ground: float | None, seed: int, prior_model=None
+) -> dict:
     """identify on every robot at this noise; with prior_model, its probabilities order the candidates."""
     noise = scaled(level)
     settings = IdentifySettings(noise=noise, ground_height_m=ground)
@@ -128,18 +140,31 @@ def run_level(session: PhysicsSession, robots: list[Robot], level: float, ground
         seconds.append(result.seconds)
         kinematic.append(result.kinematic_s)
         fitted = result.legs[0][0].ground_m
-        true_errors.append(result.replay_error if right else replay_error(
-            session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise))
+        true_errors.append(
+            result.replay_error
+            if right
+            else replay_error(
+                session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise
+            )
+        )
         wrong_errors.append(nearest_wrong_error(session, trial, robot.code, legs, settings))
     n = len(robots)
     out = {
-        "level": level, "ground": ("known" if ground is not None else "unknown") + ("+prior" if prior_model else ""), "robots": n,
-        "exact": exact / n, "certified": certified / n, "wrong_certified": wrong_certified,
-        "seconds_p50": float(np.median(seconds)), "kinematic_s_p50": float(np.median(kinematic)),
-        "true_error_p50": float(np.median(true_errors)), "true_error_p95": float(np.quantile(true_errors, 0.95)),
+        "level": level,
+        "ground": ("known" if ground is not None else "unknown") + ("+prior" if prior_model else ""),
+        "robots": n,
+        "exact": exact / n,
+        "certified": certified / n,
+        "wrong_certified": wrong_certified,
+        "seconds_p50": float(np.median(seconds)),
+        "kinematic_s_p50": float(np.median(kinematic)),
+        "true_error_p50": float(np.median(true_errors)),
+        "true_error_p95": float(np.quantile(true_errors, 0.95)),
         "true_error_max": float(np.max(true_errors)),
-        "wrong_error_min": float(np.min(wrong_errors)), "wrong_error_p05": float(np.quantile(wrong_errors, 0.05)),
-        "true_errors": [float(e) for e in true_errors], "wrong_errors": [float(e) for e in wrong_errors],
+        "wrong_error_min": float(np.min(wrong_errors)),
+        "wrong_error_p05": float(np.quantile(wrong_errors, 0.05)),
+        "true_errors": [float(e) for e in true_errors],
+        "wrong_errors": [float(e) for e in wrong_errors],
     }
     return out
 
@@ -157,11 +182,27 @@ def plot(rows: list[dict], path: Path, model: str | None) -> None:
         part = [r for r in rows if r["ground"] == ground]
         if part:
             x = [where[r["level"]] for r in part]
-            ax.plot(x, [r["exact"] for r in part], "o" + style, color="C0", label=f"identify, exact robot ({ground} ground)")
+            ax.plot(
+                x, [r["exact"] for r in part], "o" + style, color="C0", label=f"identify, exact robot ({ground} ground)"
+            )
             if ground == "known":
                 for xi, r in zip(x, part):
-                    ax.annotate(f"{r['exact']:.2f}", (xi, r["exact"]), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
-            ax.plot(x, [r["certified"] for r in part], "s" + style, color="C2", alpha=0.7, label=f"identify, certified ({ground} ground)")
+                    ax.annotate(
+                        f"{r['exact']:.2f}",
+                        (xi, r["exact"]),
+                        textcoords="offset points",
+                        xytext=(0, 6),
+                        ha="center",
+                        fontsize=7,
+                    )
+            ax.plot(
+                x,
+                [r["certified"] for r in part],
+                "s" + style,
+                color="C2",
+                alpha=0.7,
+                label=f"identify, certified ({ground} ground)",
+            )
     part = [r for r in rows if "classifier_exact" in r]
     if part:
         x = [where[r["level"]] for r in part]
@@ -188,14 +229,26 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--levels", default="0,0.5,1,2,4")
     parser.add_argument("--unknown-ground-levels", default="0,1")
-    parser.add_argument("--skip-shards", type=int, default=0, help="leave out the first shards (e.g. those used while tuning)")
-    parser.add_argument("--shards", type=int, help="draw from the first N shards only (default: all on disk; give it to rerun)")
+    parser.add_argument(
+        "--skip-shards", type=int, default=0, help="leave out the first shards (e.g. those used while tuning)"
+    )
+    parser.add_argument(
+        "--shards", type=int, help="draw from the first N shards only (default: all on disk; give it to rerun)"
+    )
     parser.add_argument("--model", help="a registered classifier to run on the same trials")
     parser.add_argument("--home", type=Path, help="MORPHID_HOME holding models/")
     parser.add_argument("--plot", type=Path, default=Path("docs/img/identify.png"))
     parser.add_argument("--json", type=Path)
-    parser.add_argument("--prior-levels", default="", help="with --model: also identify at these levels with its probabilities as the prior")
-    parser.add_argument("--reuse", type=Path, help="identify rows of an earlier --json run (same seed and robots): only add the classifier")
+    parser.add_argument(
+        "--prior-levels",
+        default="",
+        help="with --model: also identify at these levels with its probabilities as the prior",
+    )
+    parser.add_argument(
+        "--reuse",
+        type=Path,
+        help="identify rows of an earlier --json run (same seed and robots): only add the classifier",
+    )
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
     print(f"seed {seed}", flush=True)
@@ -208,29 +261,42 @@ def main() -> None:
         from morphid.trainer.registry import ModelRegistry
 
         predictor = Predictor.load(ModelRegistry(args.home / "models").get(args.model).path)
-    levels = [(float(v), 0.0) for v in args.levels.split(",")] + [(float(v), None) for v in args.unknown_ground_levels.split(",") if v]
+    levels = [(float(v), 0.0) for v in args.levels.split(",")] + [
+        (float(v), None) for v in args.unknown_ground_levels.split(",") if v
+    ]
     rows = json.loads(args.reuse.read_text())["rows"] if args.reuse else []
-    print(f"{'noise':>6} {'ground':>8} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'p50 s':>6} {'kin s':>6} "
-          f"{'true err p50/p95/max':>22} {'wrong err min/p05':>18}")
+    print(
+        f"{'noise':>6} {'ground':>8} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'p50 s':>6} {'kin s':>6} "
+        f"{'true err p50/p95/max':>22} {'wrong err min/p05':>18}"
+    )
     with PhysicsSession() as session:
         for level, ground in levels if not args.reuse else []:
             start = time.perf_counter()
             r = run_level(session, robots, level, ground, seed)
             rows.append(r)
-            print(f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d} "
-                  f"{r['seconds_p50']:>6.2f} {r['kinematic_s_p50']:>6.2f} "
-                  f"{r['true_error_p50']:>7.2f}/{r['true_error_p95']:.2f}/{r['true_error_max']:.2f} "
-                  f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}  ({time.perf_counter() - start:.0f} s)", flush=True)
+            print(
+                f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d} "
+                f"{r['seconds_p50']:>6.2f} {r['kinematic_s_p50']:>6.2f} "
+                f"{r['true_error_p50']:>7.2f}/{r['true_error_p95']:.2f}/{r['true_error_max']:.2f} "
+                f"{r['wrong_error_min']:>9.2f}/{r['wrong_error_p05']:.2f}  ({time.perf_counter() - start:.0f} s)",
+                flush=True,
+            )
     with PhysicsSession() as session:
         for level in (float(v) for v in args.prior_levels.split(",") if v and predictor is not None):
             r = run_level(session, robots, level, 0.0, seed, predictor)
             rows.append(r)
-            print(f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d}", flush=True)
+            print(
+                f"{level:>6.2f} {r['ground']:>8} {r['exact']:>6.2f} {r['certified']:>6.2f} {r['wrong_certified']:>10d}",
+                flush=True,
+            )
     for r in rows if predictor is not None else []:
         if r["ground"] == "known" and "classifier_exact" not in r:
             r |= classifier_level(robots, r["level"], seed, predictor)
-            print(f"{r['level']:>6.2f} {args.model}: exact {r['classifier_exact']:.2f}, Leg-Acc {r['classifier_leg_acc']:.2f}, "
-                  f"Jnt-Acc {r['classifier_jnt_acc']:.3f}", flush=True)
+            print(
+                f"{r['level']:>6.2f} {args.model}: exact {r['classifier_exact']:.2f}, Leg-Acc {r['classifier_leg_acc']:.2f}, "
+                f"Jnt-Acc {r['classifier_jnt_acc']:.3f}",
+                flush=True,
+            )
     plot(rows, args.plot, args.model)
     if args.json:
         args.json.write_text(json.dumps({"seed": seed, "shards": shards, "rows": rows}, indent=1))

@@ -20,15 +20,12 @@ import argparse
 import json
 import os
 import time
+from datetime import UTC, datetime
 from pathlib import Path
-
-from datetime import datetime, timezone
 
 import pyarrow.compute as pc
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
-
-from morphid import __version__
 from morphid.schemas.constants import (
     NUM_JOINT_CODES,
     NUM_LEG_CLASSES,
@@ -50,6 +47,7 @@ from morphid.schemas.dataset_format import (
 )
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode
+from morphid.schemas.version import __version__
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import evaluate_model
@@ -78,8 +76,20 @@ def robot_rows(shard: Path) -> list[RobotRow]:
     for k, (code, index) in enumerate(zip(table.column("code").to_pylist(), table.column("robot_index").to_pylist())):
         parsed = RobotCode.parse(code)
         rest = rest_from_targets(targets[k]) * TARGET_SCALE_RAD
-        rows.append(RobotRow(index, code, parsed.labels.leg, parsed.labels.joints, tuple(rest.tolist()),
-                             tuple(position[k, 0].tolist()), tuple(orientation[k, 0].tolist()), urdf_sha256(urdf_xml(parsed)), 0, 0))
+        rows.append(
+            RobotRow(
+                index,
+                code,
+                parsed.labels.leg,
+                parsed.labels.joints,
+                tuple(rest.tolist()),
+                tuple(position[k, 0].tolist()),
+                tuple(orientation[k, 0].tolist()),
+                urdf_sha256(urdf_xml(parsed)),
+                0,
+                0,
+            )
+        )
     return rows
 
 
@@ -96,15 +106,34 @@ def view(source: Path, shards: range, root: Path, seed: int) -> Dataset:
         if not (root / "data" / name).exists():
             os.symlink(target, root / "data" / name)
         rows = robot_rows(target)
-        infos.append(ShardInfo(name=name, rows=pq.read_metadata(target).num_rows, robots=len(rows),
-                               sha256=file_sha256(filesystem, str(target)), bytes=target.stat().st_size))
+        infos.append(
+            ShardInfo(
+                name=name,
+                rows=pq.read_metadata(target).num_rows,
+                robots=len(rows),
+                sha256=file_sha256(filesystem, str(target)),
+                bytes=target.stat().st_size,
+            )
+        )
         robots += rows
-    steps = field_shape(pq.read_schema(source / "data" / shard_name(shards[0])).field("targets"))[0] // SUBSTEPS_PER_STEP
+    steps = (
+        field_shape(pq.read_schema(source / "data" / shard_name(shards[0])).field("targets"))[0] // SUBSTEPS_PER_STEP
+    )
     trials = sum(i.rows for i in infos)
-    spec = GenerateSpec(robots=len(robots), seed=seed, shard_size=infos[0].robots,
-                        babbling={"trials": max(1, round(trials / len(robots))), "steps": steps})
-    info = DatasetInfo(generator_version=__version__, created_at=datetime.now(timezone.utc), dataset_id=root.name,
-                       physics=physics_settings(), generation=spec, counts=DatasetCounts(robots=len(robots), trials=trials))
+    spec = GenerateSpec(
+        robots=len(robots),
+        seed=seed,
+        shard_size=infos[0].robots,
+        babbling={"trials": max(1, round(trials / len(robots))), "steps": steps},
+    )
+    info = DatasetInfo(
+        generator_version=__version__,
+        created_at=datetime.now(UTC),
+        dataset_id=root.name,
+        physics=physics_settings(),
+        generation=spec,
+        counts=DatasetCounts(robots=len(robots), trials=trials),
+    )
     commit_dataset(str(root), info, rows_to_table(robots, robots_schema()), infos)
     return Dataset.open(root)
 
@@ -113,11 +142,20 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
     variant, _, width = model.partition("@")
     architecture, *augmentations = variant.split("+")
     return TrainConfig(
-        dataset=dataset.root, registry=str(registry), architecture=architecture,
+        dataset=dataset.root,
+        registry=str(registry),
+        architecture=architecture,
         name=f"{model.replace('+', '-').replace('@', '-w')}-{dataset.info.counts.robots}",
-        width=int(width) if width else args.width, epochs=args.epochs,
-        learning_rate=args.learning_rate, patience=args.patience, monitor=args.monitor, test_fraction=0.02, val_fraction=0.1,
-        mirror="mirror" in augmentations, noise_std=NOISE_STD if "noise" in augmentations else 0.0, split_seed=args.split_seed,
+        width=int(width) if width else args.width,
+        epochs=args.epochs,
+        learning_rate=args.learning_rate,
+        patience=args.patience,
+        monitor=args.monitor,
+        test_fraction=0.02,
+        val_fraction=0.1,
+        mirror="mirror" in augmentations,
+        noise_std=NOISE_STD if "noise" in augmentations else 0.0,
+        split_seed=args.split_seed,
     )
 
 
@@ -130,7 +168,13 @@ def plot(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharex=True)
     for ax, key, title, chance, paper in (
         (axes[0], "leg_acc", "Leg-Acc (ordered face pair, 30 classes)", 1 / NUM_LEG_CLASSES, PAPER_LEG_ACC["OM"]),
-        (axes[1], "jnt_acc_mean", "Jnt-Acc (mean of 6 joints, 12 classes)", 1 / NUM_JOINT_CODES, PAPER_JNT_ACC_MEAN["OM"]),
+        (
+            axes[1],
+            "jnt_acc_mean",
+            "Jnt-Acc (mean of 6 joints, 12 classes)",
+            1 / NUM_JOINT_CODES,
+            PAPER_JNT_ACC_MEAN["OM"],
+        ),
     ):
         for i, model in enumerate(dict.fromkeys(r["model"] for r in rows)):
             part = sorted((r for r in rows if r["model"] == model), key=lambda r: r["train_robots"])
@@ -138,7 +182,14 @@ def plot(rows: list[dict], path: Path) -> None:
             ax.plot(x, y, "o-", color=f"C{i}", label=model)
             for xi, yi in zip(x, y):
                 ax.annotate(f"{yi:.2f}", (xi, yi), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
-        ax.plot([PAPER_TRAIN_ROBOTS], [paper], "*", color="k", markersize=12, label=f"paper OM ({PAPER_TRAIN_ROBOTS:,} robots)")
+        ax.plot(
+            [PAPER_TRAIN_ROBOTS],
+            [paper],
+            "*",
+            color="k",
+            markersize=12,
+            label=f"paper OM ({PAPER_TRAIN_ROBOTS:,} robots)",
+        )
         ax.axhline(chance, color="grey", ls=":", lw=1, label=f"chance {chance:.3f}")
         ax.set_xscale("log")
         ax.set_ylim(0, 1)
@@ -153,13 +204,19 @@ def plot(rows: list[dict], path: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--dataset", type=Path, required=True, help="a generation run's folder (committed or still being written)")
-    parser.add_argument("--held-out-shards", type=int, default=16, help="its first shards: the test robots of every size")
+    parser.add_argument(
+        "--dataset", type=Path, required=True, help="a generation run's folder (committed or still being written)"
+    )
+    parser.add_argument(
+        "--held-out-shards", type=int, default=16, help="its first shards: the test robots of every size"
+    )
     parser.add_argument("--sizes", default="100,200,400,800,1600,2000")
     parser.add_argument("--models", default="om,om-pose+mirror")
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--patience", type=int, default=10)
-    parser.add_argument("--monitor", default="val_loss", help="val_loss or val_tot_acc: what picks each run's best epoch")
+    parser.add_argument(
+        "--monitor", default="val_loss", help="val_loss or val_tot_acc: what picks each run's best epoch"
+    )
     parser.add_argument("--width", type=int, default=64)
     parser.add_argument("--learning-rate", type=float, default=1e-3)
     parser.add_argument("--split-seed", type=int, default=0)
@@ -167,8 +224,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("/tmp/morphid-learning-curve"))
     parser.add_argument("--plot", type=Path, default=Path("docs/img/learning_curve.png"))
     parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--include", type=Path, action="append", default=[],
-                        help="an earlier run's --json whose rows the plot shows too (same held-out robots)")
+    parser.add_argument(
+        "--include",
+        type=Path,
+        action="append",
+        default=[],
+        help="an earlier run's --json whose rows the plot shows too (same held-out robots)",
+    )
     args = parser.parse_args()
     held_shards = args.held_out_shards
     held = view(args.dataset, range(held_shards), args.out / "held-out", args.seed)
@@ -186,11 +248,20 @@ def main() -> None:
             registered = run_training(train_config(model, prefix, args.out / "models", args))
             heldout = evaluate_model(registered, held).robots
             card = registered.card
-            row = {"model": model, "train_robots": prefix.info.counts.robots, "test_robots": heldout.count,
-                   "leg_acc": heldout.leg_acc, "jnt_acc_mean": heldout.jnt_acc_mean, "tot_acc": heldout.tot_acc,
-                   "exact_rate": heldout.exact_rate, "err_dist": heldout.err_dist_mean_all,
-                   "train_leg_acc": card.metrics["train_robots"]["leg_acc"], "train_jnt_acc_mean": card.metrics["train_robots"]["jnt_acc_mean"],
-                   "stopped": card.training.stopped, "seconds": time.perf_counter() - start}
+            row = {
+                "model": model,
+                "train_robots": prefix.info.counts.robots,
+                "test_robots": heldout.count,
+                "leg_acc": heldout.leg_acc,
+                "jnt_acc_mean": heldout.jnt_acc_mean,
+                "tot_acc": heldout.tot_acc,
+                "exact_rate": heldout.exact_rate,
+                "err_dist": heldout.err_dist_mean_all,
+                "train_leg_acc": card.metrics["train_robots"]["leg_acc"],
+                "train_jnt_acc_mean": card.metrics["train_robots"]["jnt_acc_mean"],
+                "stopped": card.training.stopped,
+                "seconds": time.perf_counter() - start,
+            }
             rows.append(row)
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
             if args.json:

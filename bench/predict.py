@@ -33,19 +33,19 @@ import ray
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.latency import percentiles_ms  # noqa: E402
-from tests.server import Server  # noqa: E402
+from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.predict import PredictRequest
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow, trials_to_arrow
+from morphid.services.api.recording_body import json_body
+from morphid.services.prediction import ModelCache, predict, recording_features, trials_features
+from morphid.services.recordings import recording_json, robot_trials
+from morphid.services.settings import Settings
+from morphid.trainer.config import TrainConfig
+from morphid.trainer.dataset import Dataset
+from morphid.trainer.registry import ModelRegistry
 
-from morphid.schemas.generation import GenerateSpec  # noqa: E402
-from morphid.schemas.predict import PredictRequest  # noqa: E402
-from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow, trials_to_arrow  # noqa: E402
-from morphid.services.api.recording_body import json_body  # noqa: E402
-from morphid.services.prediction import ModelCache, predict, recording_features, trials_features  # noqa: E402
-from morphid.services.recordings import recording_json, robot_trials  # noqa: E402
-from morphid.services.settings import Settings  # noqa: E402
-from morphid.trainer.config import TrainConfig  # noqa: E402
-from morphid.trainer.dataset import Dataset  # noqa: E402
-from morphid.trainer.registry import ModelRegistry  # noqa: E402
+from bench.latency import percentiles_ms
+from tests.server import Server
 
 WARMUP_REQUESTS = 20
 CONCURRENCY = 8  # the throughput target's
@@ -59,7 +59,9 @@ def make_registry(home: Path) -> tuple[str, Path]:
 
     root = home / "datasets" / "bench"
     run_generation(GenerateSpec(robots=6, seed=3, shard_size=3), str(root), "bench")
-    run_training(TrainConfig(dataset=str(root), registry=str(home / "models"), name="bench-om", epochs=2, patience=None))
+    run_training(
+        TrainConfig(dataset=str(root), registry=str(home / "models"), name="bench-om", epochs=2, patience=None)
+    )
     return "bench-om", root
 
 
@@ -82,8 +84,9 @@ def in_process_row(label: str, latencies: list[float], rate: float) -> str:
     return f"| {label} | - | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | {rate:.0f} req/s |"
 
 
-async def over_http(http: aiohttp.ClientSession, model: str, content: bytes, content_type: str, requests: int,
-                    concurrency: int) -> tuple[list[float], float]:
+async def over_http(
+    http: aiohttp.ClientSession, model: str, content: bytes, content_type: str, requests: int, concurrency: int
+) -> tuple[list[float], float]:
     """(latencies in s, requests per second) of `requests` requests, `concurrency` at a time."""
     latencies: list[float] = []
     left = requests
@@ -93,7 +96,9 @@ async def over_http(http: aiohttp.ClientSession, model: str, content: bytes, con
         while left > 0:
             left -= 1
             start = time.perf_counter()
-            async with http.post(f"/v1/models/{model}/predict", data=content, headers={"Content-Type": content_type}) as response:
+            async with http.post(
+                f"/v1/models/{model}/predict", data=content, headers={"Content-Type": content_type}
+            ) as response:
                 response.raise_for_status()
                 await response.read()
             latencies.append(time.perf_counter() - start)
@@ -115,13 +120,17 @@ class HttpPath:
         async with aiohttp.ClientSession(self.url, connector=aiohttp.TCPConnector(limit=CONCURRENCY)) as http:
             await over_http(http, self.model, self.content, self.content_type, WARMUP_REQUESTS, CONCURRENCY)
             self.alone += (await over_http(http, self.model, self.content, self.content_type, requests, 1))[0]
-            self.rates.append((await over_http(http, self.model, self.content, self.content_type, requests, CONCURRENCY))[1])
+            self.rates.append(
+                (await over_http(http, self.model, self.content, self.content_type, requests, CONCURRENCY))[1]
+            )
 
     def row(self, reference: float) -> str:
         p50, p99 = percentiles_ms(self.alone)
         rate = statistics.median(self.rates)
-        return (f"| {self.label} | {len(self.content) / 1e3:.0f} kB | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | "
-                f"{rate:.0f} req/s ({rate / reference:.2f}) |")
+        return (
+            f"| {self.label} | {len(self.content) / 1e3:.0f} kB | {p50:.1f} / {p99:.1f} ms ({p99 / p50:.1f}x) | "
+            f"{rate:.0f} req/s ({rate / reference:.2f}) |"
+        )
 
 
 def stage_costs(cache: ModelCache, model: str, trials: dict, repeats: int) -> None:
@@ -129,15 +138,22 @@ def stage_costs(cache: ModelCache, model: str, trials: dict, repeats: int) -> No
     alone and in a batch: where the time goes, and what batching can save."""
     import json
 
-    registered, predictor = cache.get(model)
+    _registered, predictor = cache.get(model)
     one = {name: array[:1] for name, array in trials.items()}
     raw, arrow = orjson.dumps(recording_json(one)), trials_to_arrow(one)
-    request, features = json_body(raw, PredictRequest), trials_features(trials_from_arrow(arrow, predictor.window), predictor)
+    request, features = (
+        json_body(raw, PredictRequest),
+        trials_features(trials_from_arrow(arrow, predictor.window), predictor),
+    )
     steps = {
-        "JSON body: json.loads + validation (FastAPI's own parsing)": lambda: PredictRequest.model_validate(json.loads(raw)),
+        "JSON body: json.loads + validation (FastAPI's own parsing)": lambda: PredictRequest.model_validate(
+            json.loads(raw)
+        ),
         "JSON body: orjson + validation (the endpoint's)": lambda: json_body(raw, PredictRequest),
         "JSON body: the validated lists to model inputs": lambda: recording_features(request, predictor),
-        "Arrow body: read, check, model inputs": lambda: trials_features(trials_from_arrow(arrow, predictor.window), predictor),
+        "Arrow body: read, check, model inputs": lambda: trials_features(
+            trials_from_arrow(arrow, predictor.window), predictor
+        ),
         "forward pass, 1 window": lambda: predictor.log_probs(features),
         "forward pass, 8 windows (per window)": lambda: predictor.log_probs(np.repeat(features, 8, axis=0)),
     }
@@ -157,7 +173,9 @@ def main() -> None:
     parser.add_argument("--home", type=Path)
     parser.add_argument("--model")
     parser.add_argument("--dataset", type=Path)
-    parser.add_argument("--requests", type=int, default=200, help="timed requests per path, concurrency and trial count")
+    parser.add_argument(
+        "--requests", type=int, default=200, help="timed requests per path, concurrency and trial count"
+    )
     args = parser.parse_args()
     per_round = max(1, args.requests // ROUNDS)
 
@@ -170,18 +188,27 @@ def main() -> None:
         threads, default_threads = Settings().predict_threads, torch.get_num_threads()
         torch.set_num_threads(threads)
         stage_costs(cache, model, trials, args.requests)
-        print(f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {per_round * ROUNDS} requests a path in "
-              f"{ROUNDS} rounds; HTTP: p50 / p99 at concurrency 1, median throughput at concurrency {CONCURRENCY}")
+        print(
+            f"model {model}, windows of {trials['targets'].shape[1]} sub-steps, {per_round * ROUNDS} requests a path in "
+            f"{ROUNDS} rounds; HTTP: p50 / p99 at concurrency 1, median throughput at concurrency {CONCURRENCY}"
+        )
         ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # one Ray for both servers, started once
         shared = {"MORPHID_RAY_ADDRESS": ray.get_runtime_context().gcs_address}
-        batched, alone = Server(home, **shared).start(), Server(home, **shared, MORPHID_PREDICT_BATCH_WINDOWS="1").start()
+        batched, alone = (
+            Server(home, **shared).start(),
+            Server(home, **shared, MORPHID_PREDICT_BATCH_WINDOWS="1").start(),
+        )
         try:
             for count in TRIAL_COUNTS:
-                shown = {name: np.resize(array, (count, *array.shape[1:])) for name, array in trials.items()}  # repeated as needed
+                shown = {
+                    name: np.resize(array, (count, *array.shape[1:])) for name, array in trials.items()
+                }  # repeated as needed
                 body, arrow = recording_json(shown), trials_to_arrow(shown)
-                paths = [HttpPath("HTTP, JSON body", batched.url, model, orjson.dumps(body), "application/json"),
-                         HttpPath("HTTP, Arrow body", batched.url, model, arrow, ARROW_STREAM),
-                         HttpPath("HTTP, Arrow body, one forward pass a request", alone.url, model, arrow, ARROW_STREAM)]
+                paths = [
+                    HttpPath("HTTP, JSON body", batched.url, model, orjson.dumps(body), "application/json"),
+                    HttpPath("HTTP, Arrow body", batched.url, model, arrow, ARROW_STREAM),
+                    HttpPath("HTTP, Arrow body, one forward pass a request", alone.url, model, arrow, ARROW_STREAM),
+                ]
                 local, rates = [], []
                 default = in_process(cache, model, body, per_round, default_threads)
                 for _ in range(ROUNDS):
@@ -191,10 +218,21 @@ def main() -> None:
                     for path in paths:
                         asyncio.run(path.round(per_round))
                 reference = statistics.median(rates)
-                print(f"\n{count} trial(s) a request\n\n| path | body | c=1 p50 / p99 | c={CONCURRENCY} throughput (of in-process) |\n|---|---|---|---|")
-                print(in_process_row(f"in-process, torch threads {threads}: the reference, back to back", local, reference))
-                print(in_process_row(f"in-process, torch threads {default_threads} (torch's default), one round", default,
-                                     len(default) / sum(default)))
+                print(
+                    f"\n{count} trial(s) a request\n\n| path | body | c=1 p50 / p99 | c={CONCURRENCY} throughput (of in-process) |\n|---|---|---|---|"
+                )
+                print(
+                    in_process_row(
+                        f"in-process, torch threads {threads}: the reference, back to back", local, reference
+                    )
+                )
+                print(
+                    in_process_row(
+                        f"in-process, torch threads {default_threads} (torch's default), one round",
+                        default,
+                        len(default) / sum(default),
+                    )
+                )
                 print("\n".join(path.row(reference) for path in paths))
         finally:
             batched.stop()

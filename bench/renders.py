@@ -21,14 +21,18 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.latency import percentiles_ms  # noqa: E402
-from tests.server import Server  # noqa: E402
+from bench.latency import percentiles_ms
+from tests.server import Server
 
 CODES = [  # standing robots (morphid robot sample -n 9 --seed 3)
-    "6_2_4_6_15_0_11_1_19_0_1_11_9_10_8_6", "6_2_3_6_11_10_11_2_13_2_1_10_9_10_9_6",
-    "16_0_2_11_10_1_6_2_14_11_6_10_18_0_10_1", "11_0_9_6_15_6_0_2_19_6_0_10_13_0_3_6",
-    "10_2_1_4_11_8_6_5_13_4_6_7_14_10_11_8", "15_6_9_0_7_8_10_6_8_4_2_6_19_6_3_0",
-    "10_9_4_1_11_5_2_6_13_7_10_6_14_3_8_11", "16_5_4_1_10_10_6_11_14_2_6_1_18_7_8_11",
+    "6_2_4_6_15_0_11_1_19_0_1_11_9_10_8_6",
+    "6_2_3_6_11_10_11_2_13_2_1_10_9_10_9_6",
+    "16_0_2_11_10_1_6_2_14_11_6_10_18_0_10_1",
+    "11_0_9_6_15_6_0_2_19_6_0_10_13_0_3_6",
+    "10_2_1_4_11_8_6_5_13_4_6_7_14_10_11_8",
+    "15_6_9_0_7_8_10_6_8_4_2_6_19_6_3_0",
+    "10_9_4_1_11_5_2_6_13_7_10_6_14_3_8_11",
+    "16_5_4_1_10_10_6_11_14_2_6_1_18_7_8_11",
 ]
 POLL_S = 0.1
 
@@ -51,10 +55,15 @@ async def _render_all(http: httpx.AsyncClient, codes: list[str], done: asyncio.E
 
 
 async def measure(url: str, renders: int) -> tuple[list[float], list[float], list[int], float]:
-    async with httpx.AsyncClient(base_url=url, timeout=600) as health, httpx.AsyncClient(base_url=url, timeout=600) as pictures:
+    async with (
+        httpx.AsyncClient(base_url=url, timeout=600) as health,
+        httpx.AsyncClient(base_url=url, timeout=600) as pictures,
+    ):
         idle = await _poll_health(health, time.monotonic() + 5)
         done = asyncio.Event()
-        loaded, (statuses, wall) = await asyncio.gather(_poll_health(health, done), _render_all(pictures, CODES[:renders], done))
+        loaded, (statuses, wall) = await asyncio.gather(
+            _poll_health(health, done), _render_all(pictures, CODES[:renders], done)
+        )
     return idle, loaded, statuses, wall
 
 
@@ -66,7 +75,9 @@ def _figures(latencies: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--renders", type=int, default=8, choices=range(1, len(CODES) + 1))
-    parser.add_argument("--slots", type=int, nargs="+", default=[2, 8], help="MORPHID_RENDER_CONCURRENCY values, one server each")
+    parser.add_argument(
+        "--slots", type=int, nargs="+", default=[2, 8], help="MORPHID_RENDER_CONCURRENCY values, one server each"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for slots in args.slots:

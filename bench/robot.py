@@ -1,6 +1,6 @@
 """Robot-family figures: URDF builds per second, filter acceptance, cost per accepted robot.
 
-    .venv/bin/python bench/robot.py [--codes 200] [--seed 0]
+.venv/bin/python bench/robot.py [--codes 200] [--seed 0]
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import tempfile
 import time
 
 import numpy as np
-
 from morphid.schemas.morphology import sample_code
 from morphid.workers.sampling import filtered_draws
 from morphid.workers.sim import PhysicsSession

@@ -22,7 +22,14 @@ from morphid.workers import babbling, posture
 from morphid.workers.sampling import filtered_draws
 from morphid.workers.sim import PhysicsSession, SimRobot
 
-STAGES = ("rejected draws", "settling (kept)", "motion probe (kept)", "recorded trials", "aborted trials", "dropped robots")
+STAGES = (
+    "rejected draws",
+    "settling (kept)",
+    "motion probe (kept)",
+    "recorded trials",
+    "aborted trials",
+    "dropped robots",
+)
 Cost = collections.Counter  # {"steps": physics steps, "seconds": CPU seconds}
 
 
@@ -95,11 +102,17 @@ def main() -> None:
                 books["recorded trials" if recorded else "aborted trials"].update(cost)
     total = time.process_time() - start
     steps = sum(b["steps"] for b in books.values())
-    print(f"{kept} kept robots at {args.trials} trials x {args.steps} gait cycles; {rejected} draws rejected, {dropped} robots dropped for falls")
+    print(
+        f"{kept} kept robots at {args.trials} trials x {args.steps} gait cycles; {rejected} draws rejected, {dropped} robots dropped for falls"
+    )
     print(f"{'stage':<22} {'steps/robot':>12} {'CPU s/robot':>12} {'share':>6}")
     for stage, cost in books.items():
-        print(f"{stage:<22} {cost['steps'] / kept:>12,.0f} {cost['seconds'] / kept:>12.2f} {cost['seconds'] / total:>6.1%}")
-    print(f"{'total':<22} {steps / kept:>12,.0f} {total / kept:>12.2f}   ({1e6 * total / steps:.0f} us per physics step, all overhead included)")
+        print(
+            f"{stage:<22} {cost['steps'] / kept:>12,.0f} {cost['seconds'] / kept:>12.2f} {cost['seconds'] / total:>6.1%}"
+        )
+    print(
+        f"{'total':<22} {steps / kept:>12,.0f} {total / kept:>12.2f}   ({1e6 * total / steps:.0f} us per physics step, all overhead included)"
+    )
 
 
 if __name__ == "__main__":

@@ -33,7 +33,9 @@ def _save(workdir: Path, section: str, figures: list, key: str | None = None) ->
     entries = [dataclasses.asdict(f) for f in figures]
     if key is not None and path.exists():
         fresh = {e[key] for e in entries}
-        entries = sorted([e for e in json.loads(path.read_text()) if e[key] not in fresh] + entries, key=lambda e: e[key])
+        entries = sorted(
+            [e for e in json.loads(path.read_text()) if e[key] not in fresh] + entries, key=lambda e: e[key]
+        )
     path.write_text(json.dumps(entries, indent=1))
     print(f"(figures in {path})")
 
@@ -41,36 +43,51 @@ def _save(workdir: Path, section: str, figures: list, key: str | None = None) ->
 def coordinator(args: argparse.Namespace) -> None:
     from bench.scale_jobs import run_job
 
-    print(f"coordinator: generate jobs of {args.robots} robots, {args.trials} trials each, stand-in rollout "
-          "(real schema and size, no physics), local Ray with 2 CPUs")
+    print(
+        f"coordinator: generate jobs of {args.robots} robots, {args.trials} trials each, stand-in rollout "
+        "(real schema and size, no physics), local Ray with 2 CPUs"
+    )
     figures = []
     for robots in args.robots:
         f = run_job(robots, args.trials, args.workdir, args.max_seconds)
         figures.append(f)
         print(f"\n{robots} robots, {f.shards} shards: {f.finished} in {f.job_s:.1f} s ({f.ticks} ticks)")
         print(f"  POST {f.submit_ms:.1f} ms, planning {f.plan_s * 1000:.1f} ms, commit {f.commit_s:.2f} s")
-        for name, values, unit in (("tick CPU", f.tick_cpu_ms, "ms"), ("statements/tick", f.statements, ""),
-                                   ("ORM rows/tick", f.rows, ""), ("SQLite kilo-steps/tick", f.vm_kilosteps, "")):
+        for name, values, unit in (
+            ("tick CPU", f.tick_cpu_ms, "ms"),
+            ("statements/tick", f.statements, ""),
+            ("ORM rows/tick", f.rows, ""),
+            ("SQLite kilo-steps/tick", f.vm_kilosteps, ""),
+        ):
             print(f"  {name:24s}" + "  ".join(f"{k} {v:.1f}{unit}" for k, v in values.items()))
         print(f"  coordinator RSS peak {f.rss_mb:.0f} MB, database {f.db_mb:.2f} MB, dataset {f.dataset_mb:.0f} MB")
-        print(f"  GET job p50/p99 {f.get_ms[0]:.1f}/{f.get_ms[1]:.1f} ms, list jobs {f.list_ms[0]:.1f}/{f.list_ms[1]:.1f} ms "
-              f"{' '.join(f.notes)}")
+        print(
+            f"  GET job p50/p99 {f.get_ms[0]:.1f}/{f.get_ms[1]:.1f} ms, list jobs {f.list_ms[0]:.1f}/{f.list_ms[1]:.1f} ms "
+            f"{' '.join(f.notes)}"
+        )
     _save(args.workdir, "coordinator", figures, key="robots")
 
 
 def dataset(args: argparse.Namespace) -> None:
     from bench.scale_dataset import ROBOTS_PER_SHARD, measure
 
-    print(f"dataset: stand-in shards of {ROBOTS_PER_SHARD} robot(s) x {args.trials} trials (real schema, no physics); "
-          "commit now (writers' hashes and moments) and before (re-hash and read back every shard), side by side")
-    print(f"{'shards':>7} {'MB':>7} {'write s':>8} {'commit s':>9} {'before s':>9} {'info.json kB':>13} {'robots kB':>10} "
-          f"{'stats kB':>9} {'open s':>7} {'Ray Data s':>11} {'DuckDB s':>9}")
+    print(
+        f"dataset: stand-in shards of {ROBOTS_PER_SHARD} robot(s) x {args.trials} trials (real schema, no physics); "
+        "commit now (writers' hashes and moments) and before (re-hash and read back every shard), side by side"
+    )
+    print(
+        f"{'shards':>7} {'MB':>7} {'write s':>8} {'commit s':>9} {'before s':>9} {'info.json kB':>13} {'robots kB':>10} "
+        f"{'stats kB':>9} {'open s':>7} {'Ray Data s':>11} {'DuckDB s':>9}"
+    )
     figures = []
     for shards in args.shards:
         f = measure(shards, args.trials, args.workdir)
         figures.append(f)
-        print(f"{f.shards:7d} {f.data_mb:7.1f} {f.write_s:8.1f} {f.commit_s:9.2f} {f.commit_reading_s:9.2f} {f.info_kb:13.1f} "
-              f"{f.robots_kb:10.1f} {f.stats_kb:9.1f} {f.open_s:7.3f} {f.ray_data_s:11.2f} {f.duckdb_s:9.2f}", flush=True)
+        print(
+            f"{f.shards:7d} {f.data_mb:7.1f} {f.write_s:8.1f} {f.commit_s:9.2f} {f.commit_reading_s:9.2f} {f.info_kb:13.1f} "
+            f"{f.robots_kb:10.1f} {f.stats_kb:9.1f} {f.open_s:7.3f} {f.ray_data_s:11.2f} {f.duckdb_s:9.2f}",
+            flush=True,
+        )
     _save(args.workdir, "dataset", figures, key="shards")
 
 
@@ -79,15 +96,21 @@ def shard_bytes(args: argparse.Namespace) -> None:
 
     figures = [measure_shards(str(path), sorted(path.glob("data/shard-*.parquet"))) for path in args.datasets]
     for f in figures:
-        print(f"\n{f.source}: {f.trials_per_robot:.0f} trials per robot, {f.bytes_per_trial:.0f} B per trial, "
-              f"{f.mb_per_1000_robots_at_10_trials:.0f} MB per 1,000 robots at 10 trials")
+        print(
+            f"\n{f.source}: {f.trials_per_robot:.0f} trials per robot, {f.bytes_per_trial:.0f} B per trial, "
+            f"{f.mb_per_1000_robots_at_10_trials:.0f} MB per 1,000 robots at 10 trials"
+        )
         print("  per column (B/trial): " + ", ".join(f"{k} {v:.0f}" for k, v in f.per_column.items()))
         for name, (size, seconds) in f.options.items():
-            print(f"  {name:36s} {size:8.0f} B/trial ({size / f.bytes_per_trial:6.1%}), encode {seconds:6.2f} s per 1,000 trials")
+            print(
+                f"  {name:36s} {size:8.0f} B/trial ({size / f.bytes_per_trial:6.1%}), encode {seconds:6.2f} s per 1,000 trials"
+            )
     for path in args.targets_from:
         values, same, worst = targets_recomputed(path)
-        print(f"\ntargets of {path} recomputed from stored gait parameters + rest posture: {same} of {values} "
-              f"bit-identical ({same / values:.1%}), largest difference {worst:.2e}")
+        print(
+            f"\ntargets of {path} recomputed from stored gait parameters + rest posture: {same} of {values} "
+            f"bit-identical ({same / values:.1%}), largest difference {worst:.2e}"
+        )
     _save(args.workdir, "bytes", figures)
 
 
@@ -98,21 +121,31 @@ def ingest(args: argparse.Namespace) -> None:
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="warning")
     sizes = {"fits": args.fits_robots, "larger than memory": args.large_robots}
-    written = {label: (args.workdir / f"ingest-{robots}", write_dataset(args.workdir / f"ingest-{robots}", robots, args.trials))
-               for label, robots in sizes.items()}
+    written = {
+        label: (
+            args.workdir / f"ingest-{robots}",
+            write_dataset(args.workdir / f"ingest-{robots}", robots, args.trials),
+        )
+        for label, robots in sizes.items()
+    }
     ray.shutdown()
     cap, store = int(args.cap_gib * 2**30), int(args.object_store_gib * 2**30)
-    print(f"ingest: stand-in datasets ({args.trials} trials per robot), the trainer's data path (split_datasets + "
-          f"torch_batches, no model), 2 CPUs, object store {args.object_store_gib} GiB, all processes capped at "
-          f"{args.cap_gib} GiB")
+    print(
+        f"ingest: stand-in datasets ({args.trials} trials per robot), the trainer's data path (split_datasets + "
+        f"torch_batches, no model), 2 CPUs, object store {args.object_store_gib} GiB, all processes capped at "
+        f"{args.cap_gib} GiB"
+    )
     figures = []
     for label, (root, gb) in written.items():
         f = measure(label.replace(" ", "-"), root, gb, cap, store, args.workdir)
         figures.append(f)
-        print(f"  {label:20s} {f.dataset_gb:5.2f} GB, {f.windows} windows: materialise {f.materialise_s:.0f} s, epoch "
-              f"{f.epoch_s:.0f} s -> {f.windows_per_s_first_epoch:.0f} windows/s first epoch, {f.windows_per_s_epoch:.0f} "
-              f"windows/s later epochs; peak cgroup {f.peak_cgroup_gb} GB, peak RSS {f.peak_rss_gb:.2f} GB, "
-              f"spilled {f.spilled_gb:.2f} GB", flush=True)
+        print(
+            f"  {label:20s} {f.dataset_gb:5.2f} GB, {f.windows} windows: materialise {f.materialise_s:.0f} s, epoch "
+            f"{f.epoch_s:.0f} s -> {f.windows_per_s_first_epoch:.0f} windows/s first epoch, {f.windows_per_s_epoch:.0f} "
+            f"windows/s later epochs; peak cgroup {f.peak_cgroup_gb} GB, peak RSS {f.peak_rss_gb:.2f} GB, "
+            f"spilled {f.spilled_gb:.2f} GB",
+            flush=True,
+        )
     _save(args.workdir, "ingest", figures)
     if not args.keep:
         for root, _ in written.values():
@@ -138,10 +171,18 @@ def plot(args: argparse.Namespace) -> None:
     fig, (ticks, times, sizes) = plt.subplots(1, 3, figsize=(16, 5))
     for runs, style, when in ((before, "--", "before"), (now, "-", "now")):
         robots = [r["robots"] for r in runs]
-        ticks.plot(robots, [last(r["tick_cpu_ms"]) for r in runs], "o" + style, color="C0", label=f"tick CPU, ms ({when})")
-        ticks.plot(robots, [last(r["rows"]) for r in runs], "s" + style, color="C1", label=f"shard rows read per tick ({when})")
-    ticks.set(xscale="log", yscale="log", xlabel="robots in the job (25 per shard)",
-              title="dispatcher, per tick (last fifth reached;\nthe 160k job before was cut at 7%)")
+        ticks.plot(
+            robots, [last(r["tick_cpu_ms"]) for r in runs], "o" + style, color="C0", label=f"tick CPU, ms ({when})"
+        )
+        ticks.plot(
+            robots, [last(r["rows"]) for r in runs], "s" + style, color="C1", label=f"shard rows read per tick ({when})"
+        )
+    ticks.set(
+        xscale="log",
+        yscale="log",
+        xlabel="robots in the job (25 per shard)",
+        title="dispatcher, per tick (last fifth reached;\nthe 160k job before was cut at 7%)",
+    )
     ticks.legend(fontsize=8)
     robots = [r["robots"] for r in now]
     times.plot(robots, [r["plan_s"] for r in now], "s-", label="planning (coordinator job)")
@@ -175,7 +216,9 @@ def main() -> None:
     sections = parser.add_subparsers(dest="section", required=True)
     p = sections.add_parser("coordinator")
     p.add_argument("--robots", type=int, nargs="+", default=[1000, 10_000, 160_000])
-    p.add_argument("--trials", type=int, default=2, help="per robot (bytes scale with it; the coordinator's costs do not)")
+    p.add_argument(
+        "--trials", type=int, default=2, help="per robot (bytes scale with it; the coordinator's costs do not)"
+    )
     p.add_argument("--max-seconds", type=float, default=900, help="cancel a job still running after this long")
     p.set_defaults(run=coordinator)
     p = sections.add_parser("dataset")
@@ -183,10 +226,20 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=2)
     p.set_defaults(run=dataset)
     p = sections.add_parser("bytes")
-    p.add_argument("--datasets", type=Path, nargs="+", default=[Path("/work/data/lc3200"), DEFAULT_WORKDIR / "ten"],
-                   help="dataset folders (data/shard-*.parquet are read, never written)")
-    p.add_argument("--targets-from", type=Path, nargs="*", default=[DEFAULT_WORKDIR / "ten"],
-                   help="committed datasets (robots.parquet gives the rest posture)")
+    p.add_argument(
+        "--datasets",
+        type=Path,
+        nargs="+",
+        default=[Path("/work/data/lc3200"), DEFAULT_WORKDIR / "ten"],
+        help="dataset folders (data/shard-*.parquet are read, never written)",
+    )
+    p.add_argument(
+        "--targets-from",
+        type=Path,
+        nargs="*",
+        default=[DEFAULT_WORKDIR / "ten"],
+        help="committed datasets (robots.parquet gives the rest posture)",
+    )
     p.set_defaults(run=shard_bytes)
     p = sections.add_parser("ingest")
     p.add_argument("--fits-robots", type=int, default=10_000)
@@ -197,7 +250,9 @@ def main() -> None:
     p.add_argument("--keep", action="store_true", help="keep the datasets for another run")
     p.set_defaults(run=ingest)
     p = sections.add_parser("plot")
-    p.add_argument("--before", type=Path, default=DEFAULT_WORKDIR / "base-out", help="a workdir of a run before the fix")
+    p.add_argument(
+        "--before", type=Path, default=DEFAULT_WORKDIR / "base-out", help="a workdir of a run before the fix"
+    )
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "img" / "scale.png")
     p.set_defaults(run=plot)
     args = parser.parse_args()

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-
 from morphid.schemas.constants import TARGET_SCALE_RAD
 from morphid.schemas.dataset_format import column_array, parquet_write_options
 from morphid.trainer.dataset import Dataset

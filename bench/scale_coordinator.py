@@ -24,12 +24,12 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.standin import standin_submit  # noqa: E402
+from morphid.services import dispatcher as dispatcher_module
+from morphid.services.app import create_app
+from morphid.services.settings import Settings
+from morphid.services.store import ShardRow
 
-from morphid.services import dispatcher as dispatcher_module  # noqa: E402
-from morphid.services.app import create_app  # noqa: E402
-from morphid.services.settings import Settings  # noqa: E402
-from morphid.services.store import ShardRow  # noqa: E402
+from bench.standin import standin_submit
 
 VM_STEPS_PER_CALL = 1000  # SQLite calls the progress handler every this many VM instructions
 
@@ -56,6 +56,7 @@ def instrument(counters: TickCounters, log_path: Path) -> None:
             if counters.mine():
                 counters.vm_kilosteps += 1
             return 0
+
         dbapi_connection.set_progress_handler(step, VM_STEPS_PER_CALL)
 
     @event.listens_for(Engine, "before_cursor_execute")
@@ -81,8 +82,20 @@ def instrument(counters: TickCounters, log_path: Path) -> None:
         counters.thread = None  # the count below is the bench's, not the dispatcher's
         with self.store.session() as s:
             done = s.scalar(select(func.count()).select_from(ShardRow).where(ShardRow.state == "done"))
-        log.write(json.dumps({"wall_s": wall, "cpu_s": cpu, "statements": counted[0], "rows": counted[1],
-                              "vm_kilosteps": counted[2], "shards_done": done, "at": time.time()}) + "\n")
+        log.write(
+            json.dumps(
+                {
+                    "wall_s": wall,
+                    "cpu_s": cpu,
+                    "statements": counted[0],
+                    "rows": counted[1],
+                    "vm_kilosteps": counted[2],
+                    "shards_done": done,
+                    "at": time.time(),
+                }
+            )
+            + "\n"
+        )
 
     def timed_plan(self, job) -> None:
         start = time.perf_counter()

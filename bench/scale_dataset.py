@@ -13,10 +13,9 @@ from __future__ import annotations
 import shutil
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
-from bench.standin import standin_rollout
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_format import INFO_PATH, ROBOTS_PATH, STATS_PATH, DatasetCounts, DatasetInfo, robots_schema
 from morphid.schemas.generation import GenerateSpec, plan_shards
@@ -24,6 +23,8 @@ from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import physics_settings
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
 from morphid.workers.tasks import ShardResult
+
+from bench.standin import standin_rollout
 
 ROBOTS_PER_SHARD = 1  # the shard count is what is measured; bytes per shard come from the coordinator runs
 
@@ -54,12 +55,22 @@ def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], with_mom
     for meta in (INFO_PATH, ROBOTS_PATH, STATS_PATH):
         (root / meta).unlink(missing_ok=True)
     rows = [row for r in results for row in r.robots]
-    info = DatasetInfo(generator_version="scale-bench", created_at=datetime.now(timezone.utc), dataset_id=root.name,
-                       physics=physics_settings(), generation=spec,
-                       counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)))
+    info = DatasetInfo(
+        generator_version="scale-bench",
+        created_at=datetime.now(UTC),
+        dataset_id=root.name,
+        physics=physics_settings(),
+        generation=spec,
+        counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)),
+    )
     start = time.perf_counter()
-    commit_dataset(str(root), info, rows_to_table(rows, robots_schema()), [r.shard for r in results],
-                   [r.moments for r in results] if with_moments else None)
+    commit_dataset(
+        str(root),
+        info,
+        rows_to_table(rows, robots_schema()),
+        [r.shard for r in results],
+        [r.moments for r in results] if with_moments else None,
+    )
     return time.perf_counter() - start
 
 
@@ -78,7 +89,9 @@ def _duckdb(root: Path) -> None:
     import duckdb
 
     paths = Dataset.open(root).shard_paths()
-    duckdb.sql("SELECT count(*), count(DISTINCT robot_index) FROM read_parquet($paths)", params={"paths": paths}).fetchall()
+    duckdb.sql(
+        "SELECT count(*), count(DISTINCT robot_index) FROM read_parquet($paths)", params={"paths": paths}
+    ).fetchall()
 
 
 def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
@@ -87,8 +100,9 @@ def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
 
     root = workdir / f"dataset-{shards}"
     shutil.rmtree(root, ignore_errors=True)
-    spec = GenerateSpec(robots=shards * ROBOTS_PER_SHARD, seed=3, shard_size=ROBOTS_PER_SHARD,
-                        babbling=BabblingSettings(trials=trials))
+    spec = GenerateSpec(
+        robots=shards * ROBOTS_PER_SHARD, seed=3, shard_size=ROBOTS_PER_SHARD, babbling=BabblingSettings(trials=trials)
+    )
     results, write_s = _write(root, spec)
     commit_reading_s = _commit(root, spec, results, with_moments=False)
     commit_s = _commit(root, spec, results, with_moments=True)
@@ -98,11 +112,17 @@ def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
     _ray_data(root)  # the first pass also starts Ray Data's workers (and the first DuckDB call
     _duckdb(root)  # loads its library); the second of each is timed
     figures = DatasetFigures(
-        shards=shards, robots=spec.robots, data_mb=sum(r.shard.bytes for r in results) / 1e6, write_s=write_s,
-        commit_s=commit_s, commit_reading_s=commit_reading_s,
-        info_kb=(root / INFO_PATH).stat().st_size / 1e3, robots_kb=(root / ROBOTS_PATH).stat().st_size / 1e3,
+        shards=shards,
+        robots=spec.robots,
+        data_mb=sum(r.shard.bytes for r in results) / 1e6,
+        write_s=write_s,
+        commit_s=commit_s,
+        commit_reading_s=commit_reading_s,
+        info_kb=(root / INFO_PATH).stat().st_size / 1e3,
+        robots_kb=(root / ROBOTS_PATH).stat().st_size / 1e3,
         stats_kb=(root / STATS_PATH).stat().st_size / 1e3,
-        open_s=_timed(lambda: Dataset.open(root)), ray_data_s=_timed(lambda: _ray_data(root)),
+        open_s=_timed(lambda: Dataset.open(root)),
+        ray_data_s=_timed(lambda: _ray_data(root)),
         duckdb_s=_timed(lambda: _duckdb(root)),
     )
     shutil.rmtree(root)

@@ -24,12 +24,12 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.memory import tree_rss_bytes  # noqa: E402
+from bench.memory import tree_rss_bytes
 
 CGROUP_ROOT = Path("/sys/fs/cgroup/memory")
 BATCH_SIZE = 256  # the trainer's default batch
@@ -55,13 +55,13 @@ class IngestFigures:
 def write_dataset(root: Path, robots: int, trials: int) -> float:
     """A committed stand-in dataset of `robots`; returns its shard bytes in GB."""
     import ray
-
-    from bench.standin import standin_task
     from morphid.schemas.babbling import BabblingSettings
     from morphid.schemas.dataset_format import INFO_PATH, DatasetCounts, DatasetInfo, robots_schema
     from morphid.schemas.generation import GenerateSpec, plan_shards
     from morphid.workers.generate import physics_settings
     from morphid.workers.shard_writer import commit_dataset, rows_to_table
+
+    from bench.standin import standin_task
 
     if (root / INFO_PATH).exists():
         return sum(s.bytes for s in DatasetInfo.model_validate_json((root / INFO_PATH).read_text()).shards) / 1e9
@@ -69,10 +69,17 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
     spec = GenerateSpec(robots=robots, seed=4, shard_size=25, babbling=BabblingSettings(trials=trials))
     results = ray.get([standin_task.remote(plan, spec, str(root)) for plan in plan_shards(spec)])
     rows = [row for r in results for row in r.robots]
-    info = DatasetInfo(generator_version="scale-bench", created_at=datetime.now(timezone.utc), dataset_id=root.name,
-                       physics=physics_settings(), generation=spec,
-                       counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)))
-    commit_dataset(str(root), info, rows_to_table(rows, robots_schema()), [r.shard for r in results], [r.moments for r in results])
+    info = DatasetInfo(
+        generator_version="scale-bench",
+        created_at=datetime.now(UTC),
+        dataset_id=root.name,
+        physics=physics_settings(),
+        generation=spec,
+        counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)),
+    )
+    commit_dataset(
+        str(root), info, rows_to_table(rows, robots_schema()), [r.shard for r in results], [r.moments for r in results]
+    )
     return sum(r.shard.bytes for r in results) / 1e9
 
 
@@ -92,16 +99,25 @@ def measure(label: str, root: Path, dataset_gb: float, cap: int, object_store: i
     enter = f"echo $$ > {group / 'cgroup.procs'} && " if group else ""
     env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     try:
-        subprocess.run(["sh", "-c", f'{enter}exec "$0" "$@"', sys.executable, __file__, str(root), str(object_store), str(out)],
-                       env=env, check=True)
+        subprocess.run(
+            ["sh", "-c", f'{enter}exec "$0" "$@"', sys.executable, __file__, str(root), str(object_store), str(out)],
+            env=env,
+            check=True,
+        )
         peak = int((group / "memory.max_usage_in_bytes").read_text()) / 1e9 if group else None
     finally:
         if group:
             _remove(group)
     child = json.loads(out.read_text())
-    return IngestFigures(label=label, dataset_gb=dataset_gb, cap_gb=cap / 1e9 if group else None, peak_cgroup_gb=peak,
-                         windows_per_s_first_epoch=child["windows"] / (child["materialise_s"] + child["epoch_s"]),
-                         windows_per_s_epoch=child["windows"] / child["epoch_s"], **child)
+    return IngestFigures(
+        label=label,
+        dataset_gb=dataset_gb,
+        cap_gb=cap / 1e9 if group else None,
+        peak_cgroup_gb=peak,
+        windows_per_s_first_epoch=child["windows"] / (child["materialise_s"] + child["epoch_s"]),
+        windows_per_s_epoch=child["windows"] / child["epoch_s"],
+        **child,
+    )
 
 
 def _remove(group: Path) -> None:
@@ -115,9 +131,8 @@ def _remove(group: Path) -> None:
 
 
 def _spilled_bytes() -> int:
-    from ray._private.internal_api import memory_summary
-
     import ray
+    from ray._private.internal_api import memory_summary
 
     for line in memory_summary(address=ray.get_runtime_context().gcs_address, stats_only=True).splitlines():
         if line.startswith("Spilled"):
@@ -128,7 +143,6 @@ def _spilled_bytes() -> int:
 def child(root: Path, object_store: int, out: Path) -> None:
     import ray
     import ray.data
-
     from morphid.trainer.data import split_datasets, torch_batches
     from morphid.trainer.dataset import Dataset
     from morphid.trainer.splits import split_robots
@@ -142,7 +156,13 @@ def child(root: Path, object_store: int, out: Path) -> None:
             peak[0] = max(peak[0], tree_rss_bytes(os.getpid()))
 
     threading.Thread(target=sample, daemon=True).start()
-    ray.init(num_cpus=2, object_store_memory=object_store, include_dashboard=False, log_to_driver=False, logging_level="warning")
+    ray.init(
+        num_cpus=2,
+        object_store_memory=object_store,
+        include_dashboard=False,
+        log_to_driver=False,
+        logging_level="warning",
+    )
     ray.data.DataContext.get_current().enable_progress_bars = False
     dataset = Dataset.open(root)
     split = split_robots(dataset.robots().column("code").to_pylist(), 0, 0.15, 0.15)
@@ -156,8 +176,17 @@ def child(root: Path, object_store: int, out: Path) -> None:
     epoch_s = time.perf_counter() - start
     spilled = _spilled_bytes()
     done.set()
-    out.write_text(json.dumps({"windows": windows, "materialise_s": materialise_s, "epoch_s": epoch_s,
-                               "peak_rss_gb": peak[0] / 1e9, "spilled_gb": spilled / 1e9}))
+    out.write_text(
+        json.dumps(
+            {
+                "windows": windows,
+                "materialise_s": materialise_s,
+                "epoch_s": epoch_s,
+                "peak_rss_gb": peak[0] / 1e9,
+                "spilled_gb": spilled / 1e9,
+            }
+        )
+    )
     ray.shutdown()
 
 

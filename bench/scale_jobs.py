@@ -52,10 +52,24 @@ class JobFigures:
 
 
 def _start(home: Path, log: Path, robots: int) -> Server:
-    server = Server(home, MORPHID_MAX_ROBOTS_PER_JOB=str(max(robots, 100_000)),
-                    PYTHONPATH=f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")  # Ray workers import bench.standin
-    return server.start(READY_TIMEOUT_S, [sys.executable, str(REPO / "bench" / "scale_coordinator.py"), "--home", str(home),
-                                          "--port", str(server.port), "--log", str(log)])
+    server = Server(
+        home,
+        MORPHID_MAX_ROBOTS_PER_JOB=str(max(robots, 100_000)),
+        PYTHONPATH=f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+    )  # Ray workers import bench.standin
+    return server.start(
+        READY_TIMEOUT_S,
+        [
+            sys.executable,
+            str(REPO / "bench" / "scale_coordinator.py"),
+            "--home",
+            str(home),
+            "--port",
+            str(server.port),
+            "--log",
+            str(log),
+        ],
+    )
 
 
 def _fifths(ticks: list[dict], shards: int, key: str, scale: float = 1.0) -> dict[str, float]:
@@ -63,7 +77,9 @@ def _fifths(ticks: list[dict], shards: int, key: str, scale: float = 1.0) -> dic
     out = {}
     for k in range(5):
         low, high = shards * k / 5, shards * (k + 1) / 5
-        values = [t[key] * scale for t in ticks if low <= t["shards_done"] < high or (k == 4 and t["shards_done"] == shards)]
+        values = [
+            t[key] * scale for t in ticks if low <= t["shards_done"] < high or (k == 4 and t["shards_done"] == shards)
+        ]
         out[f"{20 * k}-{20 * (k + 1)}%"] = statistics.median(values) if values else float("nan")
     return out
 
@@ -77,7 +93,13 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
     rss, gets, lists = 0, [], []
     try:
         with httpx.Client(base_url=server.url, timeout=60) as http:
-            spec = {"kind": "generate", "robots": robots, "seed": 1, "shard_size": SHARD_SIZE, "babbling": {"trials": trials}}
+            spec = {
+                "kind": "generate",
+                "robots": robots,
+                "seed": 1,
+                "shard_size": SHARD_SIZE,
+                "babbling": {"trials": trials},
+            }
             start = time.perf_counter()
             response = http.post("/v1/jobs", json=spec)
             submit_ms = (time.perf_counter() - start) * 1000
@@ -111,12 +133,23 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
     dataset = home / "datasets"
     dataset_bytes = sum(p.stat().st_size for p in dataset.rglob("*") if p.is_file()) if dataset.exists() else 0
     figures = JobFigures(
-        robots=robots, shards=shards, finished=finished, submit_ms=submit_ms, plan_s=plan_s, job_s=job_s,
+        robots=robots,
+        shards=shards,
+        finished=finished,
+        submit_ms=submit_ms,
+        plan_s=plan_s,
+        job_s=job_s,
         commit_s=next((line["commit_s"] for line in lines if "commit_s" in line), float("nan")),
-        tick_cpu_ms=_fifths(ticks, shards, "cpu_s", 1000), statements=_fifths(ticks, shards, "statements"),
-        rows=_fifths(ticks, shards, "rows"), vm_kilosteps=_fifths(ticks, shards, "vm_kilosteps"),
-        rss_mb=rss / 2**20, db_mb=db / 2**20, get_ms=percentiles_ms(gets), list_ms=percentiles_ms(lists),
-        dataset_mb=dataset_bytes / 2**20, ticks=len(ticks),
+        tick_cpu_ms=_fifths(ticks, shards, "cpu_s", 1000),
+        statements=_fifths(ticks, shards, "statements"),
+        rows=_fifths(ticks, shards, "rows"),
+        vm_kilosteps=_fifths(ticks, shards, "vm_kilosteps"),
+        rss_mb=rss / 2**20,
+        db_mb=db / 2**20,
+        get_ms=percentiles_ms(gets),
+        list_ms=percentiles_ms(lists),
+        dataset_mb=dataset_bytes / 2**20,
+        ticks=len(ticks),
     )
     if result:
         figures.notes.append(f"dataset {result.get('robots')} robots, {result.get('trials')} trials")

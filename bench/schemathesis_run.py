@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.server import Server  # noqa: E402
+from tests.server import Server
 
 TOKEN = "schemathesis-token"
 SCHEMATHESIS = str(Path(sys.executable).parent / "schemathesis")
@@ -31,9 +31,26 @@ STATUS = re.compile(r'HTTP/1\.1" (5\d\d) ')  # uvicorn's access log: "GET /path 
 
 def run(url: str, args: argparse.Namespace) -> tuple[str, float]:
     """Schemathesis' output and wall time."""
-    command = [SCHEMATHESIS, "run", f"{url}/openapi.json", "--checks", "all", "-H", f"Authorization: Bearer {TOKEN}",
-               "--max-examples", str(args.max_examples), "--seed", str(args.seed), "--workers", "1",
-               "--max-time", str(args.max_time), "--request-timeout", "120", "--no-color"]
+    command = [
+        SCHEMATHESIS,
+        "run",
+        f"{url}/openapi.json",
+        "--checks",
+        "all",
+        "-H",
+        f"Authorization: Bearer {TOKEN}",
+        "--max-examples",
+        str(args.max_examples),
+        "--seed",
+        str(args.seed),
+        "--workers",
+        "1",
+        "--max-time",
+        str(args.max_time),
+        "--request-timeout",
+        "120",
+        "--no-color",
+    ]
     start = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     return done.stdout + done.stderr, time.perf_counter() - start
@@ -41,7 +58,7 @@ def run(url: str, args: argparse.Namespace) -> tuple[str, float]:
 
 def summary(output: str) -> str:
     """Schemathesis' SUMMARY section: operations, phases, failures by check, test cases."""
-    return output[output.rindex("SUMMARY"):].split("\n", 1)[1] if "SUMMARY" in output else output[-3000:]
+    return output[output.rindex("SUMMARY") :].split("\n", 1)[1] if "SUMMARY" in output else output[-3000:]
 
 
 def main() -> None:
@@ -53,8 +70,13 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         home = Path(tmp) / "home"
-        server = Server(home, MORPHID_API_TOKEN=TOKEN, MORPHID_MAX_ROBOTS_PER_JOB="4",
-                        MORPHID_MAX_TRIALS_PER_ROBOT="2", MORPHID_MAX_STEPS_PER_TRIAL="2").start()
+        server = Server(
+            home,
+            MORPHID_API_TOKEN=TOKEN,
+            MORPHID_MAX_ROBOTS_PER_JOB="4",
+            MORPHID_MAX_TRIALS_PER_ROBOT="2",
+            MORPHID_MAX_STEPS_PER_TRIAL="2",
+        ).start()
         try:
             output, wall = run(server.url, args)
         finally:
@@ -65,8 +87,10 @@ def main() -> None:
     print(f"schemathesis, all checks, {args.max_examples} examples per operation, seed {args.seed}, {wall:.0f} s:")
     print(summary(output).rstrip())
     statuses = STATUS.findall(log)
-    print(f"server: {statuses.count('500')} responses 500, {statuses.count('503')} responses 503 (renders busy, "
-          f"documented), {log.count('Traceback')} tracebacks logged")
+    print(
+        f"server: {statuses.count('500')} responses 500, {statuses.count('503')} responses 503 (renders busy, "
+        f"documented), {log.count('Traceback')} tracebacks logged"
+    )
 
 
 if __name__ == "__main__":

@@ -24,14 +24,13 @@ import httpx
 import ray
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.latency import percentiles_ms  # noqa: E402
-from tests.server import Server  # noqa: E402
+from morphid.schemas.generation import GenerateSpec, plan_shards
+from morphid.services.client import Client
+from morphid.workers.generate import run_generation
+from morphid.workers.tasks import sample_task
 
-from morphid.schemas.generation import GenerateSpec, plan_shards  # noqa: E402
-from morphid.services.client import Client  # noqa: E402
-from morphid.workers.generate import run_generation  # noqa: E402
-from morphid.workers.tasks import sample_task  # noqa: E402
-
+from bench.latency import percentiles_ms
+from tests.server import Server
 
 WARM_UP = GenerateSpec(robots=2, shard_size=1, seed=9)  # sampled on both sides first: workers up, physics loaded
 
@@ -116,16 +115,24 @@ def main() -> None:
                 seconds, done = through_service(client, job_spec)
                 service_s += seconds
                 if round_ == args.rounds - 1:
-                    idle, loaded = poll_latencies(server.url, client, done, {**job_spec, "seed": 5}, args.pollers, args.requests)
+                    idle, loaded = poll_latencies(
+                        server.url, client, done, {**job_spec, "seed": 5}, args.pollers, args.requests
+                    )
             finally:
                 server.stop()
     robots = args.robots * args.rounds
-    print(f"job: {args.robots} robots, {args.shard_size} per shard, {spec.babbling.trials} x {spec.babbling.steps} babbling, 2 CPUs")
+    print(
+        f"job: {args.robots} robots, {args.shard_size} per shard, {spec.babbling.trials} x {spec.babbling.steps} babbling, 2 CPUs"
+    )
     print(f"library run_generation:  {robots / library_s:.3f} robots/s ({library_s:.1f} s in {args.rounds} rounds)")
-    print(f"through the service:     {robots / service_s:.3f} robots/s ({service_s:.1f} s), {library_s / service_s:.3f} of the library")
+    print(
+        f"through the service:     {robots / service_s:.3f} robots/s ({service_s:.1f} s), {library_s / service_s:.3f} of the library"
+    )
     for label, (first, polls) in (("no job running", idle), ("a job on every CPU", loaded)):
-        print(f"GET /v1/jobs/{{id}}, {args.pollers} pollers, {label}: first request (connect) {_quantiles(first)}; "
-              f"next {args.requests - 1} each {_quantiles(polls)}")
+        print(
+            f"GET /v1/jobs/{{id}}, {args.pollers} pollers, {label}: first request (connect) {_quantiles(first)}; "
+            f"next {args.requests - 1} each {_quantiles(polls)}"
+        )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ import posixpath
 import numpy as np
 import pyarrow as pa
 import ray
-
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
 from morphid.schemas.dataset_format import DATA_DIR, shard_name, trial_schema
@@ -38,7 +37,9 @@ def _column(field: pa.Field, values: np.ndarray) -> pa.Array:
     return pa.FixedSizeListArray.from_arrays(pa.array(flat), type=field.type)
 
 
-def _trials(rng: np.random.Generator, codes: list[RobotCode], first: int, settings: BabblingSettings) -> tuple[pa.Table, np.ndarray]:
+def _trials(
+    rng: np.random.Generator, codes: list[RobotCode], first: int, settings: BabblingSettings
+) -> tuple[pa.Table, np.ndarray]:
     """(trials of the shard's robots in trial_schema, their rest postures (robots, 12) normalised)."""
     n, trials, T = len(codes), settings.trials, settings.substeps
     rest = rng.uniform(-0.5, 0.5, (n, NUM_JOINTS))
@@ -60,7 +61,8 @@ def _trials(rng: np.random.Generator, codes: list[RobotCode], first: int, settin
         "targets": targets,
         "base_position": walk[..., :3] + (0.0, 0.0, 0.12),
         "base_orientation": orientation,
-        "joint_positions": np.concatenate([robot_rest[:, None], targets], axis=1) * TARGET_SCALE_RAD * 0.8 + walk[..., 7:],
+        "joint_positions": np.concatenate([robot_rest[:, None], targets], axis=1) * TARGET_SCALE_RAD * 0.8
+        + walk[..., 7:],
     }
     schema = trial_schema(settings.steps)
     return pa.Table.from_arrays([_column(f, columns[f.name]) for f in schema], schema=schema), rest
@@ -71,9 +73,21 @@ def standin_rollout(plan: ShardPlan, spec: GenerateSpec, root: str) -> ShardResu
     rng = np.random.default_rng([STANDIN_SEED, spec.seed, plan.index])
     codes = [sample_code(rng) for _ in range(plan.robots)]
     table, rest = _trials(rng, codes, plan.first_robot, spec.babbling)
-    rows = [RobotRow(plan.first_robot + k, str(code), code.labels.leg, code.labels.joints, tuple(rest[k] * TARGET_SCALE_RAD),
-                     (0.0, 0.0, 0.12), (0.0, 0.0, 0.0, 1.0), hashlib.sha256(str(code).encode()).hexdigest(), 1, 0)
-            for k, code in enumerate(codes)]
+    rows = [
+        RobotRow(
+            plan.first_robot + k,
+            str(code),
+            code.labels.leg,
+            code.labels.joints,
+            tuple(rest[k] * TARGET_SCALE_RAD),
+            (0.0, 0.0, 0.12),
+            (0.0, 0.0, 0.0, 1.0),
+            hashlib.sha256(str(code).encode()).hexdigest(),
+            1,
+            0,
+        )
+        for k, code in enumerate(codes)
+    ]
     info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
     return ShardResult(info, rows, {}, 0, 0.0, node, FeatureMoments.of(table))

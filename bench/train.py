@@ -26,7 +26,6 @@ import numpy as np
 import pyarrow as pa
 import ray
 import torch
-
 from morphid.schemas.constants import DEFAULT_STEPS, NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import FEATURES, LABELS, Normalisation, split_datasets, window_length
@@ -41,20 +40,29 @@ def plain_loop(config: TrainConfig, features: np.ndarray, labels: np.ndarray, no
     """Windows per second of each epoch of a single-process loop over in-memory tensors."""
     torch.manual_seed(config.split_seed)
     x, y = torch.from_numpy(features), torch.from_numpy(labels)
-    model = build_model(config.architecture, config.width, features.shape[1], np.array(norm.mean), np.array(norm.std),
-                        config.dropout)
+    model = build_model(
+        config.architecture, config.width, features.shape[1], np.array(norm.mean), np.array(norm.std), config.dropout
+    )
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     rates = []
     for _ in range(config.epochs):
         batches = ((x[i], y[i]) for i in torch.randperm(len(x)).split(config.batch_size))
-        totals = train_epoch(model, batches, optimizer, leg_weight=config.leg_loss_weight,
-                             gradient_clip=ARCHITECTURES[config.architecture].gradient_clip,
-                             device=torch.device("cpu"), bf16=config.bf16)
+        totals = train_epoch(
+            model,
+            batches,
+            optimizer,
+            leg_weight=config.leg_loss_weight,
+            gradient_clip=ARCHITECTURES[config.architecture].gradient_clip,
+            device=torch.device("cpu"),
+            bf16=config.bf16,
+        )
         rates.append(totals.count / totals.seconds)
     return rates
 
 
-def ray_loop(config: TrainConfig, windows: dict[str, ray.data.Dataset], norm: Normalisation, window: int) -> list[float]:
+def ray_loop(
+    config: TrainConfig, windows: dict[str, ray.data.Dataset], norm: Normalisation, window: int
+) -> list[float]:
     """Windows per second of each epoch of the Ray Train loop."""
     return [h["train_samples_per_s"] for h in fit(config, windows, norm, window).history]
 
@@ -62,8 +70,9 @@ def ray_loop(config: TrainConfig, windows: dict[str, ray.data.Dataset], norm: No
 def dataset_windows(config: TrainConfig) -> tuple[np.ndarray, np.ndarray, dict[str, ray.data.Dataset]]:
     """The training split of a real dataset, as arrays and as the trainer's Ray datasets."""
     dataset = Dataset.open(config.dataset)
-    split = split_robots(dataset.robots().column("code").to_pylist(), config.split_seed, config.test_fraction,
-                         config.val_fraction)
+    split = split_robots(
+        dataset.robots().column("code").to_pylist(), config.split_seed, config.test_fraction, config.val_fraction
+    )
     arrays = dataset.arrays()
     train = np.isin(arrays["code"], sorted(split.train))
     return arrays["features"][train], arrays["labels"][train], split_datasets(dataset, split)
@@ -82,9 +91,15 @@ def _blocks(features: np.ndarray, labels: np.ndarray, rows: int = 256) -> ray.da
     """Windows as Ray Data blocks of `rows`, like the shards of a generated dataset."""
     from ray.data.extensions import ArrowTensorArray
 
-    tables = [pa.table({FEATURES: ArrowTensorArray.from_numpy(features[i : i + rows]),
-                        LABELS: ArrowTensorArray.from_numpy(labels[i : i + rows])})
-              for i in range(0, len(features), rows)]
+    tables = [
+        pa.table(
+            {
+                FEATURES: ArrowTensorArray.from_numpy(features[i : i + rows]),
+                LABELS: ArrowTensorArray.from_numpy(labels[i : i + rows]),
+            }
+        )
+        for i in range(0, len(features), rows)
+    ]
     return ray.data.from_arrow(tables).materialize()
 
 
@@ -103,8 +118,16 @@ def main() -> None:
 
     connect_ray()
     with tempfile.TemporaryDirectory() as registry:
-        base = TrainConfig(dataset=args.dataset or "synthetic", registry=registry, architecture=args.model, width=args.width,
-                           epochs=args.epochs, batch_size=args.batch_size, workers=args.workers, patience=None)
+        base = TrainConfig(
+            dataset=args.dataset or "synthetic",
+            registry=registry,
+            architecture=args.model,
+            width=args.width,
+            epochs=args.epochs,
+            batch_size=args.batch_size,
+            workers=args.workers,
+            patience=None,
+        )
         if args.dataset:
             features, labels, windows = dataset_windows(base)
             window = window_length(Dataset.open(args.dataset))
@@ -113,8 +136,10 @@ def main() -> None:
             window = args.window
         flat = features.reshape(-1, NUM_FEATURES)
         norm = Normalisation(tuple(flat.mean(axis=0)), tuple(flat.std(axis=0)), len(flat))
-        print(f"{args.model} H={args.width}: {len(features)} training windows of {window} x {NUM_FEATURES}, "
-              f"batch {args.batch_size}, {args.epochs} epochs, {args.workers} worker(s) / torch thread(s)")
+        print(
+            f"{args.model} H={args.width}: {len(features)} training windows of {window} x {NUM_FEATURES}, "
+            f"batch {args.batch_size}, {args.epochs} epochs, {args.workers} worker(s) / torch thread(s)"
+        )
         print(f"{'precision':>9} | {'plain PyTorch':>15} | {'Ray Train':>15} | ratio")
         torch.set_num_threads(args.workers)
         for bf16 in (False, True):
@@ -125,8 +150,10 @@ def main() -> None:
             start = time.perf_counter()
             ray_rate = statistics.median(ray_loop(config, windows, norm, window)[1:] or [float("nan")])
             ray_s = time.perf_counter() - start
-            print(f"{'bf16' if bf16 else 'fp32':>9} | {plain:10.0f} win/s | {ray_rate:10.0f} win/s | {ray_rate / plain:5.2f}"
-                  f"   (wall: plain {plain_s:.1f} s, Ray incl. worker start {ray_s:.1f} s)")
+            print(
+                f"{'bf16' if bf16 else 'fp32':>9} | {plain:10.0f} win/s | {ray_rate:10.0f} win/s | {ray_rate / plain:5.2f}"
+                f"   (wall: plain {plain_s:.1f} s, Ray incl. worker start {ray_s:.1f} s)"
+            )
 
 
 if __name__ == "__main__":

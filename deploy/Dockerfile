@@ -7,7 +7,10 @@ RUN apt-get update && apt-get install -y --no-install-recommends libgl1 libglib2
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/morphid
 COPY pyproject.toml README.md ./
-COPY src ./src
+COPY schemas ./schemas
+COPY services ./services
+COPY trainer ./trainer
+COPY workers ./workers
 # torch from the CPU index keeps the image small; GPU nodes can override TORCH_INDEX.
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 RUN pip install --extra-index-url "$TORCH_INDEX" .

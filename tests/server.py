@@ -11,7 +11,6 @@ from pathlib import Path
 
 import httpx
 import pytest
-
 from morphid.services.demo import free_port
 
 MORPHID = str(Path(sys.executable).parent / "morphid")
@@ -28,9 +27,14 @@ class Server:
         """`morphid serve` on this home and port, or `command` (which must bind them)."""
         home = self.home
         home.mkdir(parents=True, exist_ok=True)
-        log = open(home / f"server-{self.port}.log", "ab")
-        self.process = subprocess.Popen(command or [MORPHID, "serve", "--home", str(home), "--port", str(self.port)],
-                                        env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        with open(home / f"server-{self.port}.log", "ab") as log:  # the child keeps its own copy
+            self.process = subprocess.Popen(
+                command or [MORPHID, "serve", "--home", str(home), "--port", str(self.port)],
+                env=self.env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.process.poll() is not None:

@@ -70,8 +70,11 @@ def test_a_chunked_body_over_the_limit_is_413(server):
         for _ in range(40):
             yield b"x" * 50_000  # 2 MB in all, no Content-Length
 
-    response = httpx.post(f"{server.url}/v1/jobs", content=chunks(), headers={"Authorization": f"Bearer {TOKEN}",
-                                                                               "Content-Type": "application/json"})
+    response = httpx.post(
+        f"{server.url}/v1/jobs",
+        content=chunks(),
+        headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"},
+    )
     assert response.status_code == 413 and "limit" in response.json()["detail"]
 
 
@@ -83,7 +86,9 @@ def test_not_found_names_no_server_path(server):
 
 def test_a_render_beyond_the_slots_is_503_with_retry_after(server):
     with ThreadPoolExecutor(2) as pool:
-        responses = list(pool.map(lambda code: httpx.get(f"{server.url}/v1/robots/{code}/image.png", timeout=120), CODES))
+        responses = list(
+            pool.map(lambda code: httpx.get(f"{server.url}/v1/robots/{code}/image.png", timeout=120), CODES)
+        )
     assert sorted(r.status_code for r in responses) == [200, 503], [r.text[:200] for r in responses]
     busy = next(r for r in responses if r.status_code == 503)
     assert busy.headers["retry-after"] == "10" and "renders are running" in busy.json()["detail"]

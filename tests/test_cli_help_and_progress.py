@@ -6,9 +6,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from morphid.services.cli import build_parser, main
-from morphid.services.cli import progress
+from morphid.services.cli import build_parser, main, progress
 from morphid.services.cli.demo import DEMO_MINUTES
+
 from tests.server import MORPHID
 
 REPO = Path(__file__).resolve().parents[1]
@@ -23,8 +23,12 @@ def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("morphid
 
 
 def test_every_argument_of_every_command_has_a_help_text():
-    missing = [(" ".join(path), action.dest) for path, parser in _commands(build_parser()) for action in parser._actions
-               if not action.help and not isinstance(action, (argparse._HelpAction, argparse._SubParsersAction))]
+    missing = [
+        (" ".join(path), action.dest)
+        for path, parser in _commands(build_parser())
+        for action in parser._actions
+        if not action.help and not isinstance(action, (argparse._HelpAction, argparse._SubParsersAction))
+    ]
     assert missing == []
 
 
@@ -40,7 +44,11 @@ def test_help_names_formats_defaults_and_environment(capsys, monkeypatch):
     monkeypatch.setenv("MORPHID_API_TOKEN", "s3cret-token")
     render = _help(capsys, "robot", "render")
     assert "f1_a1_a2_a3_f2_b1_b2_b3_f3_c1_c2_c3_f4_d1_d2_d3" in render
-    assert "(default: 640)" in render and "(default: 480)" in render and "--seed SEED seed of the rest-posture search" in render
+    assert (
+        "(default: 640)" in render
+        and "(default: 480)" in render
+        and "--seed SEED seed of the rest-posture search" in render
+    )
     assert "(default: 10)" in _help(capsys, "robot", "sample")
     jobs = _help(capsys, "jobs")
     assert "$MORPHID_SERVER" in jobs and "$MORPHID_API_TOKEN" in jobs and "s3cret-token" not in jobs
@@ -71,12 +79,27 @@ def test_a_log_gets_a_plain_line_a_period_not_redraws(monkeypatch):
 
 
 def test_generate_into_a_log_prints_lines_and_a_refusal_alone(tmp_path):
-    command = [MORPHID, "generate", "--robots", "2", "--trials", "1", "--steps", "1", "--shard-size", "1",
-               "--workers", "2", "--out", str(tmp_path / "d")]
+    command = [
+        MORPHID,
+        "generate",
+        "--robots",
+        "2",
+        "--trials",
+        "1",
+        "--steps",
+        "1",
+        "--shard-size",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path / "d"),
+    ]
     first = subprocess.run(command, capture_output=True, timeout=600)  # bytes: text mode would turn "\r" into "\n"
     assert first.returncode == 0, first.stderr
     assert b"\r" not in first.stderr and b"generate: 2/2 robots (100%)" in first.stderr
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 2
-    assert again.stderr.splitlines() == [f"morphid: error: {tmp_path / 'd'} already holds a committed dataset "
-                                         "(meta/info.json); choose another --out"]
+    assert again.stderr.splitlines() == [
+        f"morphid: error: {tmp_path / 'd'} already holds a committed dataset (meta/info.json); choose another --out"
+    ]

@@ -5,19 +5,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-from datetime import datetime, timezone
+import re
+from datetime import UTC, datetime
 from pathlib import Path
 from types import SimpleNamespace
 
 import duckdb
 import numpy as np
-
-from morphid.schemas.features import NUM_INPUTS
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import (
@@ -39,6 +37,7 @@ from morphid.schemas.dataset_format import (
     trial_schema,
     validate_dataset_id,
 )
+from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.schemas.seeding import Purpose, rng_for
@@ -94,7 +93,7 @@ def robots_table(codes: list[RobotCode]) -> pa.Table:
 def make_info(codes: list[RobotCode]) -> DatasetInfo:
     return DatasetInfo(
         generator_version="0.1.0",
-        created_at=datetime(2025, 1, 2, tzinfo=timezone.utc),
+        created_at=datetime(2025, 1, 2, tzinfo=UTC),
         dataset_id="unit-test.v1",
         physics={"time_step_s": 1 / 240},
         generation=GenerateSpec(robots=5, seed=7, babbling=BabblingSettings(trials=TRIALS, steps=STEPS)),
@@ -241,7 +240,12 @@ def test_dataset_class(committed) -> None:
 
 def test_stats_match_the_features(committed) -> None:
     stats = Dataset.open(committed.root).stats()
-    features = Dataset.open(committed.root).arrays()["features"][..., :NUM_FEATURES].reshape(-1, NUM_FEATURES).astype(np.float64)
+    features = (
+        Dataset.open(committed.root)
+        .arrays()["features"][..., :NUM_FEATURES]
+        .reshape(-1, NUM_FEATURES)
+        .astype(np.float64)
+    )
     assert stats.count == len(features)
     assert len(stats.names) == NUM_FEATURES
     np.testing.assert_allclose(stats.mean, features.mean(axis=0), rtol=1e-9, atol=1e-12)
@@ -277,7 +281,7 @@ def test_commit_refuses_a_wrong_sha(tmp_path: Path) -> None:
     codes = make_codes()
     shards, _ = write_shards(tmp_path, codes)
     shards[0] = shards[0].model_copy(update={"sha256": "0" * 64})
-    with pytest.raises(ShardIntegrityError, match="shard-00000.parquet fails sha256 verification"):
+    with pytest.raises(ShardIntegrityError, match=re.escape("shard-00000.parquet fails sha256 verification")):
         commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards)
     assert not (tmp_path / INFO_PATH).exists()
 
@@ -286,7 +290,7 @@ def test_commit_refuses_a_missing_shard_and_wrong_counts(tmp_path: Path) -> None
     codes = make_codes()
     shards, _ = write_shards(tmp_path, codes)
     (tmp_path / "data/shard-00001.parquet").unlink()
-    with pytest.raises(ShardIntegrityError, match="shard-00001.parquet is missing"):
+    with pytest.raises(ShardIntegrityError, match=re.escape("shard-00001.parquet is missing")):
         commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards)
     info = make_info(codes)
     wrong = info.model_copy(update={"counts": DatasetCounts(robots=5, trials=99)})
@@ -320,14 +324,14 @@ def test_a_commit_from_the_writers_moments_still_refuses_missing_resized_or_fore
     shards, records = write_shards(tmp_path, codes)
     moments = writers_moments(shards, records)
     (tmp_path / "data/shard-00001.parquet").unlink()
-    with pytest.raises(ShardIntegrityError, match="shard-00001.parquet is missing"):
+    with pytest.raises(ShardIntegrityError, match=re.escape("shard-00001.parquet is missing")):
         commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments)
     write_shards(tmp_path, codes)
     resized = [shards[0].model_copy(update={"bytes": shards[0].bytes + 1}), shards[1]]
-    with pytest.raises(ShardIntegrityError, match="shard-00000.parquet has"):
+    with pytest.raises(ShardIntegrityError, match=re.escape("shard-00000.parquet has")):
         commit_dataset(tmp_path, make_info(codes), robots_table(codes), resized, moments)
     others = robots_table(make_codes()[::-1])
-    with pytest.raises(ValueError, match="codes disagree with robots.parquet"):
+    with pytest.raises(ValueError, match=re.escape("codes disagree with robots.parquet")):
         commit_dataset(tmp_path, make_info(codes), others, shards, moments)
     with pytest.raises(ValueError, match="1 shard moments for 2 shards"):
         commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments[:1])

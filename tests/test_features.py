@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from morphid.schemas.constants import NUM_FEATURES, NUM_JOINTS
 from morphid.schemas.features import (
     FEATURE_NAMES,
@@ -104,7 +103,9 @@ def test_yaw_change_wraps_across_pi(start: float, end: float, turn: float) -> No
 
 
 def test_wrap_angle_interval_is_half_open() -> None:
-    np.testing.assert_allclose(wrap_angle(np.array([math.pi, -math.pi, 3 * math.pi, 0.5])), [math.pi, math.pi, math.pi, 0.5])
+    np.testing.assert_allclose(
+        wrap_angle(np.array([math.pi, -math.pi, 3 * math.pi, 0.5])), [math.pi, math.pi, math.pi, 0.5]
+    )
 
 
 def test_leading_batch_dims() -> None:
@@ -171,7 +172,12 @@ def test_mirroring_in_input_space_equals_mirroring_the_raw_recording():
     from morphid.schemas.features import mirror_inputs, mirror_trial, trial_inputs
 
     rng = np.random.default_rng(4)
-    raw = (rng.uniform(-1, 1, (3, 16, 12)), rng.normal(size=(3, 17, 3)), rng.normal(size=(3, 17, 4)), rng.normal(size=(3, 17, 12)))
+    raw = (
+        rng.uniform(-1, 1, (3, 16, 12)),
+        rng.normal(size=(3, 17, 3)),
+        rng.normal(size=(3, 17, 4)),
+        rng.normal(size=(3, 17, 12)),
+    )
     inputs = trial_inputs(*raw)
     np.testing.assert_allclose(mirror_inputs(inputs), trial_inputs(*mirror_trial(*raw)), atol=2e-6)
     np.testing.assert_array_equal(mirror_inputs(mirror_inputs(inputs)), inputs)

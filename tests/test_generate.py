@@ -4,8 +4,6 @@ import duckdb
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from pydantic import ValidationError
-
 from morphid.schemas.dataset_format import DATA_DIR, field_shape
 from morphid.schemas.features import NUM_INPUTS, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
@@ -13,6 +11,7 @@ from morphid.services.cli import main
 from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import DatasetExistsError, run_generation
 from morphid.workers.tasks import CrashOnce
+from pydantic import ValidationError
 
 SPEC = GenerateSpec(robots=4, seed=3, shard_size=2, babbling={"trials": 2, "steps": 2})
 
@@ -41,7 +40,10 @@ def test_shapes_dtypes_and_features(two_workers):
     assert arrays["features"].shape == (8, 32, NUM_INPUTS) and arrays["features"].dtype == np.float32
     assert arrays["labels"].shape == (8, 7)
     trials = two_workers.trials()
-    raw = {name: np.stack(trials.column(name).to_numpy(zero_copy_only=False)) for name in ("targets", "base_position", "base_orientation", "joint_positions")}
+    raw = {
+        name: np.stack(trials.column(name).to_numpy(zero_copy_only=False))
+        for name in ("targets", "base_position", "base_orientation", "joint_positions")
+    }
     shapes = {"targets": (32, 12), "base_position": (33, 3), "base_orientation": (33, 4), "joint_positions": (33, 12)}
     recorded = [raw[k].reshape(-1, *shapes[k]) for k in shapes]
     np.testing.assert_array_equal(arrays["features"], trial_inputs(*recorded))

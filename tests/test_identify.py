@@ -7,7 +7,6 @@ import math
 import httpx
 import numpy as np
 import pytest
-
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import RIGHT_FACES
 from morphid.schemas.dataset_format import TrialRecord
@@ -23,6 +22,7 @@ from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sampling import take_accepted
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession
+
 from tests.server import Server
 
 TOKEN = "identify-token"
@@ -51,7 +51,10 @@ def robots(session):
 
 
 def _arrays(trials):
-    return {name: np.stack([getattr(t, name) for t in trials]) for name in ("targets", "base_position", "base_orientation", "joint_positions")}
+    return {
+        name: np.stack([getattr(t, name) for t in trials])
+        for name in ("targets", "base_position", "base_orientation", "joint_positions")
+    }
 
 
 def test_true_code_is_identified_and_certified(session, robots):
@@ -96,7 +99,9 @@ def test_camera_and_encoder_noise(session, robots):
 
 def test_an_unknown_ground_is_fitted(session, robots):
     for code, trials, _ in robots:
-        result = identify(session, _observed(trials, NoiseModel(), None, lift_m=0.37), IdentifySettings(ground_height_m=None))
+        result = identify(
+            session, _observed(trials, NoiseModel(), None, lift_m=0.37), IdentifySettings(ground_height_m=None)
+        )
         assert str(result.code) == str(code)
         assert abs(result.legs[0][0].ground_m - 0.37) < 0.005
 
@@ -111,7 +116,12 @@ def server(tmp_path_factory):
 def _post(server, body, token=TOKEN, content=None):
     headers = {"Authorization": f"Bearer {token}"} if token else {}
     if content is not None:
-        return httpx.post(f"{server.url}/v1/identify", content=content, headers={**headers, "Content-Type": "application/json"}, timeout=120)
+        return httpx.post(
+            f"{server.url}/v1/identify",
+            content=content,
+            headers={**headers, "Content-Type": "application/json"},
+            timeout=120,
+        )
     return httpx.post(f"{server.url}/v1/identify", json=body, headers=headers, timeout=120)
 
 
@@ -130,15 +140,18 @@ def test_endpoint_needs_the_token(server, robots):
     assert _post(server, body, token="wrong").status_code == 401
 
 
-@pytest.mark.parametrize("mutate, fragment", [
-    (lambda b: b["trials"][0]["base_position"].pop(), "base_position must have shape"),
-    (lambda b: b["trials"][0]["joint_positions"][3].append(0.0), "ragged"),
-    (lambda b: b["trials"][0]["targets"].__setitem__(0, [1e39] * 12), "NaN or inf"),
-    (lambda b: b["trials"][0]["base_orientation"].__setitem__(0, [0.0] * 4), "zero-length quaternion"),
-    (lambda b: b.update(noise={"position_std_m": -1}), "noise"),
-    (lambda b: b.update(features=[[[0.0] * 30]]), "exactly one of trials or features"),
-    (lambda b: b.update(model="no-such-model"), "no-such-model"),
-])
+@pytest.mark.parametrize(
+    "mutate, fragment",
+    [
+        (lambda b: b["trials"][0]["base_position"].pop(), "base_position must have shape"),
+        (lambda b: b["trials"][0]["joint_positions"][3].append(0.0), "ragged"),
+        (lambda b: b["trials"][0]["targets"].__setitem__(0, [1e39] * 12), "NaN or inf"),
+        (lambda b: b["trials"][0]["base_orientation"].__setitem__(0, [0.0] * 4), "zero-length quaternion"),
+        (lambda b: b.update(noise={"position_std_m": -1}), "noise"),
+        (lambda b: b.update(features=[[[0.0] * 30]]), "exactly one of trials or features"),
+        (lambda b: b.update(model="no-such-model"), "no-such-model"),
+    ],
+)
 def test_malformed_requests_get_4xx_naming_the_problem(server, robots, mutate, fragment):
     body = recording_json(_arrays(robots[0][1]))
     mutate(body)
@@ -157,7 +170,10 @@ def test_nan_in_the_body_is_a_422(server, robots):
 def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path, capsys):
     code, trials, _ = robots[2]
     arrays = _arrays(trials)
-    records = [TrialRecord(str(code), 0, k, np.zeros((2, 10), np.float32), *(arrays[n][k].astype(np.float32) for n in arrays)) for k in range(len(trials))]
+    records = [
+        TrialRecord(str(code), 0, k, np.zeros((2, 10), np.float32), *(arrays[n][k].astype(np.float32) for n in arrays))
+        for k in range(len(trials))
+    ]
     rows = write_shard(records, tmp_path / "data" / "shard-00000.parquet")
     assert main(["identify", str(tmp_path / "data" / rows.name)]) == 0
     line = json.loads(capsys.readouterr().out.strip())
@@ -180,7 +196,9 @@ def test_a_mirrored_recording_is_the_same_robot(robots):
     from morphid.workers.identify import leg_scores
 
     for code, trials, _ in robots:
-        mirrored = [Trial(*mirror_trial(t.targets, t.base_position, t.base_orientation, t.joint_positions)) for t in trials]
+        mirrored = [
+            Trial(*mirror_trial(t.targets, t.base_position, t.base_orientation, t.joint_positions)) for t in trials
+        ]
         scores = leg_scores(mirrored, NoiseModel(), 0.0)
         for leg, s in zip(code.legs[:2], scores):
             f, c1, c2, c3 = np.unravel_index(int(s.nll.argmin()), s.nll.shape)
@@ -205,7 +223,9 @@ def test_a_robot_with_one_joint_turned_is_found_as_the_new_robot(session, robots
             break
     else:
         pytest.skip("none of the six one-joint changes of this robot stands")
-    recording = babble_robot(session.load(changed), verdict.posture, BabblingSettings(trials=1, steps=2), SEED, (9, head))
+    recording = babble_robot(
+        session.load(changed), verdict.posture, BabblingSettings(trials=1, steps=2), SEED, (9, head)
+    )
     assert not recording.dropped
     trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
     result = identify(session, trials)

@@ -6,13 +6,12 @@ import subprocess
 import httpx
 import pyarrow.parquet as pq
 import pytest
-
 from morphid.services.client import Client
 from morphid.trainer.dataset import Dataset
+
 from tests.server import MORPHID, module_server  # noqa: F401 (the module's `server` fixture)
 
 TINY = {"kind": "generate", "robots": 2, "seed": 5, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
-
 
 
 @pytest.fixture(scope="module")
@@ -50,12 +49,18 @@ def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id)
 def test_cli_identifies_a_chosen_robot(server, dataset_id):
     code = Dataset.open(server.home / "datasets" / dataset_id).robots().column("code")[1].as_py()
     spec = {"kind": "identify", "dataset_id": dataset_id, "robots": [code], "trials_per_robot": 1}
-    done = subprocess.run([MORPHID, "jobs", "--server", server.url, "submit", json.dumps(spec), "--wait", "--json"],
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [MORPHID, "jobs", "--server", server.url, "submit", json.dumps(spec), "--wait", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     job = json.loads(done.stdout)
     assert job["state"] == "succeeded" and job["progress"]["shards_total"] == 1 and job["result"]["robots"] == 1
-    shown = subprocess.run([MORPHID, "jobs", "--server", server.url, "show", job["id"]], capture_output=True, text=True, timeout=60)
+    shown = subprocess.run(
+        [MORPHID, "jobs", "--server", server.url, "show", job["id"]], capture_output=True, text=True, timeout=60
+    )
     assert f"job {job['id']} (identify) succeeded" in shown.stdout
     assert "identified 1 robots" in shown.stdout and "exact 1.000" in shown.stdout
     table = pq.read_table(server.home / job["result"]["results"])
@@ -83,7 +88,6 @@ def test_bad_identify_jobs_are_422_naming_the_problem(server, dataset_id, spec, 
 def test_a_classifier_becomes_a_prior_the_identifier_accepts(server, dataset_id):
     """The prior path without a trained model: an untrained classifier's heads as log-probabilities."""
     import numpy as np
-
     from morphid.schemas.dataset_format import column_array
     from morphid.services.identify_task import RAW_COLUMNS, _prior
     from morphid.trainer.models import build_model

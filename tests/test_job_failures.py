@@ -8,13 +8,13 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import pyarrow.parquet as pq
 import pytest
-
 from morphid.schemas.jobs import JobState
 from morphid.services.client import Client
 from morphid.services.dispatcher import discard_output
 from morphid.services.settings import Settings
 from morphid.services.store import JobStore
 from morphid.trainer.dataset import Dataset
+
 from tests.server import Server
 
 TOKEN = "failure-token"
@@ -35,13 +35,22 @@ def client(server):
 
 
 def _generate(dataset_id: str, robots: int = 1, seed: int = 3) -> dict:
-    return {"kind": "generate", "robots": robots, "seed": seed, "shard_size": 1, "dataset_id": dataset_id, "babbling": BABBLING}
+    return {
+        "kind": "generate",
+        "robots": robots,
+        "seed": seed,
+        "shard_size": 1,
+        "dataset_id": dataset_id,
+        "babbling": BABBLING,
+    }
 
 
 def _shards(server, job_id: str) -> list[tuple[int, str, int]]:
     """(index, state, attempts) of the job's shards, read from the coordinator's SQLite file."""
     with sqlite3.connect(f"file:{server.home / 'jobs.db'}?mode=ro", uri=True) as db:
-        return db.execute('SELECT "index", state, attempts FROM shards WHERE job_id = ? ORDER BY "index"', (job_id,)).fetchall()
+        return db.execute(
+            'SELECT "index", state, attempts FROM shards WHERE job_id = ? ORDER BY "index"', (job_id,)
+        ).fetchall()
 
 
 def _files(root) -> dict[str, tuple[int, int]]:
@@ -146,7 +155,10 @@ def test_a_failed_shard_stops_the_jobs_other_shards(server, client):
     job = client.submit({"kind": "identify", "dataset_id": "victim"})
     final = client.wait(job["id"], timeout_s=300, poll_s=0.2)
     assert final["state"] == "failed" and final["error"].startswith("shard 1: "), final
-    assert "ShardIntegrityError" in final["error"] and "(datasets/victim/data/shard-00001.parquet is corrupted" in final["error"]
+    assert (
+        "ShardIntegrityError" in final["error"]
+        and "(datasets/victim/data/shard-00001.parquet is corrupted" in final["error"]
+    )
     assert str(server.home) not in final["error"] and "/tmp" not in final["error"]
     states = dict((index, state) for index, state, _ in _shards(server, job["id"]))
     assert states == {0: "queued", 1: "queued"}, states  # shard 0 was stopped mid-run, waiting for a retry

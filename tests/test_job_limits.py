@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pytest
 from fastapi import HTTPException
-
 from morphid.schemas.generation import GenerateSpec, plan_shards
 from morphid.schemas.jobs import GenerateJob
 from morphid.services.api.jobs import _check_limits

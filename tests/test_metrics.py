@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from morphid.schemas.morphology import LEG_PAIRS, joint_distance
 from morphid.trainer.metrics import Metrics, combine_windows, leg_confusion, robot_probabilities, score
 from morphid.trainer.splits import held_out, split_robots
@@ -16,18 +15,22 @@ def test_circular_joint_distance():
 
 def test_metrics_on_hand_made_predictions():
     swapped = LEG_PAIRS.index(tuple(reversed(LEG_PAIRS[0])))  # (7, 6): same faces, legs 1 and 2 swapped
-    true = np.array([
-        [0, 0, 0, 0, 0, 0, 0],
-        [0, 1, 2, 3, 4, 5, 6],
-        [1, 11, 11, 11, 11, 11, 11],
-        [2, 5, 5, 5, 5, 5, 5],
-    ])
-    predicted = np.array([
-        [0, 0, 0, 0, 0, 0, 0],  # exact
-        [swapped, 1, 2, 3, 4, 5, 0],  # leg swapped, joint 6 off by 6 (the maximum)
-        [1, 0, 11, 11, 11, 11, 11],  # joint 1: 0 vs 11 is 1 step
-        [3, 5, 5, 5, 5, 5, 5],  # wrong leg pattern, different faces
-    ])
+    true = np.array(
+        [
+            [0, 0, 0, 0, 0, 0, 0],
+            [0, 1, 2, 3, 4, 5, 6],
+            [1, 11, 11, 11, 11, 11, 11],
+            [2, 5, 5, 5, 5, 5, 5],
+        ]
+    )
+    predicted = np.array(
+        [
+            [0, 0, 0, 0, 0, 0, 0],  # exact
+            [swapped, 1, 2, 3, 4, 5, 0],  # leg swapped, joint 6 off by 6 (the maximum)
+            [1, 0, 11, 11, 11, 11, 11],  # joint 1: 0 vs 11 is 1 step
+            [3, 5, 5, 5, 5, 5, 5],  # wrong leg pattern, different faces
+        ]
+    )
     m = score(predicted, true)
     assert m.count == 4
     assert m.leg_acc == pytest.approx(2 / 4)
@@ -83,7 +86,7 @@ def test_split_is_by_code_deterministic_and_disjoint():
     assert split.train | split.val | split.test == set(codes)
     assert split_robots(codes, seed=6, test_fraction=0.2, val_fraction=0.1).test != split.test
     assert held_out(codes, split) == split.test
-    assert held_out(["new"] + codes, split) == split.test | {"new"}
+    assert held_out(["new", *codes], split) == split.test | {"new"}
 
 
 def test_a_split_needs_three_robots():

@@ -1,15 +1,15 @@
 """The job database's Alembic migrations: a database made by an earlier morphid upgrades
 in place, on a real SQLite file, and `morphid serve` does it at start."""
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import httpx
 import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-
 from morphid.services import migrations
 from morphid.services.store import Base
+
 from tests.server import Server
 
 TOKEN = "migration-token"
@@ -22,13 +22,28 @@ def _engine(path):
 def _insert_job(engine, job_id: str, seq: int, state: str, dataset_id: str) -> None:
     """A generate job as the 0002 schema stored it (no ORM: the models are today's)."""
     jobs = sa.Table("jobs", sa.MetaData(), autoload_with=engine)
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     with engine.begin() as connection:
-        connection.execute(jobs.insert().values(
-            id=job_id, seq=seq, kind="generate", state=state, spec={"kind": "generate", "robots": 1, "seed": seq},
-            spec_hash="0" * 64, dataset_id=dataset_id, created_at=now, finished_at=now if state == "succeeded" else None,
-            shards_total=0, shards_done=0, robots_total=0, robots_done=0, cancel_requested=False,
-            epochs_done=0, epochs_total=0))
+        connection.execute(
+            jobs.insert().values(
+                id=job_id,
+                seq=seq,
+                kind="generate",
+                state=state,
+                spec={"kind": "generate", "robots": 1, "seed": seq},
+                spec_hash="0" * 64,
+                dataset_id=dataset_id,
+                created_at=now,
+                finished_at=now if state == "succeeded" else None,
+                shards_total=0,
+                shards_done=0,
+                robots_total=0,
+                robots_done=0,
+                cancel_requested=False,
+                epochs_done=0,
+                epochs_total=0,
+            )
+        )
 
 
 def test_migrations_build_the_schema_the_models_describe(tmp_path):
@@ -71,10 +86,18 @@ def test_serve_upgrades_a_previous_database_and_its_jobs_survive(tmp_path):
         first = httpx.get(f"{server.url}/v1/jobs/00000000-0000-4000-8000-000000000001").json()
         assert first["state"] == "succeeded" and first["spec"]["seed"] == 1
         duplicate = httpx.get(f"{server.url}/v1/jobs/00000000-0000-4000-8000-000000000002").json()
-        assert duplicate["state"] == "cancelled" and "00000000-0000-4000-8000-000000000001 owns dataset 'legacy'" in duplicate["error"]
-        claim = httpx.post(f"{server.url}/v1/jobs", json={"kind": "generate", "robots": 1, "dataset_id": "legacy"},
-                           headers={"Authorization": f"Bearer {TOKEN}"})
-        assert claim.status_code == 409 and "legacy" in claim.text and "00000000-0000-4000-8000-000000000001" in claim.text
+        assert (
+            duplicate["state"] == "cancelled"
+            and "00000000-0000-4000-8000-000000000001 owns dataset 'legacy'" in duplicate["error"]
+        )
+        claim = httpx.post(
+            f"{server.url}/v1/jobs",
+            json={"kind": "generate", "robots": 1, "dataset_id": "legacy"},
+            headers={"Authorization": f"Bearer {TOKEN}"},
+        )
+        assert (
+            claim.status_code == 409 and "legacy" in claim.text and "00000000-0000-4000-8000-000000000001" in claim.text
+        )
         assert committed.exists()
     finally:
         server.stop()

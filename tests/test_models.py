@@ -3,10 +3,8 @@
 import numpy as np
 import pytest
 import torch
-
 from morphid.schemas.constants import NUM_JOINT_CODES, NUM_LEG_CLASSES, RELEASE_WIDTH
-from morphid.schemas.features import NUM_INPUTS
-from morphid.schemas.features import XYZ_COLUMNS
+from morphid.schemas.features import NUM_INPUTS, XYZ_COLUMNS
 from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, build_model
 from morphid.trainer.steps import morphology_loss, train_epoch, validate_epoch
 
@@ -70,7 +68,9 @@ def test_loss_weights_leg_and_joint_heads():
     logits = tuple(torch.randn(6, size) for size in EXPECTED_SIZES)
     labels = torch.stack([torch.randint(size, (6,)) for size in EXPECTED_SIZES], dim=1)
     leg = torch.nn.functional.cross_entropy(logits[0], labels[:, 0])
-    joints = torch.stack([torch.nn.functional.cross_entropy(x, labels[:, h + 1]) for h, x in enumerate(logits[1:])]).mean()
+    joints = torch.stack(
+        [torch.nn.functional.cross_entropy(x, labels[:, h + 1]) for h, x in enumerate(logits[1:])]
+    ).mean()
     torch.testing.assert_close(morphology_loss(logits, labels, 1.0), leg)
     torch.testing.assert_close(morphology_loss(logits, labels, 0.75), 0.75 * leg + 0.25 * joints)
 
@@ -87,8 +87,15 @@ def test_a_few_steps_lower_the_loss_in_fp32_and_bf16(name, bf16):
     device = torch.device("cpu")
     before = validate_epoch(model, batches, leg_weight=0.75, device=device, bf16=bf16).loss
     for _ in range(15):
-        totals = train_epoch(model, batches, optimizer, leg_weight=0.75, gradient_clip=ARCHITECTURES[name].gradient_clip,
-                             device=device, bf16=bf16)
+        totals = train_epoch(
+            model,
+            batches,
+            optimizer,
+            leg_weight=0.75,
+            gradient_clip=ARCHITECTURES[name].gradient_clip,
+            device=device,
+            bf16=bf16,
+        )
     after = validate_epoch(model, batches, leg_weight=0.75, device=device, bf16=bf16).loss
     assert totals.count == 16 and np.isfinite(after) and after < before
 
@@ -96,8 +103,14 @@ def test_a_few_steps_lower_the_loss_in_fp32_and_bf16(name, bf16):
 def test_single_window_batches_are_skipped():
     model = _model("om", window=32)
     x, y = torch.randn(1, 32, NUM_INPUTS), torch.zeros(1, 7, dtype=torch.int64)
-    totals = train_epoch(model, [(x, y)], torch.optim.Adam(model.parameters()), leg_weight=0.75,
-                         gradient_clip=None, device=torch.device("cpu"))
+    totals = train_epoch(
+        model,
+        [(x, y)],
+        torch.optim.Adam(model.parameters()),
+        leg_weight=0.75,
+        gradient_clip=None,
+        device=torch.device("cpu"),
+    )
     assert totals.count == 0
 
 

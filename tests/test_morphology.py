@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 from morphid.schemas.morphology import (
     FAMILY_SIZE,
     LEG_PAIRS,

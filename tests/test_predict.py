@@ -8,7 +8,6 @@ import math
 import httpx
 import numpy as np
 import pytest
-
 from morphid.schemas.features import euler_from_quaternion
 from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main
@@ -18,6 +17,7 @@ from morphid.trainer.dataset import Dataset
 from morphid.trainer.predict import Predictor
 from morphid.trainer.training import run_training
 from morphid.workers.generate import run_generation
+
 from tests.server import Server
 
 SPEC = GenerateSpec(robots=8, seed=11, shard_size=4, babbling={"trials": 4, "steps": 2})
@@ -29,8 +29,19 @@ def served(ray_local, tmp_path_factory):
     run_generation(SPEC, str(home / "datasets" / "tiny"), "tiny")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("RAY_TRAIN_HEALTH_CHECK_INTERVAL_S", "0.1")
-        model = run_training(TrainConfig(dataset=str(home / "datasets" / "tiny"), registry=str(home / "models"), name="tiny-om",
-                                         epochs=40, width=32, batch_size=8, learning_rate=3e-3, patience=None, restore_best=False))
+        model = run_training(
+            TrainConfig(
+                dataset=str(home / "datasets" / "tiny"),
+                registry=str(home / "models"),
+                name="tiny-om",
+                epochs=40,
+                width=32,
+                batch_size=8,
+                learning_rate=3e-3,
+                patience=None,
+                restore_best=False,
+            )
+        )
     server = Server(home).start()
     yield server, model, Dataset.open(home / "datasets" / "tiny")
     server.stop()
@@ -45,10 +56,19 @@ def test_raw_recording_predicts_what_the_trainer_predicts_offline(served):
     offline = Predictor.load(model.path)
     for code in sorted(model.split().test):
         trials = robot_trials(dataset, code)
-        answer = _post(server, "/v1/models/tiny-om/predict", {**recording_json(trials), "top_k": 3, "include_urdf": True, "include_latent": True})
+        answer = _post(
+            server,
+            "/v1/models/tiny-om/predict",
+            {**recording_json(trials), "top_k": 3, "include_urdf": True, "include_latent": True},
+        )
         assert answer.status_code == 200, answer.text
         body = answer.json()
-        assert body["code"] == offline.predict_trials(*(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))).code
+        assert (
+            body["code"]
+            == offline.predict_trials(
+                *(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))
+            ).code
+        )
         assert body["windows"] == 4 and body["version"] == model.version
         assert len(body["joints"]) == 6 and len(body["leg"]["top_k"]) == 3
         assert body["leg"]["top_k"][0]["probability"] >= body["leg"]["top_k"][1]["probability"]
@@ -76,7 +96,12 @@ def _identified_training_robot(model, dataset):
     offline = Predictor.load(model.path)
     for code in sorted(model.split().train):
         trials = robot_trials(dataset, code)
-        if offline.predict_trials(*(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))).code == code:
+        if (
+            offline.predict_trials(
+                *(trials[k] for k in ("targets", "base_position", "base_orientation", "joint_positions"))
+            ).code
+            == code
+        ):
             return code, trials
     pytest.fail("the tiny model identifies none of its training robots")
 
@@ -104,7 +129,13 @@ def test_verify_says_same_for_the_true_code_and_flags_a_changed_joint(served):
         (lambda b: b["trials"][0].update(base_euler=[[0, 0, 0]] * 33), "exactly one of base_orientation"),
         (lambda b: b.update(features=[[[0.0] * 30] * 32]), "exactly one of trials or features"),
         (lambda b: b.update(trials=[]), "no trial"),
-        (lambda b: b.update(trials=[{"targets": [[0]], "base_position": [[0]], "base_orientation": [[0]], "joint_positions": [[0]]}] * 101), "at most 100"),
+        (
+            lambda b: b.update(
+                trials=[{"targets": [[0]], "base_position": [[0]], "base_orientation": [[0]], "joint_positions": [[0]]}]
+                * 101
+            ),
+            "at most 100",
+        ),
         (lambda b: b.update(trials=None, features=[[[0.0] * 29] * 32]), "(K, T, 30)"),
         (lambda b: b.update(trials=None, features=[[[0.0] * 30] * 16]), "windows of 32 sub-steps"),
         (lambda b: b.update(colour="red"), "colour"),
@@ -115,7 +146,12 @@ def test_malformed_inputs_get_4xx_naming_the_problem(served, mutate, fragment):
     server, model, dataset = served
     body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
     mutate(body)
-    response = httpx.post(f"{server.url}/v1/models/tiny-om/predict", content=json.dumps(body), headers={"Content-Type": "application/json"}, timeout=60)
+    response = httpx.post(
+        f"{server.url}/v1/models/tiny-om/predict",
+        content=json.dumps(body),
+        headers={"Content-Type": "application/json"},
+        timeout=60,
+    )
     assert 400 <= response.status_code < 500, response.text
     assert fragment in response.text
 
@@ -149,7 +185,7 @@ def test_fifty_concurrent_requests_all_succeed(served):
 
 
 def test_predict_cli_reads_parquet_rows_and_json(served, tmp_path, capsys):
-    server, model, dataset = served
+    server, _model, dataset = served
     shard = dataset.shard_paths()[0]
     assert main(["predict", "--model", "tiny-om", "--home", str(server.home), shard]) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
@@ -170,8 +206,13 @@ def test_train_job_through_the_api_registers_a_new_version(served):
     from morphid.services.client import Client
 
     client = Client(server.url)
-    job = client.submit({"kind": "train", "dataset_id": "tiny",
-                         "training": {"name": "tiny-om", "epochs": 2, "width": 16, "batch_size": 8, "patience": None}})
+    job = client.submit(
+        {
+            "kind": "train",
+            "dataset_id": "tiny",
+            "training": {"name": "tiny-om", "epochs": 2, "width": 16, "batch_size": 8, "patience": None},
+        }
+    )
     final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
     assert final["state"] == "succeeded", final
     assert final["progress"]["epochs_total"] == 2 and final["progress"]["epochs_done"] == 2
@@ -191,16 +232,24 @@ def _arrow(trials: dict) -> bytes:
 def _post_arrow(server, body: bytes, params=None, model="tiny-om"):
     from morphid.schemas.recording_arrow import ARROW_STREAM
 
-    return httpx.post(f"{server.url}/v1/models/{model}/predict", content=body, params=params,
-                      headers={"Content-Type": ARROW_STREAM}, timeout=60)
+    return httpx.post(
+        f"{server.url}/v1/models/{model}/predict",
+        content=body,
+        params=params,
+        headers={"Content-Type": ARROW_STREAM},
+        timeout=60,
+    )
 
 
 def test_an_arrow_body_gets_the_json_answer_with_its_options_in_the_query(served):
     server, model, dataset = served
     code = sorted(model.split().test)[0]
     trials = robot_trials(dataset, code)
-    by_json = _post(server, "/v1/models/tiny-om/predict", {**recording_json(trials), "top_k": 2, "include_latent": True,
-                                                           "version": model.version}).json()
+    by_json = _post(
+        server,
+        "/v1/models/tiny-om/predict",
+        {**recording_json(trials), "top_k": 2, "include_latent": True, "version": model.version},
+    ).json()
     response = _post_arrow(server, _arrow(trials), {"top_k": 2, "include_latent": "true", "version": model.version})
     assert response.status_code == 200, response.text
     by_arrow = response.json()
@@ -255,7 +304,11 @@ def _nan(array: np.ndarray) -> np.ndarray:
         (lambda t: _arrow(_with(t, joint_positions=None)), 422, "missing columns ['joint_positions']"),
         (lambda t: _arrow(_with(t, base_euler=np.zeros((4, 33, 3)))), 422, "exactly one of base_orientation"),
         (lambda t: _arrow(_with(t, targets=t["targets"][:, :16])), 422, "column targets holds 192 numbers per trial"),
-        (lambda t: _arrow(_with(t, base_position=_nan(t["base_position"]))), 422, "base_position contains NaN or inf (first in trial 1, row 5, column 2)"),
+        (
+            lambda t: _arrow(_with(t, base_position=_nan(t["base_position"]))),
+            422,
+            "base_position contains NaN or inf (first in trial 1, row 5, column 2)",
+        ),
         (lambda t: _arrow({k: np.repeat(v[:1], 101, axis=0) for k, v in t.items()}), 422, "at most 100 trials"),
         (lambda t: _compressed(t, 5000), 422, "at most 100 trials"),
         (lambda t: _arrow(t) + bytes(1_000_000), 413, "over this server's limit"),
@@ -271,7 +324,9 @@ def test_malformed_arrow_bodies_get_4xx_naming_the_problem(served, body, status,
 def test_other_content_types_and_json_with_query_options_are_refused(served):
     server, model, dataset = served
     body = recording_json(robot_trials(dataset, sorted(model.split().test)[0]))
-    text = httpx.post(f"{server.url}/v1/models/tiny-om/predict", content=json.dumps(body), headers={"Content-Type": "text/plain"})
+    text = httpx.post(
+        f"{server.url}/v1/models/tiny-om/predict", content=json.dumps(body), headers={"Content-Type": "text/plain"}
+    )
     assert text.status_code == 415 and "application/vnd.apache.arrow.stream" in text.text
     query = httpx.post(f"{server.url}/v1/models/tiny-om/predict", params={"top_k": 2}, json=body, timeout=60)
     assert query.status_code == 422 and "top_k" in query.text and "Arrow body" in query.text
@@ -302,7 +357,9 @@ def test_predict_cli_asks_a_server_with_arrow(served, capsys):
     here = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert main(["predict", "--model", reference, "--server", server.url, "--top-k", "2", shard]) == 0
     remote = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    assert [r["code"] for r in remote] == [h["code"] for h in here] and [r["true_code"] for r in remote] == [h["true_code"] for h in here]
+    assert [r["code"] for r in remote] == [h["code"] for h in here] and [r["true_code"] for r in remote] == [
+        h["true_code"] for h in here
+    ]
     assert all(len(r["leg"]["top_k"]) == 2 for r in remote)
     assert main(["predict", "--model", "missing", "--server", server.url, shard]) == 2
     assert "HTTP 404" in capsys.readouterr().err
@@ -316,4 +373,9 @@ def test_openapi_documents_both_predict_bodies(served):
     json_schema = content["application/json"]["schema"]
     assert {"trials", "features", "top_k"} <= set(json_schema["properties"]) and "$ref" not in json.dumps(json_schema)
     assert "targets" in content["application/vnd.apache.arrow.stream"]["schema"]["description"]
-    assert {p["name"] for p in operation["parameters"] if p["in"] == "query"} == {"version", "top_k", "include_urdf", "include_latent"}
+    assert {p["name"] for p in operation["parameters"] if p["in"] == "query"} == {
+        "version",
+        "top_k",
+        "include_urdf",
+        "include_latent",
+    }

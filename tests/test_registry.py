@@ -2,14 +2,12 @@
 exactly as they were saved."""
 
 import threading
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
 import torch
-
-from morphid.schemas.features import NUM_INPUTS
-from morphid.schemas.features import FEATURE_NAMES
+from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
 from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS, RobotCode
 from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, build_model
 from morphid.trainer.predict import Predictor, save_weights
@@ -33,17 +31,31 @@ MEAN, STD = np.linspace(-1, 1, NUM_INPUTS), np.linspace(0.5, 2, NUM_INPUTS)
 
 def _card(name: str, version: int, architecture: str = "om", width: int = 16) -> ModelCard:
     return ModelCard(
-        name=name, version=version, created_at=datetime.now(timezone.utc), package_version="test",
-        architecture=ArchitectureCard(name=architecture, label=ARCHITECTURES[architecture].label, width=width,
-                                      window=WINDOW, dropout=0.3, columns=list(ARCHITECTURES[architecture].columns)),
+        name=name,
+        version=version,
+        created_at=datetime.now(UTC),
+        package_version="test",
+        architecture=ArchitectureCard(
+            name=architecture,
+            label=ARCHITECTURES[architecture].label,
+            width=width,
+            window=WINDOW,
+            dropout=0.3,
+            columns=list(ARCHITECTURES[architecture].columns),
+        ),
         features=FeatureCard(names=list(FEATURE_NAMES), window=WINDOW, steps=2, substeps_per_step=16),
         normalisation=NormalisationCard(mean=list(MEAN), std=list(STD), count=1),
-        labels=LabelCard(heads=list(HEAD_NAMES), head_sizes=list(HEAD_SIZES), leg_pairs=list(LEG_PAIRS),
-                         unordered_leg_pairs=list(UNORDERED_LEG_PAIRS)),
+        labels=LabelCard(
+            heads=list(HEAD_NAMES),
+            head_sizes=list(HEAD_SIZES),
+            leg_pairs=list(LEG_PAIRS),
+            unordered_leg_pairs=list(UNORDERED_LEG_PAIRS),
+        ),
         dataset=DatasetRef(id="d", sha256="0" * 64, root="/nowhere", robots=3, trials=3),
         split=SplitCard(seed=0, test_fraction=0.2, val_fraction=0.1, robots={"train": 1, "val": 1, "test": 1}),
-        training=TrainingCard(config={}, epochs_run=1, best_epoch=1, best_val_loss=1.0, stopped_early=False,
-                              resumed_at=[], seconds=0.0),
+        training=TrainingCard(
+            config={}, epochs_run=1, best_epoch=1, best_val_loss=1.0, stopped_early=False, resumed_at=[], seconds=0.0
+        ),
         metrics={},
     )
 
@@ -63,6 +75,7 @@ def _writer(model, architecture="om"):
     def write(folder, version):
         save_weights(model, folder)
         return _card("m", version, architecture)
+
     return write
 
 

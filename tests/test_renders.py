@@ -4,12 +4,17 @@ one render per code however many ask, kept within a byte budget."""
 import asyncio
 
 import pytest
-
 from morphid.schemas.morphology import RobotCode
 from morphid.services.renders import Renders, RendersBusy
 
-STANDING = [RobotCode.parse(c) for c in ("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1", "6_2_4_6_15_0_11_1_19_0_1_11_9_10_8_6",
-                                         "11_0_9_6_15_6_0_2_19_6_0_10_13_0_3_6")]
+STANDING = [
+    RobotCode.parse(c)
+    for c in (
+        "10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1",
+        "6_2_4_6_15_0_11_1_19_0_1_11_9_10_8_6",
+        "11_0_9_6_15_6_0_2_19_6_0_10_13_0_3_6",
+    )
+]
 
 
 def test_renders_are_bounded_shared_and_cached(ray_local):

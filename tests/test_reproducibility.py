@@ -6,7 +6,6 @@ order rarely changes and the test would prove little)."""
 import numpy as np
 import pytest
 import torch
-
 from morphid.schemas.generation import GenerateSpec
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import split_datasets
@@ -49,8 +48,18 @@ def test_same_dataset_config_and_seed_train_the_same_model(blocks, tmp_path):
     with dropout, training noise and mirroring on (all three draw from torch's RNG)."""
     runs = []
     for name in ("a", "b"):
-        config = TrainConfig(dataset=blocks.root, registry=str(tmp_path / name), epochs=3, batch_size=8,
-                             learning_rate=3e-3, width=16, dropout=0.3, noise_std=0.1, mirror=True, patience=None)
+        config = TrainConfig(
+            dataset=blocks.root,
+            registry=str(tmp_path / name),
+            epochs=3,
+            batch_size=8,
+            learning_rate=3e-3,
+            width=16,
+            dropout=0.3,
+            noise_std=0.1,
+            mirror=True,
+            patience=None,
+        )
         runs.append(run_training(config))
     a, b = (torch.load(r.path / "weights.pt", weights_only=True) for r in runs)
     assert a.keys() == b.keys()

@@ -1,9 +1,9 @@
 import json
+from pathlib import Path
 
 import numpy as np
-from PIL import Image
-
 from morphid.services.cli import main
+from PIL import Image
 
 PAPER_EXAMPLE = "10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1"
 
@@ -29,7 +29,7 @@ def test_sample_prints_json_lines(capsys):
 def test_urdf_command_writes_a_file(tmp_path, capsys):
     assert main(["robot", "urdf", PAPER_EXAMPLE, "-o", str(tmp_path)]) == 0
     path = capsys.readouterr().out.strip()
-    assert path.endswith(".urdf") and "<robot" in open(path).read()
+    assert path.endswith(".urdf") and "<robot" in Path(path).read_text()
 
 
 def test_render_writes_a_readable_picture(tmp_path, capsys):

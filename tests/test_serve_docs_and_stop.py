@@ -19,7 +19,6 @@ from tests.server import MORPHID, module_server  # noqa: F401 (the module's `ser
 TINY = {"kind": "generate", "robots": 2, "seed": 7, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
 
 
-
 @pytest.mark.parametrize("page", ["/docs", "/redoc"])
 def test_docs_pages_load_only_files_the_server_serves(server, page):
     html = httpx.get(f"{server.url}{page}").text

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import httpx
 import pytest
-
 from morphid.services.client import ApiError, Client
 from morphid.trainer.dataset import Dataset
+
 from tests.server import Server, free_port
 
 TOKEN = "test-token"
@@ -62,7 +62,9 @@ def test_generate_job_runs_to_success_and_the_dataset_reads(server, client):
 def test_an_empty_idempotency_key_is_refused_and_times_keep_their_zone(server):
     headers = {"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": ""}
     assert httpx.post(f"{server.url}/v1/jobs", json=TINY, headers=headers).status_code == 422
-    job = httpx.post(f"{server.url}/v1/jobs", json={**TINY, "seed": 77}, headers={"Authorization": f"Bearer {TOKEN}"}).json()
+    job = httpx.post(
+        f"{server.url}/v1/jobs", json={**TINY, "seed": 77}, headers={"Authorization": f"Bearer {TOKEN}"}
+    ).json()
     again = httpx.get(f"{server.url}/v1/jobs/{job['id']}").json()
     assert again["created_at"] == job["created_at"] and again["created_at"].endswith(("Z", "+00:00"))
 
@@ -70,9 +72,15 @@ def test_an_empty_idempotency_key_is_refused_and_times_keep_their_zone(server):
 def test_idempotency_key(server, client):
     spec = {**TINY, "seed": 6}
     first = client.submit(spec, idempotency_key="abc")
-    again = httpx.post(f"{server.url}/v1/jobs", json=spec, headers={"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "abc"})
+    again = httpx.post(
+        f"{server.url}/v1/jobs", json=spec, headers={"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "abc"}
+    )
     assert again.status_code == 200 and again.json()["id"] == first["id"]
-    other = httpx.post(f"{server.url}/v1/jobs", json={**spec, "seed": 7}, headers={"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "abc"})
+    other = httpx.post(
+        f"{server.url}/v1/jobs",
+        json={**spec, "seed": 7},
+        headers={"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "abc"},
+    )
     assert other.status_code == 409 and "different body" in other.json()["detail"]
     client.cancel(first["id"])
 
@@ -113,7 +121,11 @@ def test_bad_bodies_get_4xx_naming_the_field(server, body, status, field):
 
 def test_oversized_body_is_413(server):
     huge = b'{"kind": "generate", "robots": 2, "pad": "' + b"x" * 2_000_000 + b'"}'
-    response = httpx.post(f"{server.url}/v1/jobs", content=huge, headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"})
+    response = httpx.post(
+        f"{server.url}/v1/jobs",
+        content=huge,
+        headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"},
+    )
     assert response.status_code == 413 and "limit" in response.json()["detail"]
 
 
@@ -123,7 +135,9 @@ def test_bad_paths_are_4xx(server):
     assert httpx.get(f"{server.url}/v1/datasets/..%2F..%2Fetc").status_code in (404, 422)
     assert httpx.get(f"{server.url}/v1/datasets/Bad!Id").status_code == 422
     assert httpx.get(f"{server.url}/v1/jobs", params={"cursor": "zzz"}).status_code == 422
-    assert httpx.get(f"{server.url}/v1/jobs", params={"cursor": "OTk5OTk5OTk5OTk5OTk5OTk5OTk5OTk5OQ=="}).status_code == 422
+    assert (
+        httpx.get(f"{server.url}/v1/jobs", params={"cursor": "OTk5OTk5OTk5OTk5OTk5OTk5OTk5OTk5OQ=="}).status_code == 422
+    )
     bad = httpx.get(f"{server.url}/v1/robots/1_2_3/urdf")
     assert bad.status_code == 422 and "16 integers" in bad.text
 
@@ -146,7 +160,9 @@ def test_health_ready_metrics_docs(server):
 
 
 def test_cancel_stops_the_job_and_commits_nothing(server, client):
-    job = client.submit({"kind": "generate", "robots": 40, "seed": 8, "shard_size": 2, "babbling": {"trials": 2, "steps": 2}})
+    job = client.submit(
+        {"kind": "generate", "robots": 40, "seed": 8, "shard_size": 2, "babbling": {"trials": 2, "steps": 2}}
+    )
     _wait_for(lambda: client.job(job["id"])["state"] == "running")
     client.cancel(job["id"])
     final = client.wait(job["id"], timeout_s=60, poll_s=0.2)
@@ -175,7 +191,9 @@ def test_server_killed_mid_job_finishes_after_restart_with_every_robot_once(tmp_
     server = Server(tmp_path / "home").start()
     client = Client(server.url)
     try:
-        job = client.submit({"kind": "generate", "robots": 6, "seed": 9, "shard_size": 1, "babbling": {"trials": 2, "steps": 2}})
+        job = client.submit(
+            {"kind": "generate", "robots": 6, "seed": 9, "shard_size": 1, "babbling": {"trials": 2, "steps": 2}}
+        )
         _wait_for(lambda: 1 <= client.job(job["id"])["progress"]["shards_done"] < 6, timeout_s=300)
         server.kill()
         server.start()
@@ -205,7 +223,9 @@ def test_a_job_runs_on_the_two_node_cluster_and_uses_both_nodes(tmp_path):
     try:
         server.start()
         client = Client(server.url)
-        job = client.submit({"kind": "generate", "robots": 8, "seed": 2, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}})  # 8 short shards: both nodes get work even if one joins late
+        job = client.submit(
+            {"kind": "generate", "robots": 8, "seed": 2, "shard_size": 1, "babbling": {"trials": 1, "steps": 1}}
+        )  # 8 short shards: both nodes get work even if one joins late
         try:
             final = client.wait(job["id"], timeout_s=400, poll_s=0.5)
         except ApiError:

@@ -44,10 +44,14 @@ def _alive(pids: set[int]) -> set[int]:
 def test_sigterm_drains_and_exits_cleanly_with_its_ray(tmp_path):
     server = Server(tmp_path / "home").start()
     try:
-        job = httpx.post(f"{server.url}/v1/jobs", json={"kind": "generate", "robots": 6, "seed": 2, "shard_size": 1,
-                                                         "babbling": {"trials": 2, "steps": 2}}).json()
+        job = httpx.post(
+            f"{server.url}/v1/jobs",
+            json={"kind": "generate", "robots": 6, "seed": 2, "shard_size": 1, "babbling": {"trials": 2, "steps": 2}},
+        ).json()
         deadline = time.monotonic() + 120
-        while httpx.get(f"{server.url}/v1/jobs/{job['id']}").json()["state"] != "running" and time.monotonic() < deadline:
+        while (
+            httpx.get(f"{server.url}/v1/jobs/{job['id']}").json()["state"] != "running" and time.monotonic() < deadline
+        ):
             time.sleep(0.2)
         time.sleep(1)  # shards in flight: the dispatcher is busy with Ray
         ray_processes = _descendants(server.process.pid)

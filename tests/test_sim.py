@@ -2,7 +2,6 @@ import hashlib
 
 import numpy as np
 import pytest
-
 from morphid.schemas.constants import TOTAL_MASS_KG, UPRIGHT_LIMIT_RAD
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for

@@ -2,7 +2,6 @@
 
 import numpy as np
 import torch
-
 from morphid.schemas.constants import TARGET_SCALE_RAD
 from morphid.schemas.features import NUM_INPUTS
 from morphid.trainer.models import build_model
@@ -23,7 +22,7 @@ def test_tracking_error_is_measured_minus_commanded_angle_in_position_units():
     raw[..., POSITIONS] = TARGET_SCALE_RAD * raw[..., TARGETS] + error
     stats = MotionStatistics(STD, width=4, dropout=0.0).statistics(_standardised(raw))
     assert stats.shape == (2, STATISTICS_DIM)
-    error_std = stats[:, 9 + 12 + 12: 9 + 12 + 24].numpy()  # pose (9), rest (12), error mean (12), error std
+    error_std = stats[:, 9 + 12 + 12 : 9 + 12 + 24].numpy()  # pose (9), rest (12), error mean (12), error std
     expected = 0.1 / STD[POSITIONS][3]  # a 0/0.2 step's spread, in standardised position units
     np.testing.assert_allclose(error_std[0, 3], expected * np.sqrt(40 / 39), rtol=1e-4)
     np.testing.assert_allclose(np.delete(error_std[0], 3), 0.0, atol=1e-5)
@@ -36,7 +35,7 @@ def test_the_joint_velocity_twist_covariance_finds_a_coupled_joint():
     joint = POSITIONS.start + 4
     raw[0, :, 12] = np.diff(raw[0, :, joint], prepend=raw[0, 0, joint])  # dx follows joint 5's velocity
     stats = MotionStatistics(STD, width=4, dropout=0.0).statistics(_standardised(raw))[0].numpy()
-    velocity_dx = stats[MOMENT_DIM: MOMENT_DIM + 72].reshape(12, 6)[:, 0]  # joints x twist, the dx column
+    velocity_dx = stats[MOMENT_DIM : MOMENT_DIM + 72].reshape(12, 6)[:, 0]  # joints x twist, the dx column
     assert np.argmax(np.abs(velocity_dx)) == 4
     assert abs(velocity_dx[4]) > 10 * np.abs(np.delete(velocity_dx, 4)).max()
 

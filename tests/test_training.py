@@ -7,8 +7,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-from ray.train import TrainingFailedError
-
 from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main
 from morphid.services.gallery import GALLERY_FILE, gallery_hook, render_gallery
@@ -23,6 +21,7 @@ from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry
 from morphid.trainer.training import RUNS_DIR, CrashAfterEpoch, run_folder, run_training
 from morphid.workers.generate import run_generation
+from ray.train import TrainingFailedError
 
 SPEC = GenerateSpec(robots=8, seed=1, shard_size=4, babbling={"trials": 4, "steps": 2})
 # Ray Train's controller collects reports every 2 s by default, which would dominate
@@ -41,7 +40,9 @@ def tiny(ray_local, tmp_path_factory):
 
 
 def _config(dataset, registry, **overrides):
-    fields = dict(dataset=dataset.root, registry=str(registry), batch_size=8, learning_rate=3e-3, width=32, patience=None)
+    fields = dict(
+        dataset=dataset.root, registry=str(registry), batch_size=8, learning_rate=3e-3, width=32, patience=None
+    )
     return TrainConfig(**{**fields, **overrides})
 
 
@@ -70,8 +71,17 @@ def test_om_fits_its_training_robots(tiny, fitted):
 def test_registered_model_is_complete_and_reproduces_its_report(tiny, fitted):
     registered, _ = fitted
     files = {p.name for p in registered.path.iterdir()}
-    assert {"model.json", "weights.pt", "splits.json", "history.json", "report.json", "report.md",
-            "accuracy.png", "leg_confusion.png", "learning_curves.png"} <= files
+    assert {
+        "model.json",
+        "weights.pt",
+        "splits.json",
+        "history.json",
+        "report.json",
+        "report.md",
+        "accuracy.png",
+        "leg_confusion.png",
+        "learning_curves.png",
+    } <= files
     card = registered.card
     assert card.dataset.id == "tiny" and len(card.dataset.sha256) == 64 and card.architecture.window == 32
     assert card.split.robots == {"train": 5, "val": 1, "test": 2}
@@ -132,7 +142,9 @@ def test_train_state_early_stopping_and_round_trip(tmp_path):
         state.record({"epoch": epoch, "val_loss": val_loss}, {"w": torch.full((2,), float(epoch))}, {}, patience=2)
     assert state.stopped_early and state.best_epoch == 2 and state.finished(epochs=100)
     assert state.stop_reason(epochs=100) == "early_stopping" and state.stop_reason(epochs=4) == "epochs"
-    assert torch.equal(state.best_model["w"], torch.full((2,), 2.0)) and torch.equal(state.model["w"], torch.full((2,), 4.0))
+    assert torch.equal(state.best_model["w"], torch.full((2,), 2.0)) and torch.equal(
+        state.model["w"], torch.full((2,), 4.0)
+    )
     state.save(tmp_path)
     loaded = TrainState.load(tmp_path)
     assert loaded.history == state.history and torch.equal(loaded.best_model["w"], state.best_model["w"])
@@ -142,9 +154,25 @@ def test_evaluate_cli_writes_the_report(tiny, fitted, tmp_path, capsys):
     registered, _ = fitted
     registry = registered.path.parent.parent
     out = tmp_path / "report"
-    assert main(["evaluate", "--model", f"{registered.name}:{registered.version}", "--dataset", tiny.root,
-                 "--registry", str(registry), "--out", str(out)]) == 0
-    assert {"report.md", "report.json", "accuracy.png", "leg_confusion.png", "learning_curves.png"} <= {p.name for p in out.iterdir()}
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                f"{registered.name}:{registered.version}",
+                "--dataset",
+                tiny.root,
+                "--registry",
+                str(registry),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert {"report.md", "report.json", "accuracy.png", "leg_confusion.png", "learning_curves.png"} <= {
+        p.name for p in out.iterdir()
+    }
     assert "held-out robots" in capsys.readouterr().out
     assert main(["evaluate", "--model", "nothing", "--dataset", tiny.root, "--registry", str(registry)]) == 2
     assert main(["train", "--dataset", str(tmp_path / "none"), "--registry", str(registry)]) == 2
@@ -157,8 +185,30 @@ def test_train_cli_says_why_training_stopped(tiny, tmp_path, capsys):
     at the end, beside the training and held-out robots' accuracies, and so does the job's
     result."""
     registry = tmp_path / "registry"
-    assert main(["train", "--dataset", tiny.root, "--registry", str(registry), "--epochs", "40", "--patience", "1",
-                 "--width", "16", "--batch-size", "8", "--lr", "3e-3", "--gallery", "0"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--dataset",
+                tiny.root,
+                "--registry",
+                str(registry),
+                "--epochs",
+                "40",
+                "--patience",
+                "1",
+                "--width",
+                "16",
+                "--batch-size",
+                "8",
+                "--lr",
+                "3e-3",
+                "--gallery",
+                "0",
+            ]
+        )
+        == 0
+    )
     out, err = capsys.readouterr()
     registered = ModelRegistry(registry).get("om")
     training = registered.card.training
@@ -168,7 +218,12 @@ def test_train_cli_says_why_training_stopped(tiny, tmp_path, capsys):
     assert "om: stopped early (patience 1)" in err
     result = train_result(registered)
     assert (result["stopped"], result["epochs_run"], result["epochs"], result["best_epoch"], result["patience"]) == (
-        "early_stopping", training.epochs_run, 40, training.best_epoch, 1)
+        "early_stopping",
+        training.epochs_run,
+        40,
+        training.best_epoch,
+        1,
+    )
     assert result["train_metrics"]["count"] == 5 and result["metrics"]["count"] == 2
     assert result["stop_summary"] in out
 
@@ -184,7 +239,12 @@ def test_train_state_can_follow_an_accuracy_that_rises_while_the_loss_turns_up()
     state = TrainState()
     history = [(3.0, 0.10), (2.0, 0.20), (2.4, 0.30), (2.6, 0.28), (2.8, 0.29)]
     for epoch, (val_loss, tot_acc) in enumerate(history, start=1):
-        state.record({"epoch": epoch, "val_loss": val_loss, "val_tot_acc": tot_acc}, {"w": torch.full((1,), float(epoch))},
-                     {}, patience=2, monitor="val_tot_acc")
+        state.record(
+            {"epoch": epoch, "val_loss": val_loss, "val_tot_acc": tot_acc},
+            {"w": torch.full((1,), float(epoch))},
+            {},
+            patience=2,
+            monitor="val_tot_acc",
+        )
     assert state.best_epoch == 3 and state.best_val_loss == 2.4 and state.stopped_early
     assert torch.equal(state.best_model["w"], torch.full((1,), 3.0))

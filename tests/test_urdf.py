@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 import yourdfpy
-
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.workers.urdf import joint_names, write_urdf
 
@@ -78,7 +77,10 @@ def test_mirrored_legs_at_equal_angles_have_x_mirrored_feet(robots):
 
 
 def test_files_are_content_addressed(tmp_path):
-    a, b = RobotCode.parse("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1"), RobotCode.parse("10_9_3_10_6_0_1_0_9_0_11_0_14_3_9_2")
+    a, b = (
+        RobotCode.parse("10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1"),
+        RobotCode.parse("10_9_3_10_6_0_1_0_9_0_11_0_14_3_9_2"),
+    )
     pa, pb = write_urdf(a, tmp_path), write_urdf(b, tmp_path)
     assert pa != pb
     assert write_urdf(a, tmp_path) == pa

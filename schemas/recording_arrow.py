@@ -1,0 +1,166 @@
+"""The predict endpoint's binary body: an Arrow IPC stream holding one row per trial.
+
+Its columns are the JSON recording's trial fields (`targets`, `base_position`, one of
+`base_orientation` or `base_euler`, `joint_positions`), each a fixed-size list of floats
+holding one trial's (rows, width) array flattened row by row: the layout of a dataset
+shard's columns, so a shard's recording columns can be sent as they are. Numbers travel
+as IEEE floats, so the server copies buffers instead of parsing ~5,000 decimal numbers
+per trial.
+
+The reader trusts nothing in the body: the schema is checked against the model's window
+before any batch is read, and each batch's row count is read from its header before
+pyarrow decompresses it, so a small compressed body cannot expand into gigabytes.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Mapping
+
+import numpy as np
+import pyarrow as pa
+from morphid.schemas.constants import NUM_JOINTS
+from morphid.schemas.dataset_format import SHAPE_KEY
+from morphid.schemas.features import EULER_DIM, POSITION_DIM, QUATERNION_DIM
+from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST
+
+ARROW_STREAM = "application/vnd.apache.arrow.stream"
+ORIENTATIONS = {"base_orientation": QUATERNION_DIM, "base_euler": EULER_DIM}  # one of them per body
+WIDTHS = {"targets": NUM_JOINTS, "base_position": POSITION_DIM, **ORIENTATIONS, "joint_positions": NUM_JOINTS}
+_RECORD_BATCH = 3  # MessageHeader.RecordBatch in Arrow's Message.fbs
+_FILE_MAGIC = b"ARROW1"  # how the IPC file format, not the stream, begins
+
+
+class ArrowBodyError(ValueError):
+    """An Arrow body that is not a recording; the message names what is wrong."""
+
+
+def trials_to_arrow(trials: Mapping[str, np.ndarray]) -> bytes:
+    """The Arrow body of trials given as (K, rows, width) arrays by column name."""
+    columns = {}
+    for name, array in trials.items():
+        values = np.ascontiguousarray(array, dtype=np.float32)
+        size = int(np.prod(values.shape[1:]))
+        list_type = pa.list_(pa.field("element", pa.float32(), nullable=False), size)
+        field = pa.field(name, list_type, nullable=False, metadata={SHAPE_KEY: json.dumps(list(values.shape[1:]))})
+        columns[field] = pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=list_type)
+    table = pa.Table.from_arrays(list(columns.values()), schema=pa.schema(list(columns)))
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return sink.getvalue().to_pybytes()
+
+
+def trials_from_arrow(body: bytes, window: int, max_trials: int = MAX_TRIALS_PER_REQUEST) -> dict[str, np.ndarray]:
+    """(K, rows, width) float32 arrays by column name of a body meant for a model that reads
+    `window` sub-steps; ArrowBodyError naming the problem otherwise."""
+    if not body:
+        raise ArrowBodyError("the body is empty")
+    if body.startswith(_FILE_MAGIC):
+        raise ArrowBodyError("the body is an Arrow IPC file; send the stream format (pyarrow.ipc.new_stream)")
+    try:
+        reader = pa.ipc.MessageReader.open_stream(pa.py_buffer(body))
+        schema = pa.ipc.read_schema(reader.read_next_message())
+    except (pa.ArrowException, OSError, StopIteration) as e:
+        raise ArrowBodyError(f"the body is not an Arrow IPC stream ({_reason(e)})") from None
+    _check_schema(schema, window)
+    batches, rows = [], 0
+    while (message := _next_message(reader)) is not None:
+        if message.type != "record batch":
+            raise ArrowBodyError(f"the stream holds a {message.type} message; a recording holds record batches only")
+        rows += _declared_rows(message.metadata.to_pybytes())
+        if rows > max_trials:
+            raise ArrowBodyError(f"at most {max_trials} trials per request, the stream holds more")
+        try:
+            batches.append(pa.ipc.read_record_batch(message, schema))
+        except (pa.ArrowException, OSError) as e:
+            raise ArrowBodyError(f"a record batch does not read ({_reason(e)})") from None
+    if rows == 0:
+        raise ArrowBodyError("the recording holds no trial")
+    table = pa.Table.from_batches(batches, schema)
+    return {name: _column(table, name, window) for name in schema.names}
+
+
+def _check_schema(schema: pa.Schema, window: int) -> None:
+    names = set(schema.names)
+    unknown = sorted(names - set(WIDTHS))
+    if unknown:
+        raise ArrowBodyError(f"unexpected columns {unknown}; a recording has {sorted(WIDTHS)}")
+    missing = sorted({"targets", "base_position", "joint_positions"} - names)
+    if missing:
+        raise ArrowBodyError(f"missing columns {missing}")
+    if len(names & set(ORIENTATIONS)) != 1:
+        raise ArrowBodyError("give exactly one of base_orientation (quaternion) or base_euler")
+    if len(names) != len(schema.names):
+        raise ArrowBodyError(f"a column appears twice: {schema.names}")
+    for field in schema:
+        rows = window if field.name == "targets" else window + 1
+        expected = pa.list_(pa.float32(), rows * WIDTHS[field.name])
+        if not (pa.types.is_fixed_size_list(field.type) and pa.types.is_floating(field.type.value_type)):
+            raise ArrowBodyError(
+                f"column {field.name} must be {expected} (each trial's ({rows}, {WIDTHS[field.name]}) "
+                f"array, row by row), got {field.type}"
+            )
+        if field.type.list_size != rows * WIDTHS[field.name]:
+            raise ArrowBodyError(
+                f"column {field.name} holds {field.type.list_size} numbers per trial; this model reads "
+                f"({rows}, {WIDTHS[field.name]}) = {rows * WIDTHS[field.name]}"
+            )
+
+
+def _column(table: pa.Table, name: str, window: int) -> np.ndarray:
+    column = table.column(name).combine_chunks()
+    if column.null_count or column.values.null_count:
+        raise ArrowBodyError(f"column {name} holds nulls")
+    values = column.flatten().to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
+    array = values.reshape(len(column), -1, WIDTHS[name])
+    bad = ~np.isfinite(array)
+    if bad.any():
+        trial, row, col = (int(i) for i in np.argwhere(bad)[0])
+        raise ArrowBodyError(f"column {name} contains NaN or inf (first in trial {trial}, row {row}, column {col})")
+    return array
+
+
+def _next_message(reader: pa.ipc.MessageReader) -> pa.ipc.Message | None:
+    try:
+        return reader.read_next_message()
+    except StopIteration:
+        return None
+    except (pa.ArrowException, OSError) as e:
+        raise ArrowBodyError(f"the stream breaks off ({_reason(e)})") from None
+
+
+def _declared_rows(metadata: bytes) -> int:
+    """RecordBatch.length from a message's flatbuffer header (Arrow's Message.fbs: Message
+    field 2 is the header, RecordBatch field 0 its length). pyarrow reads a batch only by
+    decompressing it whole, and the header is what says how big that would be."""
+
+    def field(table: int, index: int) -> int | None:
+        vtable = table - _unpack("<i", metadata, table)
+        slot = 4 + 2 * index
+        if slot >= _unpack("<H", metadata, vtable):
+            return None
+        offset = _unpack("<H", metadata, vtable + slot)
+        return table + offset if offset else None
+
+    root = _unpack("<I", metadata, 0)
+    kind, header = field(root, 1), field(root, 2)
+    if kind is None or header is None or _unpack("<B", metadata, kind) != _RECORD_BATCH:
+        raise ArrowBodyError("a record batch message without a record batch header")
+    batch = header + _unpack("<I", metadata, header)
+    length = field(batch, 0)
+    rows = 0 if length is None else _unpack("<q", metadata, length)
+    if rows < 0:
+        raise ArrowBodyError(f"a record batch declares {rows} rows")
+    return rows
+
+
+def _unpack(layout: str, data: bytes, offset: int) -> int:
+    if offset < 0 or offset + struct.calcsize(layout) > len(data):
+        raise ArrowBodyError("a record batch header points outside itself")
+    return struct.unpack_from(layout, data, offset)[0]
+
+
+def _reason(error: BaseException) -> str:
+    return str(error).strip() or "it ends before its schema"

@@ -1,0 +1,80 @@
+"""Recording bodies in two encodings: JSON, parsed with orjson, or an Arrow IPC stream.
+
+FastAPI's own body parsing knows JSON only and parses it with the standard library, which
+spends 1.2 ms on a single trial's ~5,000 numbers (orjson: 0.29); these endpoints read the raw body and
+parse it themselves, raising the errors FastAPI would, and document both encodings in
+the OpenAPI document with `openapi_body`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+import orjson
+from fastapi import HTTPException, Request, status
+from fastapi.exceptions import RequestValidationError
+from morphid.schemas.recording_arrow import ARROW_STREAM, WIDTHS
+from pydantic import BaseModel, ValidationError
+
+JSON = "application/json"
+_NOT_JSON_NUMBERS = (b"NaN", b"Infinity", b"-Infinity")
+Body = TypeVar("Body", bound=BaseModel)
+
+
+def is_arrow(request: Request, arrow_too: bool = True) -> bool:
+    """Whether the body is an Arrow stream (else JSON); 415 for any other content type."""
+    accepted = (JSON, ARROW_STREAM) if arrow_too else (JSON,)
+    media_type = request.headers.get("content-type", "").partition(";")[0].strip().lower()
+    if media_type not in accepted:
+        raise HTTPException(
+            status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+            f"Content-Type {media_type or '(none)'!r}: send {' or '.join(accepted)}",
+        )
+    return media_type == ARROW_STREAM
+
+
+def json_body(body: bytes, model: type[Body]) -> Body:
+    """The body as `model`, or the 422 FastAPI gives a body that is not JSON or not valid."""
+    try:
+        value = orjson.loads(body)
+    except orjson.JSONDecodeError as e:
+        hint = " (NaN and Infinity are not JSON numbers)" if body[e.pos :].startswith(_NOT_JSON_NUMBERS) else ""
+        raise RequestValidationError(
+            [{"type": "json_invalid", "loc": ["body", e.pos], "msg": f"JSON decode error: {e}{hint}", "input": {}}]
+        ) from None
+    try:
+        return model.model_validate(value)
+    except ValidationError as e:
+        raise RequestValidationError(
+            [{**error, "loc": ["body", *error["loc"]]} for error in e.errors(include_url=False)]
+        ) from None
+
+
+def openapi_body(model: type[BaseModel], arrow: str | None = None) -> dict[str, Any]:
+    """`openapi_extra` declaring the request body: `model` as JSON, and where `arrow` says
+    what it holds, an Arrow stream. The JSON schema is written out in place because
+    FastAPI lists in its components only the models it parses itself."""
+    schema = model.model_json_schema()
+    definitions = schema.pop("$defs", {})
+
+    def inline(node: Any) -> Any:
+        if isinstance(node, dict):
+            if "$ref" in node:
+                return inline(definitions[node["$ref"].rsplit("/", 1)[1]])
+            return {key: inline(value) for key, value in node.items()}
+        return [inline(value) for value in node] if isinstance(node, list) else node
+
+    content: dict[str, Any] = {JSON: {"schema": inline(schema)}}
+    if arrow is not None:
+        columns = ", ".join(f"{name} ({width} per row)" for name, width in WIDTHS.items())
+        content[ARROW_STREAM] = {
+            "schema": {
+                "type": "string",
+                "format": "binary",
+                "description": (
+                    f"{arrow} One row per trial; columns {columns}, each a fixed-size list of float32 holding the trial's "
+                    "array row by row (a dataset shard's layout), exactly one of base_orientation or base_euler."
+                ),
+            }
+        }
+    return {"requestBody": {"required": True, "content": content}}

@@ -1,0 +1,122 @@
+"""`morphid identify RECORDING`: the exact configuration, from a file, with no model.
+
+RECORDING is what `morphid predict` reads: a JSON request body, or Parquet trial rows
+grouped by robot. One JSON line per robot; `true_code` where the rows carry one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_REPLAY_SUBSTEPS
+from morphid.services.cli.errors import UsageError, validation_message
+from morphid.services.cli.predict import recording_requests
+
+
+def _ground(text: str) -> float | None:
+    if text == "unknown":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a height in m or 'unknown', got {text!r}") from None
+
+
+def _request(body: dict, args: argparse.Namespace):
+    from morphid.schemas.identify import IdentifyRequest
+
+    noise = {
+        "position_std_m": args.position_noise_m,
+        "orientation_std_rad": math.radians(args.orientation_noise_deg),
+        "joint_std_rad": math.radians(args.joint_noise_deg),
+    }
+    options = {
+        "noise": noise,
+        "ground_height_m": args.ground,
+        "max_replays": args.max_replays,
+        "replay_substeps": args.replay_substeps,
+        "model": args.model,
+    }
+    return IdentifyRequest(**{**body, **options})
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from morphid.services.cli.progress import progress_bar
+    from morphid.services.identification import model_prior, recording_trials
+    from morphid.services.prediction import ModelCache, RecordingError
+    from morphid.services.settings import Settings
+    from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
+    from morphid.workers.identify import identify
+    from morphid.workers.sim import PhysicsSession
+    from pydantic import ValidationError
+
+    try:
+        robots = recording_requests(args.recording)
+        requests = [(true_code, _request(body, args)) for true_code, body in robots]
+        predictor = None
+        if args.model:
+            name, _, version = args.model.partition(":")
+            cache = ModelCache(ModelRegistry((args.home or Settings().home) / "models"))
+            _, predictor = cache.get(name, int(version) if version else None)
+        work = [(true_code, request, recording_trials(request)) for true_code, request in requests]
+        priors = [model_prior(predictor, request) if predictor else None for _, request, _ in work]
+    except (ModelNotFoundError, RecordingError, ValueError) as e:
+        message = validation_message(e) if isinstance(e, ValidationError) else str(e).strip("'\"")
+        raise UsageError(message) from None
+    with PhysicsSession() as session:
+        for (true_code, request, trials), prior in progress_bar(
+            len(work), "robots", "identify", zip(work, priors), disable=len(work) < 2
+        ):
+            out = (
+                identify(session, trials, request.settings(), prior)
+                .response(len(trials), args.model)
+                .model_dump(exclude_none=True)
+            )
+            if true_code is not None:
+                out["true_code"] = true_code
+            print(json.dumps(out), flush=True)
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    p = commands.add_parser(
+        "identify", help="the exact configuration from a recording, no trained model (JSON or Parquet)"
+    )
+    p.add_argument(
+        "recording", type=Path, help="a predict request body (.json) or Parquet trial rows with a code column"
+    )
+    p.add_argument(
+        "--position-noise-m", type=float, default=0.0, help="std of the recorded base position, m (default 0)"
+    )
+    p.add_argument(
+        "--orientation-noise-deg", type=float, default=0.0, help="std of the recorded base orientation, deg (default 0)"
+    )
+    p.add_argument(
+        "--joint-noise-deg", type=float, default=0.0, help="std of the recorded joint angles, deg (default 0)"
+    )
+    p.add_argument(
+        "--ground",
+        type=_ground,
+        default=0.0,
+        help="ground height in the recording's frame, m, or 'unknown' (default 0)",
+    )
+    p.add_argument(
+        "--max-replays",
+        type=int,
+        default=DEFAULT_MAX_REPLAYS,
+        help=f"physics replays at most (default {DEFAULT_MAX_REPLAYS})",
+    )
+    p.add_argument(
+        "--replay-substeps",
+        type=int,
+        default=DEFAULT_REPLAY_SUBSTEPS,
+        help=f"sub-steps replayed (default {DEFAULT_REPLAY_SUBSTEPS})",
+    )
+    p.add_argument(
+        "--model", help="NAME or NAME:VERSION of a registered model whose probabilities order the candidates"
+    )
+    p.add_argument("--home", type=Path, help="MORPHID_HOME holding models/ (default: the setting)")
+    p.set_defaults(func=cmd_identify)

@@ -1,0 +1,116 @@
+"""The training data path: Parquet shards -> Ray Data -> one window (trial) per row.
+
+A window is one trial, (T, 33) model inputs (schemas.features.INPUT_NAMES) with its 7 labels; T = steps x 16 (160 for the
+paper's protocol). Features are computed once per split in Ray tasks and the result is
+materialised in the object store (spilling to disk when it is full), because every epoch
+reads each window again and recomputing the features each time would cost more CPU than
+the small models spend training on them. The workers then stream their shard of the
+materialised blocks with `ray.train.get_dataset_shard`.
+"""
+
+from __future__ import annotations
+
+import posixpath
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+from morphid.schemas.constants import SUBSTEPS_PER_STEP
+from morphid.schemas.dataset_format import INFO_PATH, file_sha256
+from morphid.schemas.features import NUM_INPUTS
+from morphid.trainer.dataset import MODEL_COLUMNS, Dataset, model_arrays
+from morphid.trainer.splits import RobotSplit
+
+if TYPE_CHECKING:
+    import ray.data
+    import torch
+
+FEATURES, LABELS = "features", "labels"
+SHUFFLE_BUFFER_BATCHES = 8  # local shuffle buffer, in batches: mixes several shards per batch
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Per-feature mean and population std over every sub-step of the training split."""
+
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    count: int  # sub-steps the moments were taken over
+
+
+def window_length(dataset: Dataset) -> int:
+    """T, the sub-steps per trial of this dataset."""
+    return dataset.info.generation.babbling.steps * SUBSTEPS_PER_STEP
+
+
+def dataset_sha256(dataset: Dataset) -> str:
+    """A content id of the dataset: info.json lists every shard's sha256, so its own hash
+    names exactly these bytes."""
+    return file_sha256(dataset.filesystem, posixpath.join(dataset.root, INFO_PATH))
+
+
+class _SplitWindows:
+    """map_batches function: keep the trials of one split's codes, as model rows."""
+
+    def __init__(self, codes: frozenset[str]) -> None:
+        self._codes = pa.array(sorted(codes), type=pa.string())
+
+    def __call__(self, table: pa.Table) -> dict[str, np.ndarray]:
+        arrays = model_arrays(table.filter(pc.is_in(table["code"], value_set=self._codes)))
+        return {FEATURES: arrays["features"], LABELS: arrays["labels"]}
+
+
+def split_datasets(
+    dataset: Dataset, split: RobotSplit, names: tuple[str, ...] = ("train", "val")
+) -> dict[str, ray.data.Dataset]:
+    """One materialised Ray Dataset of windows per named split (columns features, labels)."""
+    base = dataset.ray_dataset(columns=MODEL_COLUMNS)
+    return {
+        name: base.map_batches(_SplitWindows(split.of(name)), batch_format="pyarrow", batch_size=None).materialize()
+        for name in names
+    }
+
+
+def _moments(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Count, mean and sum of squared deviations of one batch, per feature (float64)."""
+    x = batch[FEATURES].reshape(-1, NUM_INPUTS).astype(np.float64)
+    mean = x.mean(axis=0) if len(x) else np.zeros(NUM_INPUTS)
+    return {"count": np.array([len(x)]), "mean": mean[None], "m2": ((x - mean) ** 2).sum(axis=0)[None]}
+
+
+def feature_normalisation(windows: ray.data.Dataset) -> Normalisation:
+    """Mean and std of each feature over the windows, from per-block moments combined
+    with Chan's parallel formula (stable where sum-of-squares would cancel)."""
+    count, mean, m2 = 0, np.zeros(NUM_INPUTS), np.zeros(NUM_INPUTS)
+    for part in windows.map_batches(_moments, batch_format="numpy", batch_size=None).iter_rows():
+        n = int(part["count"])
+        if n == 0:
+            continue
+        delta = part["mean"] - mean
+        total = count + n
+        mean = mean + delta * n / total
+        m2 = m2 + part["m2"] + delta**2 * count * n / total
+        count = total
+    if count == 0:
+        raise ValueError("the training split has no windows to take statistics from")
+    return Normalisation(tuple(map(float, mean)), tuple(map(float, np.sqrt(m2 / count))), count)
+
+
+def torch_batches(
+    shard: ray.data.DataIterator, batch_size: int, shuffle_seed: int | None = None
+) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """(features, labels) batches of a worker's dataset shard, on the worker's device;
+    shuffled through a local buffer when a seed is given (vary it per epoch and worker)."""
+    import torch
+
+    batches = shard.iter_torch_batches(
+        batch_size=batch_size,
+        dtypes={FEATURES: torch.float32, LABELS: torch.int64},
+        local_shuffle_buffer_size=None if shuffle_seed is None else batch_size * SHUFFLE_BUFFER_BATCHES,
+        local_shuffle_seed=shuffle_seed,
+    )
+    for batch in batches:
+        yield batch[FEATURES], batch[LABELS]

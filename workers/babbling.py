@@ -1,0 +1,85 @@
+"""Motor babbling (spec 3.2): sine gaits around the rest posture, recorded per sub-step.
+
+Trial attempt a of the robot sampled at address (stream, draw) draws its gait parameters
+from rng_for(seed, BABBLING, stream, draw, a), so a robot's recording depends only on the
+job seed and where the robot was drawn, wherever it runs. As in the
+paper's algorithm, the fall test is made after each gait cycle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.constants import NUM_JOINTS, SUBSTEPS_PER_STEP
+from morphid.schemas.seeding import Purpose, rng_for
+from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
+from morphid.workers.posture import RestPosture
+from morphid.workers.sim import SimRobot
+
+
+@dataclass(frozen=True)
+class TrialRecording:
+    """One babbling trial; state rows are the trial start followed by each sub-step."""
+
+    gait_parameters: np.ndarray  # (S, 10)
+    targets: np.ndarray  # (T, 12) normalised commanded targets
+    base_position: np.ndarray  # (T + 1, 3) m
+    base_orientation: np.ndarray  # (T + 1, 4) quaternion x y z w
+    joint_positions: np.ndarray  # (T + 1, 12) rad
+
+
+@dataclass(frozen=True)
+class RobotRecording:
+    trials: list[TrialRecording]
+    aborted_trials: int
+
+    @property
+    def dropped(self) -> bool:
+        """A robot that kept falling has no usable recording."""
+        return not self.trials
+
+
+def babble_trial(
+    robot: SimRobot, posture: RestPosture, settings: BabblingSettings, rng: np.random.Generator
+) -> TrialRecording | None:
+    """One trial from the settled rest posture; None when the robot falls."""
+    T = settings.substeps
+    targets = np.empty((T, NUM_JOINTS), np.float32)
+    positions, orientations = np.empty((T + 1, 3), np.float32), np.empty((T + 1, 4), np.float32)
+    joints = np.empty((T + 1, NUM_JOINTS), np.float32)
+    parameters = draw_gait_parameters(rng, settings.gait_ranges, settings.steps)
+
+    def record(row: int) -> None:
+        pose = robot.base_pose()
+        positions[row], orientations[row], joints[row] = pose.position, pose.orientation, robot.joint_positions()
+
+    robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
+    record(0)
+    for step in range(settings.steps):
+        first = step * SUBSTEPS_PER_STEP
+        targets[first : first + SUBSTEPS_PER_STEP] = walk_cycle(
+            robot, posture.normalised, parameters[step], on_substep=lambda sub, first=first: record(first + sub + 1)
+        )
+        if has_fallen(robot):
+            return None
+    return TrialRecording(parameters.astype(np.float32), targets, positions, orientations, joints)
+
+
+def babble_robot(
+    robot: SimRobot, posture: RestPosture, settings: BabblingSettings, seed: int, address: tuple[int, ...]
+) -> RobotRecording:
+    """settings.trials recorded trials, rerunning fallen ones; dropped after too many falls."""
+    trials: list[TrialRecording] = []
+    aborted = attempt = 0
+    while len(trials) < settings.trials:
+        recording = babble_trial(robot, posture, settings, rng_for(seed, Purpose.BABBLING, *address, attempt))
+        attempt += 1
+        if recording is not None:
+            trials.append(recording)
+            continue
+        aborted += 1
+        if aborted >= settings.max_aborted_trials:
+            return RobotRecording([], aborted)
+    return RobotRecording(trials, aborted)

@@ -1,0 +1,186 @@
+"""The two units of generation work and their Ray task wrappers.
+
+*sample* draws a shard's robots (codes that pass the validity filter); *rollout* babbles
+them into the shard's Parquet file. A shard's name and content depend only on (job seed,
+shard index): a retried or duplicated task rewrites the same bytes, atomically, so no
+robot is added or lost. A robot that keeps falling is replaced by the next valid draw of
+the same stream, so robot indices stay dense.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import posixpath
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import ray
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.dataset_format import DATA_DIR, ShardInfo, TrialRecord, shard_name
+from morphid.schemas.generation import ShardPlan
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
+from morphid.workers.babbling import babble_robot
+from morphid.workers.identify import Identification, Prior, identify
+from morphid.workers.posture import FilterResult
+from morphid.workers.render import standing_png
+from morphid.workers.replay import Trial
+from morphid.workers.sampling import accepted_draws, take_accepted
+from morphid.workers.shard_writer import FeatureMoments, records_table, write_shard
+from morphid.workers.sim import PhysicsSession
+
+TASK_RETRIES = 3  # retries after a worker dies mid-task
+WORKER_NICENESS = 10  # physics is batch work: a coordinator or API sharing the machine goes first
+
+_session: PhysicsSession | None = None
+
+
+def worker_session() -> PhysicsSession:
+    """This process's physics session, created on first use (and the process niced)."""
+    global _session
+    if _session is None:
+        os.nice(WORKER_NICENESS)
+        _session = PhysicsSession()
+    return _session
+
+
+@dataclass(frozen=True)
+class SampledShard:
+    plan: ShardPlan
+    seed: int
+    robots: list[tuple[int, FilterResult]]  # (draw index, accepted verdict)
+    rejected: dict[str, int]
+    next_draw: int
+
+
+@dataclass(frozen=True)
+class RobotRow:
+    """One row of meta/robots.parquet (attribute names are its column names)."""
+
+    robot_index: int
+    code: str
+    leg_class: int
+    joint_codes: tuple[int, ...]
+    rest_posture: tuple[float, ...]
+    rest_base_position: tuple[float, ...]
+    rest_base_orientation: tuple[float, ...]
+    urdf_sha256: str
+    posture_candidates_simulated: int
+    aborted_trials: int
+
+
+@dataclass(frozen=True)
+class ShardResult:
+    shard: ShardInfo
+    robots: list[RobotRow]
+    rejected: dict[str, int]
+    dropped_for_falls: int
+    seconds: float = 0.0
+    node_id: str = ""  # the Ray node that wrote the shard
+    moments: FeatureMoments | None = None  # of the shard's features, for the commit; None from before they were kept
+
+
+@dataclass(frozen=True)
+class CrashOnce:
+    """Fault injection for tests: kill the worker process after `after_robots` robots of
+    shard `shard`, the first time only (the marker file remembers)."""
+
+    shard: int
+    after_robots: int
+    marker: str = field(default="")
+
+
+def sample_shard(plan: ShardPlan, seed: int) -> SampledShard:
+    robots, rejected = take_accepted(worker_session(), plan.robots, seed, stream=plan.index)
+    return SampledShard(plan, seed, robots, dict(rejected), robots[-1][0] + 1)
+
+
+def rollout_shard(
+    sampled: SampledShard,
+    settings: BabblingSettings,
+    root: str,
+    progress: ray.actor.ActorHandle | None = None,
+    crash: CrashOnce | None = None,
+) -> ShardResult:
+    start = time.perf_counter()
+    session = worker_session()
+    plan, rejected = sampled.plan, collections.Counter(sampled.rejected)
+    candidates = iter(sampled.robots)
+    replacements = accepted_draws(session, sampled.seed, rejected, plan.index, sampled.next_draw)
+    rows: list[RobotRow] = []
+    records: list[TrialRecord] = []
+    dropped = 0
+    while len(rows) < plan.robots:
+        draw, result = next(candidates, None) or next(replacements)
+        robot = session.load(result.code)
+        recording = babble_robot(robot, result.posture, settings, sampled.seed, (plan.index, draw))
+        if recording.dropped:
+            dropped += 1
+            continue
+        index, code = plan.first_robot + len(rows), str(result.code)
+        records += [
+            TrialRecord(
+                code,
+                index,
+                t,
+                trial.gait_parameters,
+                trial.targets,
+                trial.base_position,
+                trial.base_orientation,
+                trial.joint_positions,
+            )
+            for t, trial in enumerate(recording.trials)
+        ]
+        labels = result.code.labels
+        rows.append(
+            RobotRow(
+                index,
+                code,
+                labels.leg,
+                labels.joints,
+                result.posture.angles,
+                result.posture.base_position,
+                result.posture.base_orientation,
+                robot.urdf_sha256,
+                result.simulated,
+                recording.aborted_trials,
+            )
+        )
+        if progress is not None:
+            progress.report.remote(plan.index, len(rows))
+        _maybe_crash(crash, plan.index, len(rows))
+    table = records_table(records)
+    info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
+    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
+    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node, FeatureMoments.of(table))
+
+
+def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:
+    if crash is None or crash.shard != shard or robots_done != crash.after_robots:
+        return
+    if not os.path.exists(crash.marker):
+        Path(crash.marker).touch()
+        os._exit(1)
+
+
+sample_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(sample_shard)
+rollout_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(rollout_shard)
+
+
+def identify_trials(trials: list[Trial], settings: IdentifySettings, prior: Prior | None = None) -> Identification:
+    return identify(worker_session(), trials, settings, prior)
+
+
+# Interactive: a request waits on it, so it takes no CPU slot that queued shards could hold
+# (it would otherwise wait behind a whole generation job).
+identify_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(identify_trials)
+
+
+def render_standing(code: RobotCode) -> bytes | None:
+    return standing_png(worker_session(), code)
+
+
+# Interactive like identify, and bounded by the API (services/renders), not by CPU slots.
+render_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(render_standing)
