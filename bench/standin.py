@@ -96,7 +96,7 @@ def standin_rollout(plan: ShardPlan, spec: GenerateSpec, root: str) -> ShardResu
 standin_task = ray.remote(num_cpus=1)(standin_rollout)
 
 
-def standin_submit(plan: ShardPlan, spec: GenerateSpec, root: str, progress=None, crash=None) -> ray.ObjectRef:
+def standin_submit(plan: ShardPlan, spec: GenerateSpec, root: str, progress=None) -> ray.ObjectRef:
     """The dispatcher's submit_shard with the stand-in in place of sample -> rollout (the
     progress board is still made and polled each tick; the stand-in reports nothing to it)."""
     return standin_task.remote(plan, spec, root)

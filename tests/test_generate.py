@@ -1,5 +1,7 @@
 """Generation on a real local Ray with real PyBullet: few robots, short trials."""
 
+import collections
+
 import duckdb
 import numpy as np
 import pyarrow.parquet as pq
@@ -10,8 +12,9 @@ from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main
 from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import DatasetExistsError, run_generation
-from morphid.workers.tasks import CrashOnce
 from pydantic import ValidationError
+
+from tests.faults import crashing_ray
 
 SPEC = GenerateSpec(robots=4, seed=3, shard_size=2, babbling={"trials": 2, "steps": 2})
 
@@ -64,8 +67,15 @@ def test_same_seed_same_arrays_with_one_worker(two_workers, tmp_path):
 
 
 def test_worker_killed_mid_shard_is_retried_without_loss_or_duplicates(two_workers, tmp_path):
-    crash = CrashOnce(shard=1, after_robots=1, marker=str(tmp_path / "crashed"))
-    run_generation(SPEC, str(tmp_path / "crash"), "crash", crash=crash)
+    """The worker writing shard 1 dies as it starts babbling its second robot."""
+    babbled = collections.Counter()  # per worker process: calls by shard
+
+    def second_robot_of_shard_1(robot, posture, settings, seed, address) -> bool:
+        babbled[address[0]] += 1
+        return address[0] == 1 and babbled[1] == 2
+
+    with crashing_ray("morphid.workers.tasks", "babble_robot", second_robot_of_shard_1, tmp_path / "crashed"):
+        run_generation(SPEC, str(tmp_path / "crash"), "crash")
     assert (tmp_path / "crashed").exists(), "the fault was not injected"
     survived = Dataset.open(tmp_path / "crash", verify=True)
     robots = survived.robots().to_pandas()

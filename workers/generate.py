@@ -20,7 +20,7 @@ from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.version import __version__
 from morphid.workers.progress import ProgressBoard
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
-from morphid.workers.tasks import CrashOnce, ShardResult, rollout_task, sample_task
+from morphid.workers.tasks import ShardResult, rollout_task, sample_task
 
 PROGRESS_INTERVAL_S = 1.0
 
@@ -84,11 +84,10 @@ def submit_shard(
     spec: GenerateSpec,
     root: str,
     progress: ray.actor.ActorHandle | None = None,
-    crash: CrashOnce | None = None,
 ) -> ray.ObjectRef:
     """One shard's sample -> rollout chain; Ray passes the sample result straight on."""
     sampled = sample_task.remote(plan, spec.seed)
-    return rollout_task.remote(sampled, spec.babbling, root, progress, crash)
+    return rollout_task.remote(sampled, spec.babbling, root, progress)
 
 
 def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardResult]) -> DatasetInfo:
@@ -130,7 +129,6 @@ def run_generation(
     num_workers: int | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     max_in_flight: int | None = None,
-    crash: CrashOnce | None = None,
 ) -> DatasetInfo:
     """Generate and commit a dataset; blocks until done.
 
@@ -146,7 +144,7 @@ def run_generation(
     queued, running, results = list(reversed(plans)), [], []
     while queued or running:
         while queued and len(running) < limit:
-            running.append(submit_shard(queued.pop(), spec, root, board, crash))
+            running.append(submit_shard(queued.pop(), spec, root, board))
         done, running = ray.wait(running, num_returns=1, timeout=PROGRESS_INTERVAL_S)
         results += ray.get(done)
         if on_progress is not None:

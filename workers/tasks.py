@@ -13,8 +13,7 @@ import collections
 import os
 import posixpath
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import ray
 from morphid.schemas.babbling import BabblingSettings
@@ -82,16 +81,6 @@ class ShardResult:
     moments: FeatureMoments | None = None  # of the shard's features, for the commit; None from before they were kept
 
 
-@dataclass(frozen=True)
-class CrashOnce:
-    """Fault injection for tests: kill the worker process after `after_robots` robots of
-    shard `shard`, the first time only (the marker file remembers)."""
-
-    shard: int
-    after_robots: int
-    marker: str = field(default="")
-
-
 def sample_shard(plan: ShardPlan, seed: int) -> SampledShard:
     robots, rejected = take_accepted(worker_session(), plan.robots, seed, stream=plan.index)
     return SampledShard(plan, seed, robots, dict(rejected), robots[-1][0] + 1)
@@ -102,7 +91,6 @@ def rollout_shard(
     settings: BabblingSettings,
     root: str,
     progress: ray.actor.ActorHandle | None = None,
-    crash: CrashOnce | None = None,
 ) -> ShardResult:
     start = time.perf_counter()
     session = worker_session()
@@ -150,19 +138,10 @@ def rollout_shard(
         )
         if progress is not None:
             progress.report.remote(plan.index, len(rows))
-        _maybe_crash(crash, plan.index, len(rows))
     table = records_table(records)
     info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
     return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node, FeatureMoments.of(table))
-
-
-def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:
-    if crash is None or crash.shard != shard or robots_done != crash.after_robots:
-        return
-    if not os.path.exists(crash.marker):
-        Path(crash.marker).touch()
-        os._exit(1)
 
 
 sample_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(sample_shard)
