@@ -19,9 +19,11 @@ from morphid.trainer.evaluation import evaluate_model
 from morphid.trainer.metrics import Metrics, score
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry
-from morphid.trainer.training import RUNS_DIR, CrashAfterEpoch, run_folder, run_training
+from morphid.trainer.training import RUNS_DIR, run_folder, run_training
 from morphid.workers.generate import run_generation
 from ray.train import TrainingFailedError
+
+from tests.faults import crashing_ray
 
 SPEC = GenerateSpec(robots=8, seed=1, shard_size=4, babbling={"trials": 4, "steps": 2})
 # Ray Train's controller collects reports every 2 s by default, which would dominate
@@ -120,15 +122,20 @@ def test_normalisation_from_ray_data_matches_numpy(tiny, fitted):
 
 
 def test_two_workers_resume_after_a_crash(tiny, tmp_path):
-    """Rank 0's process dies after epoch 2; the same config run again continues from the
-    last checkpoint Ray Train had collected instead of starting over."""
+    """Rank 0's process dies after epoch 2's report, before epoch 3's; the same config run
+    again continues from the last checkpoint Ray Train had collected instead of starting over."""
     config = _config(tiny, tmp_path / "registry", epochs=3, workers=2, max_failures=0)
-    crash = CrashAfterEpoch(2, str(tmp_path / "crashed"))
-    with pytest.raises(TrainingFailedError):
-        run_training(config, crash=crash)
-    assert run_folder(config).is_dir()
+
+    def rank_0_reports_epoch_3(state, metrics, rank) -> bool:
+        return rank == 0 and metrics["epoch"] == 3
+
     seen = []
-    registered = run_training(config, lambda epoch, epochs, metrics: seen.append(epoch), crash=crash)
+    with crashing_ray("morphid.trainer.training", "_report", rank_0_reports_epoch_3, tmp_path / "crashed"):
+        with pytest.raises(TrainingFailedError):
+            run_training(config)
+        assert (tmp_path / "crashed").exists(), "the fault was not injected"
+        assert run_folder(config).is_dir()
+        registered = run_training(config, lambda epoch, epochs, metrics: seen.append(epoch))
     (resumed,) = registered.card.training.resumed_at
     assert resumed in (1, 2)  # report k blocks until report k - 1 is collected, so epoch 1 at least
     assert seen == list(range(resumed + 1, 4))

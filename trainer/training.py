@@ -25,7 +25,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -77,20 +77,6 @@ ProgressCallback = Callable[[int, int, Mapping[str, float]], None]  # (epoch, ep
 ReportHook = Callable[[Evaluation, Path], Mapping[str, str]]  # -> extra figures {title: file}
 
 
-@dataclass(frozen=True)
-class CrashAfterEpoch:
-    """Fault injection for tests: kill rank 0's process right after the checkpoint of
-    `epoch` is reported, the first time only (the marker file remembers)."""
-
-    epoch: int
-    marker: str
-
-    def maybe_crash(self, epoch: int) -> None:
-        if epoch == self.epoch and not os.path.exists(self.marker):
-            Path(self.marker).touch()
-            os._exit(1)
-
-
 def connect_ray(address: str | None = None) -> None:
     """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
     if not ray.is_initialized():
@@ -140,7 +126,7 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     import ray.train
     import ray.train.torch
 
-    config = TrainConfig.model_validate(loop["config"])
+    config: TrainConfig = loop["config"]
     norm = Normalisation(**loop["normalisation"])
     context = ray.train.get_context()
     rank, world = context.get_world_rank(), context.get_world_size()
@@ -206,8 +192,6 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
                     {**metrics, "best_epoch": state.best_epoch, "stopped_early": state.stopped_early},
                 )
             )
-        if rank == 0 and loop.get("crash") is not None:
-            loop["crash"].maybe_crash(epoch)
 
 
 def _all_reduce(totals: EpochTotals, world: int, device: torch.device) -> EpochTotals:
@@ -241,7 +225,6 @@ def run_training(
     on_progress: ProgressCallback | None = None,
     *,
     extend_report: ReportHook | None = None,
-    crash: CrashAfterEpoch | None = None,
 ) -> RegisteredModel:
     """Train `config` on Ray (starting a local Ray if none is connected), evaluate on the
     held-out robots (and, for comparison, on its training robots) and register the model;
@@ -267,7 +250,7 @@ def run_training(
         normalisation = feature_normalisation(windows["train"])
     if not config.resume:
         shutil.rmtree(run_folder(config), ignore_errors=True)
-    state = fit(config, windows, normalisation, window, on_progress, crash)
+    state = fit(config, windows, normalisation, window, on_progress)
     model = build_model(
         config.architecture,
         config.width,
@@ -306,7 +289,6 @@ def fit(
     normalisation: Normalisation,
     window: int,
     on_progress: ProgressCallback | None = None,
-    crash: CrashAfterEpoch | None = None,
 ) -> TrainState:
     """The TorchTrainer on ready windows {"train", "val"} (columns features, labels), as
     run_training calls it; public for benchmarks. Returns the state of the last checkpoint."""
@@ -319,11 +301,10 @@ def fit(
     trainer = TorchTrainer(
         train_loop_per_worker,
         train_loop_config={
-            "config": config.model_dump(mode="json"),
+            "config": config,
             "normalisation": asdict(normalisation),
             "window": window,
             "progress": progress,
-            "crash": crash,
         },
         scaling_config=ScalingConfig(num_workers=config.workers, use_gpu=use_gpu),
         run_config=RunConfig(
