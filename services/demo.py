@@ -15,9 +15,8 @@ from pathlib import Path
 
 import uvicorn
 from morphid.services.app import create_app
-from morphid.services.cli.jobs import wait_with_bar
-from morphid.services.cli.progress import progress_bar
 from morphid.services.client import Client
+from morphid.services.console import progress_bar, wait_with_bar
 from morphid.services.recordings import recording_json, robot_trials
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset

@@ -6,7 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from morphid.services.cli import build_parser, main, progress
+from morphid.services import console
+from morphid.services.cli import build_parser, main
 from morphid.services.cli.demo import DEMO_MINUTES
 
 from tests.server import MORPHID
@@ -69,7 +70,7 @@ def test_readme_and_the_demo_help_give_the_same_duration():
 def test_a_log_gets_a_plain_line_a_period_not_redraws(monkeypatch):
     log = io.StringIO()  # not a terminal
     monkeypatch.setattr(sys, "stderr", log)
-    with progress.progress_bar(1000, "robots", "generate") as bar:
+    with console.progress_bar(1000, "robots", "generate") as bar:
         for done in range(1000):
             bar.update(1)
             bar.set_postfix(rate=f"{done}/s")

@@ -27,7 +27,7 @@ def _generate_spec(args: argparse.Namespace):
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from morphid.schemas.dataset_format import validate_dataset_id
-    from morphid.services.cli.progress import progress_bar
+    from morphid.services.console import progress_bar
     from morphid.workers.generate import DatasetExistsError, refuse_existing, run_generation
 
     spec = _generate_spec(args)

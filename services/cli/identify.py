@@ -44,7 +44,7 @@ def _request(body: dict, args: argparse.Namespace):
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from morphid.services.cli.progress import progress_bar
+    from morphid.services.console import progress_bar
     from morphid.services.identification import model_prior, recording_trials
     from morphid.services.prediction import ModelCache, RecordingError
     from morphid.services.settings import Settings

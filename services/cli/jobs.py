@@ -11,7 +11,7 @@ from pathlib import Path
 from morphid.services.cli import remote
 from morphid.services.cli.errors import UsageError
 from morphid.services.cli.job_summary import job_summary
-from morphid.services.cli.progress import progress_bar
+from morphid.services.console import wait_with_bar
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -49,19 +49,6 @@ def _spec(text: str) -> dict:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise UsageError(f"spec is not valid JSON: {e}") from None
-
-
-def wait_with_bar(client, job: dict) -> dict:
-    """Poll a job to its end with a progress bar of robots done."""
-    with progress_bar(job["progress"]["robots_total"] or None, "robots", job["kind"]) as bar:
-
-        def update(view: dict) -> None:
-            progress = view["progress"]
-            bar.total = progress["robots_total"] or bar.total
-            bar.update(progress["robots_done"] - bar.n)
-            bar.set_postfix(state=view["state"], shards=f"{progress['shards_done']}/{progress['shards_total']}")
-
-        return client.wait(job["id"], update)
 
 
 def _print(view: dict, args: argparse.Namespace) -> None:

@@ -60,7 +60,7 @@ def cmd_robot_check(args: argparse.Namespace) -> int:
 
 
 def cmd_robot_sample(args: argparse.Namespace) -> int:
-    from morphid.services.cli.progress import progress_bar
+    from morphid.services.console import progress_bar
     from morphid.workers.sampling import filtered_draws
     from morphid.workers.sim import PhysicsSession
 

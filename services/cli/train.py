@@ -87,7 +87,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 
 def cmd_train(args: argparse.Namespace) -> int:
     import ray
-    from morphid.services.cli.progress import progress_bar
+    from morphid.services.console import progress_bar
     from morphid.services.gallery import gallery_hook
     from morphid.trainer.metrics import Metrics
     from morphid.trainer.report import stop_summary, summary_line

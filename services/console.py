@@ -1,4 +1,5 @@
-"""Progress on stderr: a bar on a terminal, plain lines in a file or a CI log.
+"""Progress on stderr, for the CLI and the demo alike: a bar on a terminal, plain lines in
+a file or a CI log.
 
 A tqdm bar redraws itself with carriage returns, which a file keeps as one line of dozens
 of frames; there a line every LOG_INTERVAL_S (and one at the end) says the same. The bar
@@ -11,8 +12,12 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
+
+if TYPE_CHECKING:
+    from morphid.services.client import Client
 
 LOG_INTERVAL_S = 5.0  # at most one plain progress line this often when stderr is not a terminal
 BAR_FORMAT = "{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}{postfix}]"
@@ -60,3 +65,16 @@ class LogLines(tqdm):
             self.fp.write(text + "\n")
             self.fp.flush()
             self._last_text = text
+
+
+def wait_with_bar(client: Client, job: dict) -> dict:
+    """Poll a job to its end with a progress bar of robots done."""
+    with progress_bar(job["progress"]["robots_total"] or None, "robots", job["kind"]) as bar:
+
+        def update(view: dict) -> None:
+            progress = view["progress"]
+            bar.total = progress["robots_total"] or bar.total
+            bar.update(progress["robots_done"] - bar.n)
+            bar.set_postfix(state=view["state"], shards=f"{progress['shards_done']}/{progress['shards_total']}")
+
+        return client.wait(job["id"], update)
