@@ -13,10 +13,10 @@ import numpy as np
 
 
 class Purpose(enum.IntEnum):
-    SAMPLING = 1  # keys: shard (stream), draw
-    BABBLING = 2  # keys: robot index, trial attempt
+    SAMPLING = 1  # keys: stream (the shard index), draw
+    BABBLING = 2  # keys: stream, draw (where the robot was drawn), trial attempt
     SPLIT = 3  # keys: none
-    TRAINING = 4  # keys: epoch, worker rank (batch shuffles)
+    TRAINING = 4  # keys: epoch, worker rank (the epoch's batch shuffle and torch seed)
 
 
 def rng_for(seed: int, purpose: Purpose, *keys: int) -> np.random.Generator:
