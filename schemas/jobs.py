@@ -15,6 +15,7 @@ from morphid.schemas.dataset_format import DatasetId
 from morphid.schemas.generation import DEFAULT_SHARD_SIZE, MAX_ROBOTS_PER_JOB, MAX_SHARD_SIZE, GenerateSpec
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
+from morphid.schemas.training import TrainingOptions
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 JOB_ID_REGEX = r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$"  # a uuid, as the store makes them
@@ -57,13 +58,11 @@ class GenerateJob(_Spec):
 
 
 class TrainJob(_Spec):
-    """Fit a classifier on a dataset of this server and register it. `training` holds the
-    trainer's options (architecture, epochs, width, workers, ...); the server checks them
-    against the trainer's config when the job is submitted."""
+    """Fit a classifier on a dataset of this server and register it."""
 
     kind: Literal["train"]
     dataset_id: DatasetId
-    training: dict[str, Any] = Field(default_factory=dict, examples=[{"architecture": "om", "epochs": 30}])
+    training: TrainingOptions = Field(default_factory=TrainingOptions, examples=[{"architecture": "om", "epochs": 30}])
 
 
 class IdentifyJob(_Spec):

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import uvicorn
+from morphid.schemas.training import TrainingOptions
 from morphid.services.app import create_app
 from morphid.services.client import Client
 from morphid.services.console import progress_bar, wait_with_bar
@@ -24,17 +25,17 @@ from morphid.trainer.registry import ModelRegistry
 
 SHOWN_ROBOTS = 8
 DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
-DEMO_MODEL = "stats-demo"
 # The learning curve's best variant at its protocol (docs/results.md): motion statistics,
 # H = 512, mirror augmentation, the best epoch by validation accuracy.
-DEMO_TRAINING = {
-    "architecture": "stats-mlp",
-    "mirror": True,
-    "learning_rate": 1e-3,
-    "width": 512,
-    "monitor": "val_tot_acc",
-    "patience": 15,
-}
+DEMO_TRAINING = TrainingOptions(
+    name="stats-demo",
+    architecture="stats-mlp",
+    mirror=True,
+    learning_rate=1e-3,
+    width=512,
+    monitor="val_tot_acc",
+    patience=15,
+)
 TABLE_LEGEND = """  right: how many of the code's 16 integers (4 legs x face and 3 joint codes) match the true code's
   conf.: the classifier's confidence, its probability that the whole code is right (the product of its 7
          heads' probabilities: near 0 says it is guessing, even where some values are right)
@@ -75,8 +76,9 @@ def free_port() -> int:
 
 
 def _train(client: Client, dataset_id: str, epochs: int) -> dict:
+    options = TrainingOptions(**{**dict(DEMO_TRAINING), "epochs": epochs})
     job = client.submit(
-        {"kind": "train", "dataset_id": dataset_id, "training": {"name": DEMO_MODEL, "epochs": epochs, **DEMO_TRAINING}}
+        {"kind": "train", "dataset_id": dataset_id, "training": options.model_dump(mode="json", exclude_defaults=True)}
     )
     with progress_bar(epochs, "epochs", "train (starting Ray Train)") as bar:
 

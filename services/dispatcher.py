@@ -168,7 +168,7 @@ class Dispatcher:
         spec = SPECS[job.kind].model_validate(job.spec)
         if isinstance(spec, TrainJob):
             self.store.add_shards(job.id, [(0, 0, 0)], 0)
-            self.store.set_job(job.id, epochs_total=self._train_config(spec).epochs)
+            self.store.set_job(job.id, epochs_total=spec.training.epochs)
             return
         if isinstance(spec, IdentifyJob):
             try:

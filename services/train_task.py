@@ -4,9 +4,11 @@ resumes from its last checkpoint)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import ray
+from morphid.schemas.training import TrainingOptions
 from morphid.trainer.config import TrainConfig
 
 if TYPE_CHECKING:
@@ -52,6 +54,7 @@ def train_result(registered: RegisteredModel) -> dict[str, Any]:
 train_task = ray.remote(num_cpus=0, max_retries=0)(train_job)
 
 
-def train_config(dataset_id: str, training: dict[str, Any], datasets_dir, models_dir) -> TrainConfig:
-    """The trainer's config for a train job of this server (ValidationError names the field)."""
-    return TrainConfig(**{**training, "dataset": str(datasets_dir / dataset_id), "registry": str(models_dir)})
+def train_config(dataset_id: str, training: TrainingOptions, datasets_dir: Path, models_dir: Path) -> TrainConfig:
+    """A train job's run: its options (checked when it was submitted) on this server's
+    dataset and registry."""
+    return TrainConfig.of(training, str(datasets_dir / dataset_id), str(models_dir))

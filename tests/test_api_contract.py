@@ -1,10 +1,12 @@
-"""What a real coordinator promises at its edges: the OpenAPI document it serves, 413 for
-any body over the limit, errors that name no server path, renders bounded by a 503."""
+"""What a real coordinator promises at its edges: the OpenAPI document it serves, typed
+training options, 413 for any body over the limit, errors that name no server path,
+renders bounded by a 503."""
 
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
+from morphid.schemas.training import TrainingOptions
 
 from tests.server import Server
 
@@ -63,6 +65,37 @@ def test_datasets_and_models_have_response_models(openapi):
     assert schema("/v1/datasets")["items"] == {"$ref": "#/components/schemas/DatasetSummary"}
     assert schema("/v1/models")["items"] == {"$ref": "#/components/schemas/ModelSummary"}
     assert "root" not in openapi["components"]["schemas"]["ModelDataset"]["properties"]  # a server path
+
+
+def test_training_options_are_typed_with_descriptions_defaults_and_bounds(openapi):
+    options = openapi["components"]["schemas"]["TrainingOptions"]["properties"]
+    assert set(options) == set(TrainingOptions.model_fields)
+    assert all(option.get("description") for option in options.values())
+    assert (options["epochs"]["default"], options["epochs"]["minimum"]) == (30, 1)
+    assert options["learning_rate"]["exclusiveMinimum"] == 0 and options["dropout"]["exclusiveMaximum"] == 1
+    assert "stats-mlp" in options["architecture"]["enum"]
+    train = openapi["components"]["schemas"]["TrainJob"]["properties"]["training"]
+    assert train["$ref"] == "#/components/schemas/TrainingOptions"
+
+
+@pytest.mark.parametrize(
+    ("training", "named"),
+    [
+        ({"epochs": 0}, "epochs"),
+        ({"monitor": "val_acc"}, "monitor"),
+        ({"epoch": 3}, "epoch"),
+        ({"name": "a..b"}, "name"),
+    ],
+)
+def test_a_bad_training_option_is_a_422_naming_it(server, training, named):
+    bad = httpx.post(
+        f"{server.url}/v1/jobs",
+        json={"kind": "train", "dataset_id": "tiny", "training": training},
+        headers={"Authorization": f"Bearer {TOKEN}"},
+    )
+    assert bad.status_code == 422
+    (error,) = bad.json()["detail"]
+    assert error["loc"][-2:] == ["training", named]
 
 
 def test_a_chunked_body_over_the_limit_is_413(server):

@@ -1,4 +1,5 @@
-"""The CLI as a newcomer meets it: help texts, and progress written to a log."""
+"""The CLI as a newcomer meets it: help texts, train's flags made from the training
+options, and progress written to a log."""
 
 import argparse
 import io
@@ -6,9 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+from morphid.schemas.training import TrainingOptions
 from morphid.services import console
 from morphid.services.cli import build_parser, main
 from morphid.services.cli.demo import DEMO_MINUTES
+from morphid.services.cli.option_flags import NONE_WORD, flag_name, set_options
 
 from tests.server import MORPHID
 
@@ -65,6 +69,72 @@ def test_readme_and_the_demo_help_give_the_same_duration():
     readme = (REPO / "README.md").read_text()
     assert f"(~{DEMO_MINUTES} min on 2 cores)" in readme
     assert f"What it shows (about {DEMO_MINUTES} minutes on 2 cores" in readme
+
+
+# Every option away from its default, so a flag that is lost or misread shows.
+CHANGED = TrainingOptions(
+    architecture="bl-lstm",
+    name="m1",
+    width=8,
+    epochs=2,
+    batch_size=16,
+    learning_rate=0.01,
+    weight_decay=0.1,
+    dropout=0.5,
+    leg_loss_weight=0.5,
+    noise_std=0.2,
+    mirror=True,
+    split_seed=7,
+    test_fraction=0.3,
+    val_fraction=0.2,
+    patience=None,
+    monitor="val_tot_acc",
+    restore_best=False,
+    bf16=True,
+    workers=2,
+    use_gpu=False,
+    max_failures=3,
+    resume=False,
+)
+
+
+def _train_options(*flags: str) -> TrainingOptions:
+    args = build_parser().parse_args(["train", "--dataset", "d", *flags])
+    return TrainingOptions(**set_options(args, TrainingOptions))
+
+
+def _flags(options: TrainingOptions) -> list[str]:
+    flags = []
+    for name, value in options:
+        if isinstance(value, bool):
+            flags.append(flag_name(name) if value else flag_name(name).replace("--", "--no-", 1))
+        else:
+            flags += [flag_name(name), NONE_WORD if value is None else str(value)]
+    return flags
+
+
+def test_every_training_option_is_a_train_flag_that_round_trips(capsys):
+    assert all(CHANGED.model_dump()[name] != field.default for name, field in TrainingOptions.model_fields.items())
+    assert _train_options(*_flags(CHANGED)) == CHANGED
+    assert _train_options() == TrainingOptions()  # a flag left off leaves the option's default
+    train = _help(capsys, "train")
+    for name, field in TrainingOptions.model_fields.items():
+        assert flag_name(name) in train and field.description.split()[0] in train, name
+    assert "(default: 30)" in train and "(default: 0.0003)" in train
+
+
+def test_the_flags_older_names_still_work():
+    older = _train_options("--model", "om-pose", "--lr", "0.01", "--noise", "0.1", "--seed", "3", "--no-gpu")
+    assert older == TrainingOptions(
+        architecture="om-pose", learning_rate=0.01, noise_std=0.1, split_seed=3, use_gpu=False
+    )
+
+
+@pytest.mark.parametrize(("flags", "named"), [(["--epochs", "0"], "epochs"), (["--name", "a..b"], "name")])
+def test_a_bad_training_option_is_one_line_naming_it(tmp_path, capsys, flags, named):
+    assert main(["train", "--dataset", str(tmp_path), "--registry", str(tmp_path), *flags]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"morphid: error: {named}: ")
 
 
 def test_a_log_gets_a_plain_line_a_period_not_redraws(monkeypatch):

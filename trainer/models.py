@@ -27,7 +27,7 @@ from morphid.schemas.constants import (
     SE_REDUCTION,
 )
 from morphid.schemas.features import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
-from morphid.trainer.config import ArchitectureName
+from morphid.schemas.training import ArchitectureName
 from morphid.trainer.statistics import MotionStatistics
 from torch import nn
 

@@ -27,7 +27,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Literal
 
-from morphid.trainer.config import validate_model_name
+from morphid.schemas.training import validate_model_name
 from morphid.trainer.splits import RobotSplit
 from pydantic import BaseModel, ConfigDict, Field
 

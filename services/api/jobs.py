@@ -23,10 +23,8 @@ from morphid.services.identify_task import IdentifyPlanError, chosen_robots, res
 from morphid.services.metrics import JOBS_SUBMITTED
 from morphid.services.settings import Settings
 from morphid.services.store import DatasetTaken, IdempotencyConflict, JobStore, view
-from morphid.services.train_task import train_config
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.registry import ModelNotFoundError
-from pydantic import ValidationError
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -67,16 +65,6 @@ def _check_training(spec, config: Settings) -> None:
         return
     if not (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
         raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
-    try:
-        train_config(spec.dataset_id, spec.training, config.datasets_dir, config.models_dir)
-    except ValidationError as e:
-        raise HTTPException(
-            status.HTTP_422_UNPROCESSABLE_CONTENT,
-            [
-                {**err, "loc": ["body", "training", *map(str, err["loc"])]}
-                for err in e.errors(include_url=False, include_context=False)
-            ],
-        ) from None
 
 
 def _check_identify(spec, config: Settings) -> None:

@@ -1,9 +1,9 @@
 """`morphid train` and `morphid evaluate`: a model from a dataset, and its report.
 
 Both are thin: the work is trainer.training.run_training and trainer.evaluation; this
-module maps flags to a TrainConfig, shows a progress bar, adds the render gallery (which
-needs the workers' renderer, so it cannot live in the trainer) and turns user mistakes
-into one-line errors.
+module makes train's flags from the training options (schemas.training), shows a progress
+bar, adds the render gallery (which needs the workers' renderer, so it cannot live in the
+trainer) and turns user mistakes into one-line errors.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, get_args
+from typing import TYPE_CHECKING
 
-from morphid.schemas.constants import BATCH_SIZE, LEARNING_RATE
+from morphid.schemas.training import TrainingOptions
 from morphid.services.cli.errors import UsageError, validation_message
-from morphid.trainer.config import ArchitectureName, MonitorName
+from morphid.services.cli.option_flags import add_option_flags, set_options
 
 if TYPE_CHECKING:
     from morphid.services.settings import Settings
@@ -27,6 +27,14 @@ if TYPE_CHECKING:
     from morphid.trainer.dataset import Dataset
 
 HOME_ENV = "MORPHID_HOME"
+# The flags' names before they were made from the options, kept so existing commands still work.
+FLAG_ALIASES = {
+    "architecture": ("--model",),
+    "learning_rate": ("--lr",),
+    "noise_std": ("--noise",),
+    "split_seed": ("--seed",),
+    "use_gpu": ("--gpu",),
+}
 
 
 def _settings() -> Settings:
@@ -60,29 +68,11 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
     from pydantic import ValidationError
 
     location = args.dataset if "://" in args.dataset else str(Path(args.dataset).resolve())
-    fields = {
-        "dataset": location,
-        "registry": str(args.registry or _settings().models_dir),
-        "architecture": args.model,
-        "name": args.name,
-        "width": args.width,
-        "epochs": args.epochs,
-        "batch_size": args.batch_size,
-        "learning_rate": args.lr,
-        "noise_std": args.noise,
-        "split_seed": args.seed,
-        "patience": args.patience,
-        "monitor": args.monitor,
-        "bf16": args.bf16,
-        "workers": args.workers,
-        "use_gpu": args.gpu,
-        "resume": not args.fresh,
-        "mirror": args.mirror,
-    }
     try:
-        return TrainConfig(**{k: v for k, v in fields.items() if v is not None})
+        options = TrainingOptions(**set_options(args, TrainingOptions))
     except ValidationError as e:
         raise UsageError(validation_message(e)) from None
+    return TrainConfig.of(options, location, str(args.registry or _settings().models_dir))
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -166,61 +156,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default(field: str) -> object:
-    """TrainConfig's default for a flag left unset (the flag's own default is None, so that
-    an unset flag leaves the config's)."""
-    from morphid.trainer.config import TrainConfig
-
-    return TrainConfig.model_fields[field].default
-
-
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("train", help="train a classifier on Ray Train and register it")
     p.add_argument("--dataset", required=True, help="dataset folder or URI")
-    p.add_argument("--model", default="om", choices=get_args(ArchitectureName), help="architecture")
-    p.add_argument(
-        "--epochs", type=int, help=f"maximum epochs; early stopping may end sooner (default: {_default('epochs')})"
-    )
-    p.add_argument("--workers", type=int, help=f"Ray Train workers (default: {_default('workers')})")
-    p.add_argument("--name", help="registered model name (default: the architecture)")
-    p.add_argument(
-        "--width",
-        type=int,
-        help=f"H, the encoder's and latent's width; the authors used 512 (default: {_default('width')})",
-    )
-    p.add_argument("--batch-size", type=int, help=f"windows per step (default: {BATCH_SIZE})")
-    p.add_argument("--lr", type=float, help=f"Adam learning rate (default: {LEARNING_RATE})")
-    p.add_argument(
-        "--noise",
-        type=float,
-        help=f"training-time observation noise, in feature stds (default: {_default('noise_std')})",
-    )
-    p.add_argument(
-        "--mirror", action="store_true", default=None, help="train on mirrored recordings too (legs 1<->4, 2<->3)"
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        help=f"seed of the train / validation / test split by robot (default: {_default('split_seed')})",
-    )
-    p.add_argument(
-        "--patience",
-        type=int,
-        help=f"epochs without a better monitored metric before stopping (default: {_default('patience')})",
-    )
-    p.add_argument(
-        "--monitor",
-        choices=get_args(MonitorName),
-        help="the metric that picks the best epoch: val_loss or val_tot_acc (default: val_loss)",
-    )
-    p.add_argument("--bf16", action="store_true", default=None, help="bfloat16 autocast")
-    p.add_argument(
-        "--gpu",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="train on GPUs (default: when the cluster has them)",
-    )
-    p.add_argument("--fresh", action="store_true", help="discard checkpoints of an interrupted identical run")
+    add_option_flags(p, TrainingOptions, FLAG_ALIASES)
     p.add_argument("--gallery", type=int, help="robots in the render gallery (default: nine, as in the paper; 0: none)")
     p.add_argument("--registry", type=Path, help=f"model registry (default ${HOME_ENV}/models)")
     p.add_argument(
