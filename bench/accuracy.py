@@ -23,7 +23,7 @@ from morphid.schemas.constants import (
     PAPER_JNT_ACC_MEAN,
     PAPER_LEG_ACC,
 )
-from morphid.schemas.dataset_format import NotADatasetError
+from morphid.schemas.dataset_layout import NotADatasetError
 from morphid.schemas.generation import GenerateSpec
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.dataset import Dataset

@@ -41,7 +41,13 @@ def bare_shard(spec: GenerateSpec, plan: ShardPlan) -> None:
     kept = 0
     for draw, result in itertools.islice(draws, plan.robots * 4):
         recording = babble_robot(
-            _session.load(result.code), result.posture, spec.babbling, spec.seed, (plan.index, draw)
+            _session.load(result.code),
+            result.posture,
+            spec.babbling,
+            spec.seed,
+            (plan.index, draw),
+            code=result.code,
+            robot_index=plan.first_robot + kept,
         )
         kept += not recording.dropped
         if kept == plan.robots:

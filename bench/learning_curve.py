@@ -24,7 +24,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import pyarrow.compute as pc
-import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 from morphid.schemas.constants import (
     NUM_JOINT_CODES,
@@ -38,13 +37,14 @@ from morphid.schemas.constants import (
 from morphid.schemas.dataset_format import (
     DatasetCounts,
     DatasetInfo,
+    RobotRow,
     ShardInfo,
     column_array,
     field_shape,
-    file_sha256,
     robots_schema,
     shard_name,
 )
+from morphid.schemas.dataset_layout import DatasetLayout, file_sha256
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.version import __version__
@@ -55,7 +55,6 @@ from morphid.trainer.training import run_training
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.generate import physics_settings
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
-from morphid.workers.tasks import RobotRow
 from morphid.workers.urdf import urdf_sha256, urdf_xml
 
 RAW = ("targets", "base_position", "base_orientation")
@@ -95,29 +94,30 @@ def robot_rows(shard: Path) -> list[RobotRow]:
 
 def view(source: Path, shards: range, root: Path, seed: int) -> Dataset:
     """Shards `shards` of the run at `source` as a committed dataset at `root` (links)."""
-    if (root / "meta" / "info.json").exists():
+    layout, source_layout = DatasetLayout.at(root), DatasetLayout.at(source)
+    if layout.is_committed():
         return Dataset.open(root)
-    (root / "data").mkdir(parents=True, exist_ok=True)
     infos, robots = [], []
-    filesystem = pafs.LocalFileSystem()
     for index in shards:
         name = shard_name(index)
-        target = source / "data" / name
-        if not (root / "data" / name).exists():
-            os.symlink(target, root / "data" / name)
+        target, link = Path(source_layout.shard_file(name)), Path(layout.shard_file(name))
+        link.parent.mkdir(parents=True, exist_ok=True)
+        if not link.exists():
+            os.symlink(target, link)
         rows = robot_rows(target)
         infos.append(
             ShardInfo(
                 name=name,
                 rows=pq.read_metadata(target).num_rows,
                 robots=len(rows),
-                sha256=file_sha256(filesystem, str(target)),
+                sha256=file_sha256(source_layout.filesystem, str(target)),
                 bytes=target.stat().st_size,
             )
         )
         robots += rows
     steps = (
-        field_shape(pq.read_schema(source / "data" / shard_name(shards[0])).field("targets"))[0] // SUBSTEPS_PER_STEP
+        field_shape(pq.read_schema(source_layout.shard_file(shard_name(shards[0]))).field("targets"))[0]
+        // SUBSTEPS_PER_STEP
     )
     trials = sum(i.rows for i in infos)
     spec = GenerateSpec(

@@ -89,7 +89,15 @@ def main() -> None:
                 rejected += 1
                 continue
             trials.clear()
-            recording = babbling.babble_robot(session.load(result.code), result.posture, settings, args.seed, (0, draw))
+            recording = babbling.babble_robot(
+                session.load(result.code),
+                result.posture,
+                settings,
+                args.seed,
+                (0, draw),
+                code=result.code,
+                robot_index=0,
+            )
             probed = sum(probes, Cost())
             if recording.dropped:  # everything this robot cost was wasted
                 dropped += 1

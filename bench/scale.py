@@ -73,11 +73,11 @@ def dataset(args: argparse.Namespace) -> None:
 
     print(
         f"dataset: stand-in shards of {ROBOTS_PER_SHARD} robot(s) x {args.trials} trials (real schema, no physics); "
-        "commit now (writers' hashes and moments) and before (re-hash and read back every shard), side by side"
+        "commit as a job does (writers' hashes) and re-hashing every shard, side by side"
     )
     print(
-        f"{'shards':>7} {'MB':>7} {'write s':>8} {'commit s':>9} {'before s':>9} {'info.json kB':>13} {'robots kB':>10} "
-        f"{'stats kB':>9} {'open s':>7} {'Ray Data s':>11} {'DuckDB s':>9}"
+        f"{'shards':>7} {'MB':>7} {'write s':>8} {'commit s':>9} {'re-hash s':>9} {'info.json kB':>13} {'robots kB':>10} "
+        f"{'open s':>7} {'Ray Data s':>11} {'DuckDB s':>9}"
     )
     figures = []
     for shards in args.shards:
@@ -85,7 +85,7 @@ def dataset(args: argparse.Namespace) -> None:
         figures.append(f)
         print(
             f"{f.shards:7d} {f.data_mb:7.1f} {f.write_s:8.1f} {f.commit_s:9.2f} {f.commit_reading_s:9.2f} {f.info_kb:13.1f} "
-            f"{f.robots_kb:10.1f} {f.stats_kb:9.1f} {f.open_s:7.3f} {f.ray_data_s:11.2f} {f.duckdb_s:9.2f}",
+            f"{f.robots_kb:10.1f} {f.open_s:7.3f} {f.ray_data_s:11.2f} {f.duckdb_s:9.2f}",
             flush=True,
         )
     _save(args.workdir, "dataset", figures, key="shards")
@@ -193,7 +193,7 @@ def plot(args: argparse.Namespace) -> None:
     if datasets:
         robots = [d["robots"] for d in datasets]
         times.plot(robots, [d["commit_s"] for d in datasets], "o:", label="commit now (1-robot shards)")
-        times.plot(robots, [d["commit_reading_s"] for d in datasets], "x:", label="commit before (1-robot shards)")
+        times.plot(robots, [d["commit_reading_s"] for d in datasets], "x:", label="commit re-hashing (1-robot shards)")
         times.plot(robots, [d["open_s"] for d in datasets], "v:", label="Dataset.open")
         times.plot(robots, [d["ray_data_s"] for d in datasets], "<:", label="Ray Data build + count")
         times.plot(robots, [d["duckdb_s"] for d in datasets], ">:", label="DuckDB count")

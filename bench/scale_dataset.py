@@ -2,8 +2,8 @@
 
 For each shard count a dataset of that many stand-in shards (ROBOTS_PER_SHARD robots,
 each with the job's trials) is written once, then committed twice side by side with the
-production commit: as a job commits now (the writers' hashes and feature moments) and as
-it did before (re-hash every shard, read every shard back for the feature stats). Then
+production commit: as a job commits (trusting the writers' hashes: sizes and robot
+columns read) and re-hashing every shard. Then
 meta/ sizes and the time to open it: Dataset.open, a Ray Data dataset over its shards
 (built and counted), and DuckDB counting its rows.
 """
@@ -17,7 +17,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from morphid.schemas.babbling import BabblingSettings
-from morphid.schemas.dataset_format import INFO_PATH, ROBOTS_PATH, STATS_PATH, DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.dataset_layout import INFO_PATH, ROBOTS_PATH
 from morphid.schemas.generation import GenerateSpec, plan_shards
 from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import physics_settings
@@ -35,11 +36,10 @@ class DatasetFigures:
     robots: int
     data_mb: float
     write_s: float
-    commit_s: float  # from the writers' hashes and moments (now)
-    commit_reading_s: float  # re-hashing and reading every shard back (before)
+    commit_s: float  # trusting the writers' hashes (as a job commits)
+    commit_reading_s: float  # re-hashing every shard
     info_kb: float
     robots_kb: float
-    stats_kb: float
     open_s: float
     ray_data_s: float
     duckdb_s: float
@@ -51,8 +51,8 @@ def _write(root: Path, spec: GenerateSpec) -> tuple[list[ShardResult], float]:
     return results, time.perf_counter() - start
 
 
-def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], with_moments: bool) -> float:
-    for meta in (INFO_PATH, ROBOTS_PATH, STATS_PATH):
+def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], hashed_by_writers: bool) -> float:
+    for meta in (INFO_PATH, ROBOTS_PATH):
         (root / meta).unlink(missing_ok=True)
     rows = [row for r in results for row in r.robots]
     info = DatasetInfo(
@@ -69,7 +69,7 @@ def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], with_mom
         info,
         rows_to_table(rows, robots_schema()),
         [r.shard for r in results],
-        [r.moments for r in results] if with_moments else None,
+        hashed_by_writers=hashed_by_writers,
     )
     return time.perf_counter() - start
 
@@ -104,8 +104,8 @@ def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
         robots=shards * ROBOTS_PER_SHARD, seed=3, shard_size=ROBOTS_PER_SHARD, babbling=BabblingSettings(trials=trials)
     )
     results, write_s = _write(root, spec)
-    commit_reading_s = _commit(root, spec, results, with_moments=False)
-    commit_s = _commit(root, spec, results, with_moments=True)
+    commit_reading_s = _commit(root, spec, results, hashed_by_writers=False)
+    commit_s = _commit(root, spec, results, hashed_by_writers=True)
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="warning")
         ray.data.DataContext.get_current().enable_progress_bars = False
@@ -120,7 +120,6 @@ def measure(shards: int, trials: int, workdir: Path) -> DatasetFigures:
         commit_reading_s=commit_reading_s,
         info_kb=(root / INFO_PATH).stat().st_size / 1e3,
         robots_kb=(root / ROBOTS_PATH).stat().st_size / 1e3,
-        stats_kb=(root / STATS_PATH).stat().st_size / 1e3,
         open_s=_timed(lambda: Dataset.open(root)),
         ray_data_s=_timed(lambda: _ray_data(root)),
         duckdb_s=_timed(lambda: _duckdb(root)),

@@ -56,15 +56,16 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
     """A committed stand-in dataset of `robots`; returns its shard bytes in GB."""
     import ray
     from morphid.schemas.babbling import BabblingSettings
-    from morphid.schemas.dataset_format import INFO_PATH, DatasetCounts, DatasetInfo, robots_schema
+    from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+    from morphid.schemas.dataset_layout import DatasetLayout
     from morphid.schemas.generation import GenerateSpec, plan_shards
     from morphid.workers.generate import physics_settings
     from morphid.workers.shard_writer import commit_dataset, rows_to_table
 
     from bench.standin import standin_task
 
-    if (root / INFO_PATH).exists():
-        return sum(s.bytes for s in DatasetInfo.model_validate_json((root / INFO_PATH).read_text()).shards) / 1e9
+    if (layout := DatasetLayout.at(root)).is_committed():
+        return sum(s.bytes for s in layout.read_info().shards) / 1e9
     shutil.rmtree(root, ignore_errors=True)
     spec = GenerateSpec(robots=robots, seed=4, shard_size=25, babbling=BabblingSettings(trials=trials))
     results = ray.get([standin_task.remote(plan, spec, str(root)) for plan in plan_shards(spec)])
@@ -77,9 +78,8 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
         generation=spec,
         counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)),
     )
-    commit_dataset(
-        str(root), info, rows_to_table(rows, robots_schema()), [r.shard for r in results], [r.moments for r in results]
-    )
+    shards = [r.shard for r in results]
+    commit_dataset(str(root), info, rows_to_table(rows, robots_schema()), shards, hashed_by_writers=True)
     return sum(r.shard.bytes for r in results) / 1e9
 
 

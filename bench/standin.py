@@ -12,19 +12,18 @@ walks in float32 whose Parquet size per trial is within a few percent of real sh
 from __future__ import annotations
 
 import hashlib
-import posixpath
 
 import numpy as np
 import pyarrow as pa
 import ray
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
-from morphid.schemas.dataset_format import DATA_DIR, shard_name, trial_schema
+from morphid.schemas.dataset_format import RobotRow, shard_name, trial_schema
 from morphid.schemas.generation import GenerateSpec, ShardPlan
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.workers.gait import draw_gait_parameters, gait_targets
-from morphid.workers.shard_writer import FeatureMoments, write_shard
-from morphid.workers.tasks import RobotRow, ShardResult
+from morphid.workers.shard_writer import write_shard
+from morphid.workers.tasks import ShardResult
 
 STANDIN_SEED = 15  # mixes with the job seed and shard index, so shards differ and repeat exactly
 STATE_NOISE = 0.002  # per sub-step step of the random walks (m, or rad): the real recordings' jitter
@@ -88,9 +87,9 @@ def standin_rollout(plan: ShardPlan, spec: GenerateSpec, root: str) -> ShardResu
         )
         for k, code in enumerate(codes)
     ]
-    info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
+    info = write_shard(table, root, shard_name(plan.index))
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
-    return ShardResult(info, rows, {}, 0, 0.0, node, FeatureMoments.of(table))
+    return ShardResult(info, rows, {}, 0, 0.0, node)
 
 
 standin_task = ray.remote(num_cpus=1)(standin_rollout)

@@ -28,15 +28,16 @@ import ray
 import torch
 from morphid.schemas.constants import DEFAULT_STEPS, NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.trainer.config import TrainConfig
-from morphid.trainer.data import FEATURES, LABELS, Normalisation, split_datasets, window_length
+from morphid.trainer.data import FEATURES, LABELS, split_datasets, window_length
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, build_model
+from morphid.trainer.registry import NormalisationCard
 from morphid.trainer.splits import split_robots
 from morphid.trainer.steps import train_epoch
 from morphid.trainer.training import connect_ray, fit
 
 
-def plain_loop(config: TrainConfig, features: np.ndarray, labels: np.ndarray, norm: Normalisation) -> list[float]:
+def plain_loop(config: TrainConfig, features: np.ndarray, labels: np.ndarray, norm: NormalisationCard) -> list[float]:
     """Windows per second of each epoch of a single-process loop over in-memory tensors."""
     torch.manual_seed(config.split_seed)
     x, y = torch.from_numpy(features), torch.from_numpy(labels)
@@ -61,7 +62,7 @@ def plain_loop(config: TrainConfig, features: np.ndarray, labels: np.ndarray, no
 
 
 def ray_loop(
-    config: TrainConfig, windows: dict[str, ray.data.Dataset], norm: Normalisation, window: int
+    config: TrainConfig, windows: dict[str, ray.data.Dataset], norm: NormalisationCard, window: int
 ) -> list[float]:
     """Windows per second of each epoch of the Ray Train loop."""
     return [h["train_samples_per_s"] for h in fit(config, windows, norm, window).history]
@@ -135,7 +136,7 @@ def main() -> None:
             features, labels, windows = synthetic_windows(args.synthetic, args.window)
             window = args.window
         flat = features.reshape(-1, NUM_FEATURES)
-        norm = Normalisation(tuple(flat.mean(axis=0)), tuple(flat.std(axis=0)), len(flat))
+        norm = NormalisationCard(mean=flat.mean(axis=0).tolist(), std=flat.std(axis=0).tolist(), count=len(flat))
         print(
             f"{args.model} H={args.width}: {len(features)} training windows of {window} x {NUM_FEATURES}, "
             f"batch {args.batch_size}, {args.epochs} epochs, {args.workers} worker(s) / torch thread(s)"

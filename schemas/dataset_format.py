@@ -1,24 +1,17 @@
-"""The dataset layout contract: folders, Arrow schemas, Parquet options and meta/info.json.
+"""The dataset's contents: Arrow schemas, Parquet options, meta/info.json and the records.
 
-```
-<root>/meta/info.json        DatasetInfo: settings, counts, the shard list (written last)
-<root>/meta/robots.parquet   one row per robot (robots_schema)
-<root>/meta/stats.json       FeatureStats: per-feature mean/std of the model input
-<root>/data/shard-00000.parquet ...  one row per trial (trial_schema)
-```
-Arrays are FixedSizeList columns whose field metadata holds their shape as JSON (for
-example {"shape": "[161, 3]"}), so pandas, DuckDB, Ray Data or plain pyarrow read the
-files as they are and can reshape without morphid. Readers trust the shard list in
-info.json, never a glob: a shard is part of a dataset only once info.json names it.
+Where each file lives is schemas.dataset_layout's. Arrays are FixedSizeList columns whose
+field metadata holds their shape as JSON (for example {"shape": "[161, 3]"}), so pandas,
+DuckDB, Ray Data or plain pyarrow read the files as they are and can reshape without
+morphid.
 """
 
 from __future__ import annotations
 
-import hashlib
+import dataclasses
 import json
-import os
-import posixpath
 import re
+import typing
 from dataclasses import dataclass
 from datetime import datetime
 from functools import cached_property
@@ -26,26 +19,20 @@ from typing import Annotated, Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.fs as pafs
+import pyarrow.parquet as pq
 from morphid.schemas.babbling import NUM_GAIT_PARAMETERS
 from morphid.schemas.constants import (
     DEFAULT_STEPS,
-    NUM_FEATURES,
     NUM_JOINT_HEADS,
     NUM_JOINTS,
     SUBSTEPS_PER_STEP,
 )
-from morphid.schemas.features import FEATURE_NAMES, POSITION_DIM, QUATERNION_DIM, trial_features, trial_inputs
+from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
 FORMAT_VERSION = 1
-META_DIR = "meta"
-DATA_DIR = "data"
-INFO_PATH = f"{META_DIR}/info.json"
-ROBOTS_PATH = f"{META_DIR}/robots.parquet"
-STATS_PATH = f"{META_DIR}/stats.json"
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
 # is followed by another character or ends the name). One regex for the API's patterns too.
@@ -55,15 +42,6 @@ DATASET_ID_PATTERN = re.compile(NAME_REGEX)  # fullmatch: a trailing "\n" is no 
 DatasetId = Annotated[str, StringConstraints(pattern=NAME_REGEX, max_length=NAME_MAX_LENGTH)]
 SHARD_NAME_PATTERN = re.compile(r"shard-\d{5,}\.parquet")
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
-_HASH_CHUNK_BYTES = 1 << 20
-
-
-class NotADatasetError(FileNotFoundError):
-    """The folder has no meta/info.json, so nothing in it is a committed dataset."""
-
-
-class ShardIntegrityError(ValueError):
-    """A shard listed in info.json is missing, or its bytes are not the ones recorded."""
 
 
 # --- Names and places --------------------------------------------------------------------
@@ -76,12 +54,12 @@ def shard_name(index: int) -> str:
     return f"shard-{index:05d}.parquet"
 
 
-def shard_path(name: str) -> str:
-    """The path of a shard relative to the dataset root; the name is checked first,
-    because it may come from an info.json written by someone else."""
+def validate_shard_name(name: str) -> str:
+    """The name itself if info.json may list it, else ValueError: it becomes a path, and
+    may come from an info.json written by someone else."""
     if not SHARD_NAME_PATTERN.fullmatch(name):
         raise ValueError(f"shard name {name!r} must look like {shard_name(0)!r}")
-    return f"{DATA_DIR}/{name}"
+    return name
 
 
 def validate_dataset_id(dataset_id: str) -> str:
@@ -92,44 +70,6 @@ def validate_dataset_id(dataset_id: str) -> str:
             "start with a letter or digit and contain no '..'"
         )
     return dataset_id
-
-
-def resolve_path(location: str | os.PathLike[str]) -> tuple[pafs.FileSystem, str]:
-    """The filesystem and path of a dataset root or file given as a local path or a URI."""
-    text = os.fspath(location)
-    if "://" in text:
-        filesystem, path = pafs.FileSystem.from_uri(text)
-        return filesystem, path.rstrip("/")
-    return pafs.LocalFileSystem(), os.path.abspath(text)
-
-
-def file_sha256(filesystem: pafs.FileSystem, path: str) -> str:
-    """Hex sha256 of a file, streamed so a large shard never sits in memory whole."""
-    digest = hashlib.sha256()
-    with filesystem.open_input_stream(path) as stream:
-        while chunk := stream.read(_HASH_CHUNK_BYTES):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def verify_shard(filesystem: pafs.FileSystem, base: str, shard: ShardInfo, *, content: bool = True) -> None:
-    """Raise ShardIntegrityError unless the shard file exists with the recorded size and
-    sha256; both the committer and the reader call this, so they agree on what 'intact' is.
-    Without `content` the size only: for a commit whose writers hashed the bytes they wrote."""
-    path = posixpath.join(base, shard_path(shard.name))
-    found = filesystem.get_file_info(path)
-    if found.type != pafs.FileType.File:
-        raise ShardIntegrityError(f"shard {shard.name} is missing: no file at {path}")
-    if found.size != shard.bytes:
-        raise ShardIntegrityError(f"shard {shard.name} has {found.size} bytes, {shard.bytes} were recorded ({path})")
-    if not content:
-        return
-    actual = file_sha256(filesystem, path)
-    if actual != shard.sha256:
-        raise ShardIntegrityError(
-            f"shard {shard.name} fails sha256 verification: recorded {shard.sha256}, file has "
-            f"{actual} ({path} is corrupted or was replaced)"
-        )
 
 
 # --- Arrow schemas -----------------------------------------------------------------------
@@ -168,22 +108,51 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
     )
 
 
+@dataclass(frozen=True)
+class Column:
+    """How a record's attribute is stored: its Arrow type, and for an array the shape of
+    one row's value."""
+
+    type: pa.DataType
+    shape: tuple[int, ...] = ()
+
+    def field(self, name: str) -> pa.Field:
+        return _array_field(name, self.type, self.shape) if self.shape else pa.field(name, self.type, nullable=False)
+
+
+def record_schema(record_type: type) -> pa.Schema:
+    """The Arrow schema of a dataclass whose fields are Annotated with a Column, one column
+    per field in their order, so the record is the one definition of its table."""
+    hints = typing.get_type_hints(record_type, include_extras=True)
+    return pa.schema([_annotated_column(record_type, f.name, hints[f.name]) for f in dataclasses.fields(record_type)])
+
+
+def _annotated_column(record_type: type, name: str, hint: Any) -> pa.Field:
+    columns = [m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Column)]
+    if len(columns) != 1:
+        raise TypeError(f"{record_type.__name__}.{name} must be Annotated with exactly one Column")
+    return columns[0].field(name)
+
+
+@dataclass(frozen=True)
+class RobotRow:
+    """One row of meta/robots.parquet; robots_schema() is derived from these fields."""
+
+    robot_index: Annotated[int, Column(pa.int64())]  # unique in the dataset (0..N-1 for generate jobs)
+    code: Annotated[str, Column(pa.string())]
+    leg_class: Annotated[int, Column(pa.int8())]
+    joint_codes: Annotated[tuple[int, ...], Column(pa.int8(), (NUM_JOINT_HEADS,))]
+    rest_posture: Annotated[tuple[float, ...], Column(pa.float32(), (NUM_JOINTS,))]  # rad
+    rest_base_position: Annotated[tuple[float, ...], Column(pa.float32(), (POSITION_DIM,))]  # m
+    rest_base_orientation: Annotated[tuple[float, ...], Column(pa.float32(), (QUATERNION_DIM,))]  # x y z w
+    urdf_sha256: Annotated[str, Column(pa.string())]
+    posture_candidates_simulated: Annotated[int, Column(pa.int16())]
+    aborted_trials: Annotated[int, Column(pa.int16())]
+
+
 def robots_schema() -> pa.Schema:
-    """meta/robots.parquet: one row per robot in the dataset, robot_index unique (0..N-1 for generate jobs)."""
-    return pa.schema(
-        [
-            pa.field("robot_index", pa.int64(), nullable=False),
-            pa.field("code", pa.string(), nullable=False),
-            pa.field("leg_class", pa.int8(), nullable=False),
-            _array_field("joint_codes", pa.int8(), (NUM_JOINT_HEADS,)),
-            _array_field("rest_posture", pa.float32(), (NUM_JOINTS,)),  # rad
-            _array_field("rest_base_position", pa.float32(), (POSITION_DIM,)),
-            _array_field("rest_base_orientation", pa.float32(), (QUATERNION_DIM,)),
-            pa.field("urdf_sha256", pa.string(), nullable=False),
-            pa.field("posture_candidates_simulated", pa.int16(), nullable=False),
-            pa.field("aborted_trials", pa.int16(), nullable=False),
-        ]
-    )
+    """meta/robots.parquet: one row per robot (RobotRow)."""
+    return record_schema(RobotRow)
 
 
 def field_shape(field: pa.Field) -> tuple[int, ...]:
@@ -243,6 +212,14 @@ def parquet_write_options(schema: pa.Schema) -> dict[str, Any]:
         "use_byte_stream_split": floats,
         "use_compliant_nested_type": True,
     }
+
+
+def parquet_bytes(table: pa.Table) -> pa.Buffer:
+    """The table as a Parquet file in memory, with the layout's writer options; writers
+    hash these very bytes, so a commit need not read a shard back."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **parquet_write_options(table.schema))
+    return sink.getvalue()
 
 
 # --- One trial as the workers record it --------------------------------------------------
@@ -306,7 +283,7 @@ class TrialRecord:
         return self.labels.joints
 
 
-# --- meta/info.json and meta/stats.json --------------------------------------------------
+# --- meta/info.json ------------------ --------------------------------------------------
 
 
 class _Model(BaseModel):
@@ -330,8 +307,7 @@ class ShardInfo(_Model):
     @field_validator("name")
     @classmethod
     def _name(cls, name: str) -> str:
-        shard_path(name)
-        return name
+        return validate_shard_name(name)
 
 
 class DatasetInfo(_Model):
@@ -364,23 +340,4 @@ class DatasetInfo(_Model):
         names = [s.name for s in self.shards]
         if len(set(names)) != len(names):
             raise ValueError(f"shard names must be unique, got {names}")
-        return self
-
-
-class FeatureStats(_Model):
-    """meta/stats.json: mean and population std of each model-input column over all
-    sub-steps of all trials, for normalisation."""
-
-    names: list[str] = Field(default_factory=lambda: list(FEATURE_NAMES))
-    count: int = Field(ge=0)  # sub-steps the moments were taken over
-    mean: list[float]
-    std: list[float]
-
-    @model_validator(mode="after")
-    def _lengths(self) -> FeatureStats:
-        if not len(self.names) == len(self.mean) == len(self.std) == NUM_FEATURES:
-            raise ValueError(
-                f"names, mean and std must each have {NUM_FEATURES} entries, got "
-                f"{len(self.names)}, {len(self.mean)}, {len(self.std)}"
-            )
         return self

@@ -1,7 +1,7 @@
 """The model input of spec 4: 30 numbers per sub-step, computed from one recorded trial.
 
-One pure numpy function serves every room (the workers' stats at commit, the trainer, the
-predict service), so a model always sees the features it was trained on. The per-sub-step
+One pure numpy function serves every room (the trainer, the predict service, the
+identifier), so a model always sees the features it was trained on. The per-sub-step
 changes it feeds are invariant to where the robot stands and which way it faces.
 """
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from morphid.schemas.constants import (
@@ -20,6 +21,8 @@ from morphid.schemas.constants import (
     NUM_LEGS,
     RIGHT_FACES,
 )
+from pydantic import GetCoreSchemaHandler
+from pydantic_core import core_schema
 
 LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.permutations(RIGHT_FACES, 2))
 UNORDERED_LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(RIGHT_FACES, 2))
@@ -119,6 +122,15 @@ class RobotCode:
 
     def __str__(self) -> str:
         return "_".join(str(v) for v in self.values)
+
+    @classmethod
+    def __get_pydantic_core_schema__(cls, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
+        """In pydantic models and TypeAdapters a code is its text form, parsed (and so
+        validated) on the way in."""
+        return core_schema.no_info_plain_validator_function(
+            lambda value: value if isinstance(value, RobotCode) else cls.parse(value),
+            serialization=core_schema.to_string_ser_schema(),
+        )
 
 
 def _validate(legs: Sequence[LegCode]) -> None:

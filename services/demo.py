@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import uvicorn
+from morphid.schemas.dataset_layout import DatasetLayout
 from morphid.services.app import create_app
 from morphid.services.cli.jobs import wait_with_bar
 from morphid.services.cli.progress import progress_bar
@@ -144,7 +145,7 @@ def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
         client = Client(server.url)
         print(f"coordinator on {server.url}, home {home}")
         dataset_id = f"demo-{robots}-{seed}"
-        if (settings.datasets_dir / dataset_id / "meta" / "info.json").exists():
+        if DatasetLayout.at(settings.datasets_dir / dataset_id).is_committed():
             print(
                 f"reusing dataset {dataset_id} from an earlier demo run (delete {settings.datasets_dir / dataset_id} to make it anew)"
             )

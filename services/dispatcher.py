@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import ray
-from morphid.schemas.dataset_format import INFO_PATH, ShardIntegrityError, resolve_path, verify_shard
+from morphid.schemas.dataset_layout import DatasetLayout, ShardIntegrityError
+from morphid.schemas.files import write_atomic
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.jobs import GenerateJob, IdentifyJob, JobState, RolloutJob, SampleJob, TrainJob
 from morphid.services.identify_task import (
@@ -130,9 +131,8 @@ class Dispatcher:
     def _shard_on_disk(self, job: JobRow, result: dict | None) -> bool:
         if not result:
             return False
-        filesystem, base = resolve_path(str(dataset_root(self.settings, job.dataset_id)))
         try:
-            verify_shard(filesystem, base, result_from_json(result).shard)
+            DatasetLayout.at(dataset_root(self.settings, job.dataset_id)).verify_shard(result_from_json(result).shard)
         except (ShardIntegrityError, FileNotFoundError, OSError):
             return False
         return True
@@ -384,9 +384,7 @@ class Dispatcher:
                 rejected[reason] = rejected.get(reason, 0) + n
             for _, r in shard.robots:
                 lines.append(json.dumps({"code": str(r.code), "rest_posture_rad": r.posture.angles}))
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text("\n".join(lines) + "\n")
-        tmp.replace(path)
+        write_atomic(path, ("\n".join(lines) + "\n").encode())
         return {"robots": len(lines), "rejected": rejected, "robots_file": str(path.relative_to(self.settings.home))}
 
     def _cancel(self, job: JobRow) -> None:
@@ -425,7 +423,7 @@ def discard_output(store: JobStore, settings: Settings, job: JobRow) -> None:
     if job.dataset_id is not None:
         owner = store.dataset_owner(job.dataset_id)
         root = dataset_root(settings, job.dataset_id)
-        if owner is not None and owner.id == job.id and not (root / INFO_PATH).exists():
+        if owner is not None and owner.id == job.id and not DatasetLayout.at(root).is_committed():
             shutil.rmtree(root, ignore_errors=True)
     if job.kind == "identify":
         shutil.rmtree(results_root(settings, job.id), ignore_errors=True)  # partial results

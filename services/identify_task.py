@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import posixpath
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,11 +19,14 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 import ray
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.dataset_format import column_array, file_sha256, shard_path, verify_shard
+from morphid.schemas.dataset_format import column_array, parquet_bytes
+from morphid.schemas.dataset_layout import file_sha256
 from morphid.schemas.features import trial_inputs
+from morphid.schemas.files import write_atomic
 from morphid.schemas.jobs import IdentifyJob
 from morphid.schemas.morphology import RobotCode
 from morphid.services.identification import features_prior
@@ -124,12 +125,8 @@ def plan_identify(dataset: Dataset, spec: IdentifyJob, models_dir: Path) -> Iden
     chosen = set(chosen_robots(dataset, spec))
     model = resolve_model(spec, dataset, models_dir)
     shards = []
-    for index, (info, path) in enumerate(zip(dataset.info.shards, dataset.shard_paths())):
-        present = (
-            pq.read_table(path, columns=["robot_index"], filesystem=dataset.filesystem)
-            .column("robot_index")
-            .to_pylist()
-        )
+    for index, info in enumerate(dataset.info.shards):
+        present = dataset.layout.read_shard(info.name, ["robot_index"]).column("robot_index").to_pylist()
         mine = tuple(sorted(chosen.intersection(present)))
         if mine:
             shards.append(IdentifyShard(index, info.name, mine))
@@ -164,12 +161,8 @@ def identify_shard(
 
     dataset = Dataset.open(dataset_root)
     info = next(s for s in dataset.info.shards if s.name == shard.name)
-    verify_shard(dataset.filesystem, dataset.root, info)  # never identify from altered bytes
-    table = pq.read_table(
-        posixpath.join(dataset.root, shard_path(shard.name)),
-        filesystem=dataset.filesystem,
-        columns=["robot_index", "code", "trial", *RAW_COLUMNS],
-    )
+    dataset.layout.verify_shard(info)  # never identify from altered bytes
+    table = dataset.layout.read_shard(shard.name, ["robot_index", "code", "trial", *RAW_COLUMNS])
     table = table.filter(pc.is_in(table.column("robot_index"), value_set=pa.array(shard.robots, pa.int64())))
     table = table.sort_by([("robot_index", "ascending"), ("trial", "ascending")])
     predictor = Predictor.load(model[0]) if model is not None else None
@@ -207,7 +200,7 @@ def identify_shard(
         )
         if board is not None:
             board.report.remote(shard.index, len(rows))
-    write_table_atomic(pa.Table.from_pylist(rows, schema=RESULTS_SCHEMA), Path(out_path))
+    write_atomic(out_path, parquet_bytes(pa.Table.from_pylist(rows, schema=RESULTS_SCHEMA)))
     return {
         "file": shard.name,
         "robots": len(rows),
@@ -233,29 +226,7 @@ def _prior(predictor, arrays: dict[str, np.ndarray]):
 # --- files and the end of the job --------------------------------------------------------
 
 
-def write_table_atomic(table: pa.Table, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
-    try:
-        pq.write_table(table, temp)
-        os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)
-
-
-def write_text_atomic(text: str, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
-    try:
-        temp.write_text(text)
-        os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)
-
-
 def file_sha256_local(path: str | os.PathLike[str]) -> str:
-    import pyarrow.fs as pafs
-
     return file_sha256(pafs.LocalFileSystem(), os.path.abspath(path))
 
 
@@ -304,7 +275,7 @@ def finalize_identify(home: Path, folder: Path, spec: IdentifyJob, shard_results
     paths relative to the home."""
     table = pa.concat_tables([pq.read_table(folder / r["file"]) for r in shard_results])
     table = table.sort_by("robot_index")
-    write_table_atomic(table, folder / RESULTS_FILE)
+    write_atomic(folder / RESULTS_FILE, parquet_bytes(table))
     metrics = identify_metrics(table)
     versions = sorted({r["model_version"] for r in shard_results if r.get("model_version") is not None})
     summary = {
@@ -314,7 +285,7 @@ def finalize_identify(home: Path, folder: Path, spec: IdentifyJob, shard_results
         "model_versions": versions,
         "settings": spec.identify.model_dump(mode="json"),
     }
-    write_text_atomic(json.dumps({**summary, "metrics": metrics}, indent=2) + "\n", folder / METRICS_FILE)
+    write_atomic(folder / METRICS_FILE, (json.dumps({**summary, "metrics": metrics}, indent=2) + "\n").encode())
     relative = folder.relative_to(home).as_posix()
     return {
         **summary,

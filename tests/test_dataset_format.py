@@ -14,28 +14,32 @@ import duckdb
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 import pytest
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import (
-    INFO_PATH,
-    ROBOTS_PATH,
-    STATS_PATH,
     DatasetCounts,
     DatasetInfo,
-    NotADatasetError,
-    ShardIntegrityError,
+    RobotRow,
     TrialRecord,
     column_array,
     parquet_write_options,
     robots_schema,
     shard_name,
-    shard_path,
     table_features,
     table_inputs,
     trial_schema,
     validate_dataset_id,
+)
+from morphid.schemas.dataset_layout import (
+    INFO_PATH,
+    ROBOTS_PATH,
+    DatasetLayout,
+    NotADatasetError,
+    ShardIntegrityError,
+    shard_path,
 )
 from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.generation import GenerateSpec
@@ -43,8 +47,9 @@ from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.dataset import Dataset
 from morphid.workers.shard_codec import result_from_json, result_to_json
-from morphid.workers.shard_writer import FeatureMoments, commit_dataset, records_table, rows_to_table, write_shard
+from morphid.workers.shard_writer import commit_dataset, rows_to_table, write_shard
 from morphid.workers.tasks import ShardResult
+from pyarrow._fs import _MockFileSystem
 
 STEPS = 2
 T = STEPS * SUBSTEPS_PER_STEP
@@ -71,14 +76,14 @@ def make_trial(code: RobotCode, robot_index: int, trial: int) -> TrialRecord:
     )
 
 
-def robots_table(codes: list[RobotCode]) -> pa.Table:
-    rows = [
-        SimpleNamespace(
+def robot_rows(codes: list[RobotCode]) -> list[RobotRow]:
+    return [
+        RobotRow(
             robot_index=k,
             code=str(code),
             leg_class=code.labels.leg,
             joint_codes=code.labels.joints,
-            rest_posture=np.full(12, 0.1 * k),
+            rest_posture=(0.1 * k,) * 12,
             rest_base_position=(0.0, 0.0, 0.2),
             rest_base_orientation=(0.0, 0.0, 0.0, 1.0),
             urdf_sha256="ab" * 32,
@@ -87,7 +92,10 @@ def robots_table(codes: list[RobotCode]) -> pa.Table:
         )
         for k, code in enumerate(codes)
     ]
-    return rows_to_table(rows, robots_schema())
+
+
+def robots_table(codes: list[RobotCode]) -> pa.Table:
+    return rows_to_table(robot_rows(codes), robots_schema())
 
 
 def make_info(codes: list[RobotCode]) -> DatasetInfo:
@@ -101,11 +109,11 @@ def make_info(codes: list[RobotCode]) -> DatasetInfo:
     )
 
 
-def write_shards(root: Path, codes: list[RobotCode]):
+def write_shards(root: Path | str, codes: list[RobotCode], filesystem: pafs.FileSystem | None = None):
     shards, records, start = [], [], 0
     for index, count in enumerate(ROBOTS_PER_SHARD):
         batch = [make_trial(codes[r], r, t) for r in range(start, start + count) for t in range(TRIALS)]
-        shards.append(write_shard(batch, root / shard_path(shard_name(index))))
+        shards.append(write_shard(batch, root, shard_name(index), filesystem))
         records += batch
         start += count
     return shards, records
@@ -146,8 +154,9 @@ def test_schema_shapes_in_field_metadata() -> None:
 
 def test_layout_and_info(committed) -> None:
     root = committed.root
-    for rel in (INFO_PATH, ROBOTS_PATH, STATS_PATH, "data/shard-00000.parquet", "data/shard-00001.parquet"):
+    for rel in (INFO_PATH, ROBOTS_PATH, "data/shard-00000.parquet", "data/shard-00001.parquet"):
         assert (root / rel).is_file(), rel
+    assert sorted(os.listdir(root / "meta")) == ["info.json", "robots.parquet"]  # no stats.json, no temp files
     assert sorted(os.listdir(root / "data")) == ["shard-00000.parquet", "shard-00001.parquet"]  # no temp files
     info = json.loads((root / INFO_PATH).read_text())
     assert info["format_version"] == 1
@@ -233,23 +242,12 @@ def test_dataset_class(committed) -> None:
     assert robots.schema.equals(robots_schema(), check_metadata=True)
     assert column_array(robots, "rest_posture").shape == (5, 12)
 
-    tensors = dataset.torch_tensors()
-    assert tuple(tensors["features"].shape) == (n, T, NUM_INPUTS)
-    assert str(tensors["labels"].dtype) == "torch.int64"
 
-
-def test_stats_match_the_features(committed) -> None:
-    stats = Dataset.open(committed.root).stats()
-    features = (
-        Dataset.open(committed.root)
-        .arrays()["features"][..., :NUM_FEATURES]
-        .reshape(-1, NUM_FEATURES)
-        .astype(np.float64)
-    )
-    assert stats.count == len(features)
-    assert len(stats.names) == NUM_FEATURES
-    np.testing.assert_allclose(stats.mean, features.mean(axis=0), rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(stats.std, features.std(axis=0), rtol=1e-9, atol=1e-12)
+def test_a_dataset_written_with_stats_json_still_opens(committed) -> None:
+    """Datasets committed before meta/stats.json was dropped hold one; it is ignored."""
+    (committed.root / "meta" / "stats.json").write_text(json.dumps({"count": 1, "mean": [0.0], "std": [1.0]}))
+    dataset = Dataset.open(committed.root, verify=True)
+    assert dataset.info == committed.info and dataset.trials().num_rows == sum(ROBOTS_PER_SHARD) * TRIALS
 
 
 def test_reader_ignores_files_not_listed(committed) -> None:
@@ -299,43 +297,38 @@ def test_commit_refuses_a_missing_shard_and_wrong_counts(tmp_path: Path) -> None
     assert not (tmp_path / INFO_PATH).exists()
 
 
-def writers_moments(shards: list, records: list[TrialRecord]) -> list[FeatureMoments]:
-    """What each shard's writer takes of it, through the JSON the coordinator keeps it in."""
-    moments, start = [], 0
-    for shard, count in zip(shards, ROBOTS_PER_SHARD):
-        table = records_table([r for r in records if start <= r.robot_index < start + count])
-        result = ShardResult(shard, [], {}, 0, moments=FeatureMoments.of(table))
-        moments.append(result_from_json(json.loads(json.dumps(result_to_json(result)))).moments)
-        start += count
-    return moments
-
-
-def test_a_commit_from_the_writers_moments_equals_one_that_reads_every_shard(tmp_path: Path, committed) -> None:
-    """Bit for bit: the merged per-shard moments are the stats a full read-back gives."""
+def test_a_commit_trusting_the_writers_hashes_still_refuses_missing_resized_or_foreign_shards(
+    tmp_path: Path,
+) -> None:
     codes = make_codes()
-    shards, records = write_shards(tmp_path / "fast", codes)
-    moments = writers_moments(shards, records)
-    commit_dataset(tmp_path / "fast", make_info(codes), robots_table(codes), shards, moments)
-    assert (tmp_path / "fast" / STATS_PATH).read_bytes() == (committed.root / STATS_PATH).read_bytes()
-
-
-def test_a_commit_from_the_writers_moments_still_refuses_missing_resized_or_foreign_shards(tmp_path: Path) -> None:
-    codes = make_codes()
-    shards, records = write_shards(tmp_path, codes)
-    moments = writers_moments(shards, records)
+    shards, _ = write_shards(tmp_path, codes)
     (tmp_path / "data/shard-00001.parquet").unlink()
     with pytest.raises(ShardIntegrityError, match=re.escape("shard-00001.parquet is missing")):
-        commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments)
+        commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, hashed_by_writers=True)
     write_shards(tmp_path, codes)
     resized = [shards[0].model_copy(update={"bytes": shards[0].bytes + 1}), shards[1]]
     with pytest.raises(ShardIntegrityError, match=re.escape("shard-00000.parquet has")):
-        commit_dataset(tmp_path, make_info(codes), robots_table(codes), resized, moments)
+        commit_dataset(tmp_path, make_info(codes), robots_table(codes), resized, hashed_by_writers=True)
     others = robots_table(make_codes()[::-1])
     with pytest.raises(ValueError, match=re.escape("codes disagree with robots.parquet")):
-        commit_dataset(tmp_path, make_info(codes), others, shards, moments)
-    with pytest.raises(ValueError, match="1 shard moments for 2 shards"):
-        commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, moments[:1])
+        commit_dataset(tmp_path, make_info(codes), others, shards, hashed_by_writers=True)
     assert not (tmp_path / INFO_PATH).exists()
+    commit_dataset(tmp_path, make_info(codes), robots_table(codes), shards, hashed_by_writers=True)
+    assert DatasetLayout.at(tmp_path).is_committed()
+
+
+def test_a_stored_shard_result_round_trips_and_old_ones_still_decode(committed) -> None:
+    """The coordinator keeps results as JSON; rows written before `moments` was dropped
+    carry that key, and must still decode after an upgrade."""
+    result = ShardResult(committed.shards[0], robot_rows(committed.codes[:2]), {"fell": 1}, 2, 1.5, "node")
+    stored = json.loads(json.dumps(result_to_json(result)))
+    assert result_from_json(stored) == result
+    assert result_from_json({**stored, "moments": {"count": 3, "mean": [0.0], "m2": [0.0]}}) == result
+
+
+def test_robot_row_is_the_definition_of_robots_parquet() -> None:
+    assert robots_schema().names == [f.name for f in dataclasses.fields(RobotRow)]
+    assert robots_schema().field("rest_posture").metadata == {b"shape": b"[12]"}
 
 
 def test_trial_record_checks_shapes() -> None:
@@ -356,3 +349,29 @@ def test_file_uri_roots(tmp_path: Path) -> None:
     commit_dataset(tmp_path.as_uri(), make_info(codes), robots_table(codes), shards)
     dataset = Dataset.open(tmp_path.as_uri(), verify=True)
     assert dataset.trials(["robot_index"]).num_rows == sum(ROBOTS_PER_SHARD) * TRIALS
+
+
+@pytest.mark.parametrize(
+    "filesystem",
+    [
+        pytest.param(lambda tmp: pafs.SubTreeFileSystem(str(tmp), pafs.LocalFileSystem()), id="subtree"),
+        pytest.param(lambda tmp: _MockFileSystem(), id="in-memory"),
+    ],
+)
+def test_a_dataset_behind_a_pyarrow_filesystem(tmp_path: Path, filesystem) -> None:
+    """Written, committed, listed and read back through a filesystem that is not a local
+    path, as a dataset on object storage would be."""
+    fs, codes = filesystem(tmp_path), make_codes()
+    shards, records = write_shards("datasets/remote", codes, fs)
+    commit_dataset("datasets/remote", make_info(codes), robots_table(codes), shards, filesystem=fs)
+    layout = DatasetLayout.at("datasets/remote", fs)
+    assert layout.is_committed() and not DatasetLayout.at("datasets/other", fs).is_committed()
+    dataset = Dataset.open("datasets/remote", filesystem=fs, verify=True)
+    assert dataset.shard_paths() == [
+        "datasets/remote/data/shard-00000.parquet",
+        "datasets/remote/data/shard-00001.parquet",
+    ]
+    np.testing.assert_array_equal(dataset.arrays()["robot_index"], [r.robot_index for r in records])
+    assert dataset.robots().column("code").to_pylist() == [str(c) for c in codes]
+    names = {info.base_name for info in fs.get_file_info(pafs.FileSelector("datasets/remote", recursive=True))}
+    assert not any(name.endswith(".tmp") for name in names)

@@ -4,7 +4,8 @@ import duckdb
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from morphid.schemas.dataset_format import DATA_DIR, field_shape
+from morphid.schemas.dataset_format import field_shape
+from morphid.schemas.dataset_layout import DATA_DIR
 from morphid.schemas.features import NUM_INPUTS, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
 from morphid.services.cli import main

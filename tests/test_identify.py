@@ -43,7 +43,9 @@ def robots(session):
     settings = BabblingSettings(trials=1, steps=2)
     out = []
     for draw, result in accepted:
-        recording = babble_robot(session.load(result.code), result.posture, settings, SEED, (0, draw))
+        recording = babble_robot(
+            session.load(result.code), result.posture, settings, SEED, (0, draw), code=result.code, robot_index=draw
+        )
         assert not recording.dropped
         trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
         out.append((result.code, trials, result.posture))
@@ -174,7 +176,7 @@ def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path,
         TrialRecord(str(code), 0, k, np.zeros((2, 10), np.float32), *(arrays[n][k].astype(np.float32) for n in arrays))
         for k in range(len(trials))
     ]
-    rows = write_shard(records, tmp_path / "data" / "shard-00000.parquet")
+    rows = write_shard(records, tmp_path, "shard-00000.parquet")
     assert main(["identify", str(tmp_path / "data" / rows.name)]) == 0
     line = json.loads(capsys.readouterr().out.strip())
     assert line["code"] == line["true_code"] == str(code) and line["certified"]
@@ -223,8 +225,9 @@ def test_a_robot_with_one_joint_turned_is_found_as_the_new_robot(session, robots
             break
     else:
         pytest.skip("none of the six one-joint changes of this robot stands")
+    settings = BabblingSettings(trials=1, steps=2)
     recording = babble_robot(
-        session.load(changed), verdict.posture, BabblingSettings(trials=1, steps=2), SEED, (9, head)
+        session.load(changed), verdict.posture, settings, SEED, (9, head), code=changed, robot_index=0
     )
     assert not recording.dropped
     trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]

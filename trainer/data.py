@@ -10,18 +10,16 @@ materialised blocks with `ray.train.get_dataset_shard`.
 
 from __future__ import annotations
 
-import posixpath
 from collections.abc import Iterator
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.dataset_format import INFO_PATH, file_sha256
 from morphid.schemas.features import NUM_INPUTS
 from morphid.trainer.dataset import MODEL_COLUMNS, Dataset, model_arrays
+from morphid.trainer.registry import NormalisationCard
 from morphid.trainer.splits import RobotSplit
 
 if TYPE_CHECKING:
@@ -32,24 +30,9 @@ FEATURES, LABELS = "features", "labels"
 SHUFFLE_BUFFER_BATCHES = 8  # local shuffle buffer, in batches: mixes several shards per batch
 
 
-@dataclass(frozen=True)
-class Normalisation:
-    """Per-feature mean and population std over every sub-step of the training split."""
-
-    mean: tuple[float, ...]
-    std: tuple[float, ...]
-    count: int  # sub-steps the moments were taken over
-
-
 def window_length(dataset: Dataset) -> int:
     """T, the sub-steps per trial of this dataset."""
     return dataset.info.generation.babbling.steps * SUBSTEPS_PER_STEP
-
-
-def dataset_sha256(dataset: Dataset) -> str:
-    """A content id of the dataset: info.json lists every shard's sha256, so its own hash
-    names exactly these bytes."""
-    return file_sha256(dataset.filesystem, posixpath.join(dataset.root, INFO_PATH))
 
 
 class _SplitWindows:
@@ -81,7 +64,7 @@ def _moments(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {"count": np.array([len(x)]), "mean": mean[None], "m2": ((x - mean) ** 2).sum(axis=0)[None]}
 
 
-def feature_normalisation(windows: ray.data.Dataset) -> Normalisation:
+def feature_normalisation(windows: ray.data.Dataset) -> NormalisationCard:
     """Mean and std of each feature over the windows, from per-block moments combined
     with Chan's parallel formula (stable where sum-of-squares would cancel)."""
     count, mean, m2 = 0, np.zeros(NUM_INPUTS), np.zeros(NUM_INPUTS)
@@ -96,7 +79,7 @@ def feature_normalisation(windows: ray.data.Dataset) -> Normalisation:
         count = total
     if count == 0:
         raise ValueError("the training split has no windows to take statistics from")
-    return Normalisation(tuple(map(float, mean)), tuple(map(float, np.sqrt(m2 / count))), count)
+    return NormalisationCard(mean=mean.tolist(), std=np.sqrt(m2 / count).tolist(), count=count)
 
 
 def torch_batches(

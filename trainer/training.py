@@ -25,7 +25,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -41,8 +41,6 @@ from morphid.schemas.version import __version__
 from morphid.trainer.checkpoint import TrainState
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import (
-    Normalisation,
-    dataset_sha256,
     feature_normalisation,
     split_datasets,
     torch_batches,
@@ -141,7 +139,7 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     import ray.train.torch
 
     config = TrainConfig.model_validate(loop["config"])
-    norm = Normalisation(**loop["normalisation"])
+    norm = NormalisationCard.model_validate(loop["normalisation"])
     context = ray.train.get_context()
     rank, world = context.get_world_rank(), context.get_world_size()
     device = ray.train.torch.get_device()
@@ -303,7 +301,7 @@ def run_folder(config: TrainConfig) -> Path:
 def fit(
     config: TrainConfig,
     windows: dict[str, ray.data.Dataset],
-    normalisation: Normalisation,
+    normalisation: NormalisationCard,
     window: int,
     on_progress: ProgressCallback | None = None,
     crash: CrashAfterEpoch | None = None,
@@ -320,7 +318,7 @@ def fit(
         train_loop_per_worker,
         train_loop_config={
             "config": config.model_dump(mode="json"),
-            "normalisation": asdict(normalisation),
+            "normalisation": normalisation.model_dump(),
             "window": window,
             "progress": progress,
             "crash": crash,
@@ -388,7 +386,7 @@ def _card(
     version: int,
     dataset: Dataset,
     split: RobotSplit,
-    normalisation: Normalisation,
+    normalisation: NormalisationCard,
     window: int,
     state: TrainState,
     evaluation: Evaluation,
@@ -417,9 +415,7 @@ def _card(
             steps=window // SUBSTEPS_PER_STEP,
             substeps_per_step=SUBSTEPS_PER_STEP,
         ),
-        normalisation=NormalisationCard(
-            mean=list(normalisation.mean), std=list(normalisation.std), count=normalisation.count
-        ),
+        normalisation=normalisation,
         labels=LabelCard(
             heads=list(HEAD_NAMES),
             head_sizes=list(HEAD_SIZES),
@@ -428,7 +424,7 @@ def _card(
         ),
         dataset=DatasetRef(
             id=dataset.info.dataset_id,
-            sha256=dataset_sha256(dataset),
+            sha256=dataset.layout.info_sha256(),
             root=config.dataset,
             robots=dataset.info.counts.robots,
             trials=dataset.info.counts.trials,

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, SUBSTEPS_PER_STEP
+from morphid.schemas.dataset_format import TrialRecord
+from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
 from morphid.workers.posture import RestPosture
@@ -20,19 +22,8 @@ from morphid.workers.sim import SimRobot
 
 
 @dataclass(frozen=True)
-class TrialRecording:
-    """One babbling trial; state rows are the trial start followed by each sub-step."""
-
-    gait_parameters: np.ndarray  # (S, 10)
-    targets: np.ndarray  # (T, 12) normalised commanded targets
-    base_position: np.ndarray  # (T + 1, 3) m
-    base_orientation: np.ndarray  # (T + 1, 4) quaternion x y z w
-    joint_positions: np.ndarray  # (T + 1, 12) rad
-
-
-@dataclass(frozen=True)
 class RobotRecording:
-    trials: list[TrialRecording]
+    trials: list[TrialRecord]  # state rows are the trial start followed by each sub-step
     aborted_trials: int
 
     @property
@@ -43,8 +34,10 @@ class RobotRecording:
 
 def babble_trial(
     robot: SimRobot, posture: RestPosture, settings: BabblingSettings, rng: np.random.Generator
-) -> TrialRecording | None:
-    """One trial from the settled rest posture; None when the robot falls."""
+) -> tuple[np.ndarray, ...] | None:
+    """One trial from the settled rest posture, the arrays of a TrialRecord in its field
+    order (gait parameters, targets, base position, base orientation, joint positions);
+    None when the robot falls."""
     T = settings.substeps
     targets = np.empty((T, NUM_JOINTS), np.float32)
     positions, orientations = np.empty((T + 1, 3), np.float32), np.empty((T + 1, 4), np.float32)
@@ -64,20 +57,28 @@ def babble_trial(
         )
         if has_fallen(robot):
             return None
-    return TrialRecording(parameters.astype(np.float32), targets, positions, orientations, joints)
+    return parameters.astype(np.float32), targets, positions, orientations, joints
 
 
 def babble_robot(
-    robot: SimRobot, posture: RestPosture, settings: BabblingSettings, seed: int, address: tuple[int, ...]
+    robot: SimRobot,
+    posture: RestPosture,
+    settings: BabblingSettings,
+    seed: int,
+    address: tuple[int, ...],
+    *,
+    code: RobotCode,
+    robot_index: int,
 ) -> RobotRecording:
-    """settings.trials recorded trials, rerunning fallen ones; dropped after too many falls."""
-    trials: list[TrialRecording] = []
+    """settings.trials recorded trials of the robot `code` (index `robot_index` in its
+    dataset), rerunning fallen ones; dropped after too many falls."""
+    trials: list[TrialRecord] = []
     aborted = attempt = 0
     while len(trials) < settings.trials:
-        recording = babble_trial(robot, posture, settings, rng_for(seed, Purpose.BABBLING, *address, attempt))
+        arrays = babble_trial(robot, posture, settings, rng_for(seed, Purpose.BABBLING, *address, attempt))
         attempt += 1
-        if recording is not None:
-            trials.append(recording)
+        if arrays is not None:
+            trials.append(TrialRecord(str(code), robot_index, len(trials), *arrays))
             continue
         aborted += 1
         if aborted >= settings.max_aborted_trials:

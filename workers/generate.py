@@ -15,7 +15,8 @@ from datetime import UTC, datetime
 
 import ray
 from morphid.schemas import constants as C
-from morphid.schemas.dataset_format import INFO_PATH, DatasetCounts, DatasetInfo, resolve_path, robots_schema
+from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.dataset_layout import DatasetLayout
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.version import __version__
 from morphid.workers.progress import ProgressBoard
@@ -111,14 +112,12 @@ def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardRe
             dropped_for_falls=sum(r.dropped_for_falls for r in results),
         ),
     )
-    moments = [r.moments for r in results]
-    writers_moments = moments if all(m is not None for m in moments) else None  # else the commit reads them back
-    return commit_dataset(root, info, rows_to_table(rows, robots_schema()), [r.shard for r in results], writers_moments)
+    shards = [r.shard for r in results]
+    return commit_dataset(root, info, rows_to_table(rows, robots_schema()), shards, hashed_by_writers=True)
 
 
 def refuse_existing(root: str) -> None:
-    filesystem, base = resolve_path(root)
-    if filesystem.get_file_info(f"{base}/{INFO_PATH}").type.name != "NotFound":
+    if DatasetLayout.at(root).is_committed():
         raise DatasetExistsError(f"{root} already holds a committed dataset (meta/info.json); choose another --out")
 
 

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import collections
 import os
-import posixpath
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import ray
 from morphid.schemas.babbling import BabblingSettings
-from morphid.schemas.dataset_format import DATA_DIR, ShardInfo, TrialRecord, shard_name
+from morphid.schemas.dataset_format import RobotRow, ShardInfo, TrialRecord, shard_name
 from morphid.schemas.generation import ShardPlan
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
@@ -28,7 +27,7 @@ from morphid.workers.posture import FilterResult
 from morphid.workers.render import standing_png
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import accepted_draws, take_accepted
-from morphid.workers.shard_writer import FeatureMoments, records_table, write_shard
+from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession
 
 TASK_RETRIES = 3  # retries after a worker dies mid-task
@@ -56,22 +55,6 @@ class SampledShard:
 
 
 @dataclass(frozen=True)
-class RobotRow:
-    """One row of meta/robots.parquet (attribute names are its column names)."""
-
-    robot_index: int
-    code: str
-    leg_class: int
-    joint_codes: tuple[int, ...]
-    rest_posture: tuple[float, ...]
-    rest_base_position: tuple[float, ...]
-    rest_base_orientation: tuple[float, ...]
-    urdf_sha256: str
-    posture_candidates_simulated: int
-    aborted_trials: int
-
-
-@dataclass(frozen=True)
 class ShardResult:
     shard: ShardInfo
     robots: list[RobotRow]
@@ -79,7 +62,6 @@ class ShardResult:
     dropped_for_falls: int
     seconds: float = 0.0
     node_id: str = ""  # the Ray node that wrote the shard
-    moments: FeatureMoments | None = None  # of the shard's features, for the commit; None from before they were kept
 
 
 @dataclass(frozen=True)
@@ -115,46 +97,35 @@ def rollout_shard(
     while len(rows) < plan.robots:
         draw, result = next(candidates, None) or next(replacements)
         robot = session.load(result.code)
-        recording = babble_robot(robot, result.posture, settings, sampled.seed, (plan.index, draw))
+        index = plan.first_robot + len(rows)  # a dropped robot's index goes to the next
+        recording = babble_robot(
+            robot, result.posture, settings, sampled.seed, (plan.index, draw), code=result.code, robot_index=index
+        )
         if recording.dropped:
             dropped += 1
             continue
-        index, code = plan.first_robot + len(rows), str(result.code)
-        records += [
-            TrialRecord(
-                code,
-                index,
-                t,
-                trial.gait_parameters,
-                trial.targets,
-                trial.base_position,
-                trial.base_orientation,
-                trial.joint_positions,
-            )
-            for t, trial in enumerate(recording.trials)
-        ]
+        records += recording.trials
         labels = result.code.labels
         rows.append(
             RobotRow(
-                index,
-                code,
-                labels.leg,
-                labels.joints,
-                result.posture.angles,
-                result.posture.base_position,
-                result.posture.base_orientation,
-                robot.urdf_sha256,
-                result.simulated,
-                recording.aborted_trials,
+                robot_index=index,
+                code=str(result.code),
+                leg_class=labels.leg,
+                joint_codes=labels.joints,
+                rest_posture=result.posture.angles,
+                rest_base_position=result.posture.base_position,
+                rest_base_orientation=result.posture.base_orientation,
+                urdf_sha256=robot.urdf_sha256,
+                posture_candidates_simulated=result.simulated,
+                aborted_trials=recording.aborted_trials,
             )
         )
         if progress is not None:
             progress.report.remote(plan.index, len(rows))
         _maybe_crash(crash, plan.index, len(rows))
-    table = records_table(records)
-    info = write_shard(table, posixpath.join(root, DATA_DIR, shard_name(plan.index)))
+    info = write_shard(records, root, shard_name(plan.index))
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
-    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node, FeatureMoments.of(table))
+    return ShardResult(info, rows, dict(rejected), dropped, time.perf_counter() - start, node)
 
 
 def _maybe_crash(crash: CrashOnce | None, shard: int, robots_done: int) -> None:

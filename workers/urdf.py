@@ -9,8 +9,6 @@ Files are content-addressed because PyBullet caches a URDF by its path.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +31,7 @@ from morphid.schemas.constants import (
     NUM_LEGS,
     TARGET_SCALE_RAD,
 )
+from morphid.schemas.files import write_atomic
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import BODY_MESH_NAME, body_mesh_obj
 from morphid.workers.kinematics import foot_origin, leg_origins, translation
@@ -156,13 +155,6 @@ def urdf_xml(code: RobotCode) -> str:
     return etree.tostring(urdf.write_xml(), xml_declaration=True, encoding="UTF-8", pretty_print=True).decode()
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def urdf_sha256(xml: str) -> str:
     return hashlib.sha256(xml.encode()).hexdigest()
 
@@ -178,9 +170,9 @@ def write_urdf(code: RobotCode, out_dir: str | Path, xml: str | None = None) -> 
     out.mkdir(parents=True, exist_ok=True)
     mesh = out / BODY_MESH_NAME
     if not mesh.exists() or mesh.read_text() != body_mesh_obj():
-        _write_atomic(mesh, body_mesh_obj())
+        write_atomic(mesh, body_mesh_obj().encode())
     xml = xml if xml is not None else urdf_xml(code)
     path = out / f"{code}.{urdf_sha256(xml)[:12]}.urdf"
     if not path.exists():
-        _write_atomic(path, xml)
+        write_atomic(path, xml.encode())
     return path

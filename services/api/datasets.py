@@ -6,7 +6,8 @@ from datetime import datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Path, status
-from morphid.schemas.dataset_format import DatasetId, DatasetInfo, NotADatasetError
+from morphid.schemas.dataset_format import DatasetId, DatasetInfo
+from morphid.schemas.dataset_layout import NotADatasetError
 from morphid.services.api.deps import errors, settings
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Depends, Header, HTTPException, Path, Query, Response, status
-from morphid.schemas.dataset_format import INFO_PATH
+from morphid.schemas.dataset_layout import DatasetLayout
 from morphid.schemas.jobs import (
     JOB_ID_REGEX,
     GenerateJob,
@@ -57,7 +57,7 @@ def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
         return None
     if (owner := jobs.dataset_owner(spec.dataset_id)) is not None:
         raise DatasetTaken(spec.dataset_id, owner)
-    if (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
+    if DatasetLayout.at(dataset_root(config, spec.dataset_id)).is_committed():
         raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists on this server", 409)
     return spec.dataset_id
 
@@ -65,7 +65,7 @@ def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
 def _check_training(spec, config: Settings) -> None:
     if not isinstance(spec, TrainJob):
         return
-    if not (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
+    if not DatasetLayout.at(dataset_root(config, spec.dataset_id)).is_committed():
         raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
     try:
         train_config(spec.dataset_id, spec.training, config.datasets_dir, config.models_dir)
@@ -84,7 +84,7 @@ def _check_identify(spec, config: Settings) -> None:
     if not isinstance(spec, IdentifyJob):
         return
     root = dataset_root(config, spec.dataset_id)
-    if not (root / INFO_PATH).exists():
+    if not DatasetLayout.at(root).is_committed():
         raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
     try:
         dataset = Dataset.open(root)

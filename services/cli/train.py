@@ -46,7 +46,7 @@ def _quiet_ray() -> None:
 
 
 def _open_dataset(location: str) -> Dataset:
-    from morphid.schemas.dataset_format import NotADatasetError
+    from morphid.schemas.dataset_layout import NotADatasetError
     from morphid.trainer.dataset import Dataset
 
     try:
