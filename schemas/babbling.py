@@ -9,7 +9,6 @@ from morphid.schemas.constants import (
     DEFAULT_TRIALS,
     GAIT_PARAMETER_RANGES,
     MAX_ABORTED_TRIALS,
-    PHYSICS_STEPS_PER_SUBSTEP,
     SUBSTEPS_PER_STEP,
 )
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -51,7 +50,3 @@ class BabblingSettings(BaseModel):
     def substeps(self) -> int:
         """Recorded sub-steps per trial (T)."""
         return self.steps * SUBSTEPS_PER_STEP
-
-    @property
-    def physics_steps_per_robot(self) -> int:
-        return self.trials * self.substeps * PHYSICS_STEPS_PER_SUBSTEP

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 from morphid.schemas.constants import NUM_FEATURES
 from morphid.schemas.features import trial_inputs, trial_inputs_from_euler, widen_features
-from morphid.schemas.morphology import LEG_PAIRS, InvalidCodeError, Labels, RobotCode
+from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, InvalidCodeError, Labels, RobotCode
 from morphid.schemas.predict import (
     Alternative,
     Disagreement,
@@ -29,7 +29,6 @@ from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
 
-HEAD_NAMES = ("leg", *(f"leg{leg}_c{c}" for leg in (1, 2) for c in (1, 2, 3)))
 CACHED_MODELS = 4
 
 

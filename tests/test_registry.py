@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
-from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS, RobotCode
+from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS, RobotCode
 from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, build_model
 from morphid.trainer.predict import Predictor, save_weights
 from morphid.trainer.registry import (
@@ -23,7 +23,6 @@ from morphid.trainer.registry import (
     SplitCard,
     TrainingCard,
 )
-from morphid.trainer.training import HEAD_NAMES
 
 WINDOW = 32
 MEAN, STD = np.linspace(-1, 1, NUM_INPUTS), np.linspace(0.5, 2, NUM_INPUTS)

@@ -15,8 +15,8 @@ from morphid.trainer.checkpoint import TrainState
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import feature_normalisation, split_datasets
 from morphid.trainer.dataset import Dataset
-from morphid.trainer.evaluation import evaluate_model
-from morphid.trainer.metrics import Metrics, score
+from morphid.trainer.evaluation import evaluate, evaluate_model
+from morphid.trainer.metrics import Metrics
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry
 from morphid.trainer.training import RUNS_DIR, CrashAfterEpoch, run_folder, run_training
@@ -58,10 +58,7 @@ def fitted(tiny, tmp_path_factory):
 
 def test_om_fits_its_training_robots(tiny, fitted):
     registered, seen = fitted
-    arrays = tiny.arrays()
-    train = np.isin(arrays["code"], sorted(registered.split().train))
-    predictor = Predictor.load(registered.path)
-    fit = score(predictor.predict_windows(arrays["features"][train]), arrays["labels"][train])
+    fit = evaluate(Predictor.load(registered.path), tiny, registered.split().train).windows
     assert fit.count == 4 * len(registered.split().train)
     assert fit.tot_acc >= 0.9, fit  # in evaluation mode, from the registry: learning works end to end
     assert [epoch for epoch, _, _ in seen] == list(range(1, 31)) and seen[0][1] == 30

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 import yourdfpy
+from morphid.schemas.features import JOINT_NAMES
 from morphid.schemas.morphology import RobotCode, sample_code
-from morphid.workers.urdf import joint_names, write_urdf
+from morphid.workers.urdf import write_urdf
 
 
 def _rx(a):
@@ -48,7 +49,7 @@ def robots(tmp_path_factory):
 
 def test_joint_naming_convention(robots):
     for _, urdf in robots:
-        assert urdf.actuated_joint_names == joint_names()
+        assert urdf.actuated_joint_names == list(JOINT_NAMES)
         assert urdf.base_link == "base"
         assert all(f"leg{k}_foot" in urdf.link_map for k in range(1, 5))
 

@@ -95,10 +95,6 @@ class Predictor:
         """z (N, H) of windows (N, T, 30)."""
         return self.model.get_latent(torch.from_numpy(self._check(features)).to(self.device)).cpu().numpy()
 
-    def predict_windows(self, features: np.ndarray) -> np.ndarray:
-        """(N, 7) labels, each window on its own."""
-        return np.stack([head.argmax(axis=1) for head in self.log_probs(features)], axis=1)
-
     def predict_robot(self, features: np.ndarray) -> RobotPrediction:
         """One robot from its windows (K, T, 30), combined."""
         log_probs = self.log_probs(features)

@@ -35,7 +35,7 @@ import ray
 import torch
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
-from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.version import __version__
 from morphid.trainer.checkpoint import TrainState
@@ -70,7 +70,6 @@ from morphid.trainer.steps import EpochTotals, train_epoch, validate_epoch
 
 RUNS_DIR = ".runs"  # under the registry root; not a valid model name, so never listed as one
 CHECKPOINTS_KEPT = 2
-HEAD_NAMES = ("leg", *(f"leg{leg}_c{i}" for leg in (1, 2) for i in (1, 2, 3)))
 ProgressCallback = Callable[[int, int, Mapping[str, float]], None]  # (epoch, epochs, metrics)
 ReportHook = Callable[[Evaluation, Path], Mapping[str, str]]  # -> extra figures {title: file}
 

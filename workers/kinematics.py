@@ -100,8 +100,3 @@ def leg_frames(leg: LegCode, angles: np.ndarray) -> np.ndarray:
     link = module2 @ j3 @ _rot_z_batch(angles[..., 2])
     foot = link @ foot_origin()
     return np.stack([module1, module2, link, foot], axis=-3)
-
-
-def foot_position(leg: LegCode, angles: np.ndarray) -> np.ndarray:
-    """Foot point in the body frame for joint angles of shape (..., 3)."""
-    return leg_frames(leg, angles)[..., 3, :3, 3]

@@ -46,7 +46,7 @@ MOTION_PROBE_STEPS = 5  # gait cycles a rest posture must survive
 
 @dataclass(frozen=True)
 class RestPosture:
-    angles: tuple[float, ...]  # 12 joint angles, rad, in joint_names() order
+    angles: tuple[float, ...]  # 12 joint angles, rad, in JOINT_NAMES order
     base_position: tuple[float, float, float]  # settled, m
     base_orientation: tuple[float, float, float, float]  # settled, quaternion x y z w
 

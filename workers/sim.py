@@ -21,9 +21,10 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     TIME_STEP_S,
 )
+from morphid.schemas.features import JOINT_NAMES
 from morphid.schemas.morphology import RobotCode
 from morphid.workers.bullet import BulletClient, pybullet, pybullet_data, quiet_stdout
-from morphid.workers.urdf import BASE_LINK, contact_links, foot_links, joint_names, urdf_sha256, urdf_xml, write_urdf
+from morphid.workers.urdf import BASE_LINK, contact_links, foot_links, urdf_sha256, urdf_xml, write_urdf
 
 ROBOTS_PER_CLIENT = 300
 UPRIGHT_QUATERNION = (0.0, 0.0, 0.0, 1.0)
@@ -52,7 +53,7 @@ class SimRobot:
         joints = {client.getJointInfo(body, j)[1].decode(): j for j in range(client.getNumJoints(body))}
         links[BASE_LINK] = -1
         self.link_names = {index: name for name, index in links.items()}
-        self.joint_indices = [joints[n] for n in joint_names()]
+        self.joint_indices = [joints[n] for n in JOINT_NAMES]
         self.foot_indices = [links[n] for n in foot_links()]
         self.contact_indices = {links[n] for n in contact_links()}
         self.contact_names = set(contact_links())

@@ -45,11 +45,6 @@ _DARK = ud.Material("dark", ud.Color(np.array([0.2, 0.2, 0.22, 1.0])))
 _LEG_MATERIALS = tuple(ud.Material(f"leg{k + 1}", ud.Color(np.array(c))) for k, c in enumerate(LEG_COLOURS))
 
 
-def joint_names() -> list[str]:
-    """The 12 revolute joints in the order of every 12-vector in morphid."""
-    return [f"leg{k}_joint{i}" for k in range(1, NUM_LEGS + 1) for i in (1, 2, 3)]
-
-
 def foot_links() -> list[str]:
     return [f"leg{k}_foot" for k in range(1, NUM_LEGS + 1)]
 

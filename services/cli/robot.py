@@ -19,7 +19,7 @@ def _code(text: str) -> RobotCode:
 
 
 def _posture_json(result) -> dict:
-    from morphid.workers.urdf import joint_names
+    from morphid.schemas.features import JOINT_NAMES
 
     out = {
         "code": str(result.code),
@@ -29,7 +29,7 @@ def _posture_json(result) -> dict:
         "seconds": round(result.seconds, 4),
     }
     if result.posture is not None:
-        out["rest_posture_rad"] = dict(zip(joint_names(), (round(a, 6) for a in result.posture.angles)))
+        out["rest_posture_rad"] = dict(zip(JOINT_NAMES, (round(a, 6) for a in result.posture.angles)))
         out["base_position_m"] = [round(v, 6) for v in result.posture.base_position]
         out["base_orientation_xyzw"] = [round(v, 6) for v in result.posture.base_orientation]
     return out
