@@ -26,16 +26,16 @@ def write_atomic(
     if isinstance(filesystem, pafs.SubTreeFileSystem):  # a folder of another filesystem
         write_atomic(posixpath.join(filesystem.base_path, path.lstrip("/")), data, filesystem.base_fs)
     elif isinstance(filesystem, pafs.LocalFileSystem):
-        _write_local(path, data)
+        _write_local(filesystem, path, data)
     else:
         filesystem.create_dir(posixpath.dirname(path), recursive=True)
         with filesystem.open_output_stream(path) as out:
             out.write(data)
 
 
-def _write_local(path: str, data: pa.Buffer | bytes) -> None:
+def _write_local(filesystem: pafs.LocalFileSystem, path: str, data: pa.Buffer | bytes) -> None:
     parent = os.path.dirname(os.path.abspath(path))
-    os.makedirs(parent, exist_ok=True)
+    filesystem.create_dir(parent, recursive=True)  # its error names the folder in the way
     temp = os.path.join(parent, f".{os.path.basename(path)}.{uuid.uuid4().hex}.tmp")
     try:
         with open(temp, "xb") as out:
