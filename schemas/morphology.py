@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from morphid.schemas.constants import (
@@ -20,9 +21,14 @@ from morphid.schemas.constants import (
     NUM_LEGS,
     RIGHT_FACES,
 )
+from pydantic import GetCoreSchemaHandler
+from pydantic_core import core_schema
 
 LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.permutations(RIGHT_FACES, 2))
 UNORDERED_LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(RIGHT_FACES, 2))
+# The 7 classifier heads, in Labels order: the leg-pair class, then the codes c1..c3 of the
+# right-side legs 1 and 2 (legs 3 and 4 mirror them).
+HEAD_NAMES: tuple[str, ...] = ("leg", *(f"leg{leg}_c{c}" for leg in (1, 2) for c in (1, 2, 3)))
 FAMILY_SIZE = len(LEG_PAIRS) * NUM_JOINT_CODES**6  # 89,579,520 robots
 _MIRROR_OF_FACE = {**FACE_MIRROR, **{v: k for k, v in FACE_MIRROR.items()}}
 
@@ -119,6 +125,15 @@ class RobotCode:
 
     def __str__(self) -> str:
         return "_".join(str(v) for v in self.values)
+
+    @classmethod
+    def __get_pydantic_core_schema__(cls, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
+        """In pydantic models and TypeAdapters a code is its text form, parsed (and so
+        validated) on the way in."""
+        return core_schema.no_info_plain_validator_function(
+            lambda value: value if isinstance(value, RobotCode) else cls.parse(value),
+            serialization=core_schema.to_string_ser_schema(),
+        )
 
 
 def _validate(legs: Sequence[LegCode]) -> None:

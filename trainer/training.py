@@ -25,7 +25,6 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -35,14 +34,12 @@ import ray
 import torch
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
-from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.version import __version__
 from morphid.trainer.checkpoint import TrainState
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.data import (
-    Normalisation,
-    dataset_sha256,
     feature_normalisation,
     split_datasets,
     torch_batches,
@@ -72,7 +69,6 @@ from morphid.trainer.steps import EpochTotals, train_epoch, validate_epoch
 
 RUNS_DIR = ".runs"  # under the registry root; not a valid model name, so never listed as one
 CHECKPOINTS_KEPT = 2
-HEAD_NAMES = ("leg", *(f"leg{leg}_c{i}" for leg in (1, 2) for i in (1, 2, 3)))
 ProgressCallback = Callable[[int, int, Mapping[str, float]], None]  # (epoch, epochs, metrics)
 ReportHook = Callable[[Evaluation, Path], Mapping[str, str]]  # -> extra figures {title: file}
 
@@ -127,7 +123,7 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
     import ray.train.torch
 
     config: TrainConfig = loop["config"]
-    norm = Normalisation(**loop["normalisation"])
+    norm: NormalisationCard = loop["normalisation"]
     context = ray.train.get_context()
     rank, world = context.get_world_rank(), context.get_world_size()
     device = ray.train.torch.get_device()
@@ -286,7 +282,7 @@ def run_folder(config: TrainConfig) -> Path:
 def fit(
     config: TrainConfig,
     windows: dict[str, ray.data.Dataset],
-    normalisation: Normalisation,
+    normalisation: NormalisationCard,
     window: int,
     on_progress: ProgressCallback | None = None,
 ) -> TrainState:
@@ -302,7 +298,7 @@ def fit(
         train_loop_per_worker,
         train_loop_config={
             "config": config,
-            "normalisation": asdict(normalisation),
+            "normalisation": normalisation,
             "window": window,
             "progress": progress,
         },
@@ -369,7 +365,7 @@ def _card(
     version: int,
     dataset: Dataset,
     split: RobotSplit,
-    normalisation: Normalisation,
+    normalisation: NormalisationCard,
     window: int,
     state: TrainState,
     evaluation: Evaluation,
@@ -398,9 +394,7 @@ def _card(
             steps=window // SUBSTEPS_PER_STEP,
             substeps_per_step=SUBSTEPS_PER_STEP,
         ),
-        normalisation=NormalisationCard(
-            mean=list(normalisation.mean), std=list(normalisation.std), count=normalisation.count
-        ),
+        normalisation=normalisation,
         labels=LabelCard(
             heads=list(HEAD_NAMES),
             head_sizes=list(HEAD_SIZES),
@@ -409,7 +403,7 @@ def _card(
         ),
         dataset=DatasetRef(
             id=dataset.info.dataset_id,
-            sha256=dataset_sha256(dataset),
+            sha256=dataset.layout.info_sha256(),
             root=config.dataset,
             robots=dataset.info.counts.robots,
             trials=dataset.info.counts.trials,

@@ -9,8 +9,6 @@ Files are content-addressed because PyBullet caches a URDF by its path.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +31,7 @@ from morphid.schemas.constants import (
     NUM_LEGS,
     TARGET_SCALE_RAD,
 )
+from morphid.schemas.files import write_atomic
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import BODY_MESH_NAME, body_mesh_obj
 from morphid.workers.kinematics import foot_origin, leg_origins, translation
@@ -44,11 +43,6 @@ LEG_COLOURS = ((0.85, 0.25, 0.2, 1), (0.2, 0.65, 0.3, 1), (0.2, 0.4, 0.85, 1), (
 _GREY = ud.Material("grey", ud.Color(np.array([0.6, 0.6, 0.62, 1.0])))
 _DARK = ud.Material("dark", ud.Color(np.array([0.2, 0.2, 0.22, 1.0])))
 _LEG_MATERIALS = tuple(ud.Material(f"leg{k + 1}", ud.Color(np.array(c))) for k, c in enumerate(LEG_COLOURS))
-
-
-def joint_names() -> list[str]:
-    """The 12 revolute joints in the order of every 12-vector in morphid."""
-    return [f"leg{k}_joint{i}" for k in range(1, NUM_LEGS + 1) for i in (1, 2, 3)]
 
 
 def foot_links() -> list[str]:
@@ -156,13 +150,6 @@ def urdf_xml(code: RobotCode) -> str:
     return etree.tostring(urdf.write_xml(), xml_declaration=True, encoding="UTF-8", pretty_print=True).decode()
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def urdf_sha256(xml: str) -> str:
     return hashlib.sha256(xml.encode()).hexdigest()
 
@@ -178,9 +165,9 @@ def write_urdf(code: RobotCode, out_dir: str | Path, xml: str | None = None) -> 
     out.mkdir(parents=True, exist_ok=True)
     mesh = out / BODY_MESH_NAME
     if not mesh.exists() or mesh.read_text() != body_mesh_obj():
-        _write_atomic(mesh, body_mesh_obj())
+        write_atomic(mesh, body_mesh_obj().encode())
     xml = xml if xml is not None else urdf_xml(code)
     path = out / f"{code}.{urdf_sha256(xml)[:12]}.urdf"
     if not path.exists():
-        _write_atomic(path, xml)
+        write_atomic(path, xml.encode())
     return path
