@@ -71,7 +71,7 @@ def test_worker_killed_mid_shard_is_retried_without_loss_or_duplicates(two_worke
     """The worker writing shard 1 dies as it starts babbling its second robot."""
     babbled = collections.Counter()  # per worker process: calls by shard
 
-    def second_robot_of_shard_1(robot, posture, settings, seed, address) -> bool:
+    def second_robot_of_shard_1(robot, posture, settings, seed, address, **named) -> bool:
         babbled[address[0]] += 1
         return address[0] == 1 and babbled[1] == 2
 
