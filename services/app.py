@@ -20,6 +20,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi_offline import FastAPIOffline
+from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.version import __version__
 from morphid.services.api import datasets, health, identify, jobs, models, robots
 from morphid.services.batching import ForwardBatcher
@@ -30,7 +31,6 @@ from morphid.services.renders import Renders
 from morphid.services.settings import Settings
 from morphid.services.store import JobStore
 from morphid.trainer.registry import ModelRegistry
-from morphid.workers.generate import ensure_ray
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger("morphid.app")
@@ -151,7 +151,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.renders = Renders(settings.render_concurrency, settings.render_cache_bytes)
         started_ray = not ray.is_initialized()
         with _signal_handlers_kept():
-            ensure_ray(settings.ray_address, settings.ray_num_cpus)
+            connect_ray(settings.ray_address, settings.ray_num_cpus)
         app.state.forward_batcher = ForwardBatcher(settings.predict_batch_windows)
         torch.set_num_threads(settings.predict_threads)
         app.state.dispatcher = Dispatcher(app.state.store, settings)

@@ -36,6 +36,7 @@ import torch
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
 from morphid.schemas.morphology import LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.version import __version__
 from morphid.trainer.checkpoint import TrainState
@@ -89,12 +90,6 @@ class CrashAfterEpoch:
         if epoch == self.epoch and not os.path.exists(self.marker):
             Path(self.marker).touch()
             os._exit(1)
-
-
-def connect_ray(address: str | None = None) -> None:
-    """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
 
 
 @contextlib.contextmanager

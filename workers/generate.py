@@ -10,15 +10,16 @@ from __future__ import annotations
 import collections
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import ray
 from morphid.schemas import constants as C
 from morphid.schemas.dataset_format import INFO_PATH, DatasetCounts, DatasetInfo, resolve_path, robots_schema
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
+from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.version import __version__
 from morphid.workers.progress import ProgressBoard
+from morphid.workers.scheduling import Progress, ShardPool
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
 from morphid.workers.tasks import CrashOnce, ShardResult, rollout_task, sample_task
 
@@ -27,24 +28,6 @@ PROGRESS_INTERVAL_S = 1.0
 
 class DatasetExistsError(FileExistsError):
     """The output folder already holds a committed dataset; nothing is overwritten."""
-
-
-@dataclass(frozen=True)
-class Progress:
-    shards_done: int
-    shards_total: int
-    robots_done: int
-    robots_total: int
-    elapsed_s: float
-
-    @property
-    def robots_per_s(self) -> float:
-        return self.robots_done / self.elapsed_s if self.elapsed_s > 0 else 0.0
-
-    @property
-    def eta_s(self) -> float | None:
-        rate = self.robots_per_s
-        return (self.robots_total - self.robots_done) / rate if rate > 0 else None
 
 
 def physics_settings() -> dict:
@@ -64,19 +47,6 @@ def physics_settings() -> dict:
         "fall_limit_rad": C.FALL_LIMIT_RAD,
         "upright_limit_rad": C.UPRIGHT_LIMIT_RAD,
     }
-
-
-def ensure_ray(address: str | None = None, num_cpus: int | None = None) -> None:
-    """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
-    if ray.is_initialized():
-        return
-    ray.init(
-        address=address,
-        num_cpus=None if address else num_cpus,
-        include_dashboard=False,
-        log_to_driver=False,
-        configure_logging=False,
-    )
 
 
 def submit_shard(
@@ -116,9 +86,14 @@ def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardRe
     return commit_dataset(root, info, rows_to_table(rows, robots_schema()), [r.shard for r in results], writers_moments)
 
 
-def refuse_existing(root: str) -> None:
+def holds_dataset(root: str) -> bool:
+    """Whether `root` holds a committed dataset (its meta/info.json is written last)."""
     filesystem, base = resolve_path(root)
-    if filesystem.get_file_info(f"{base}/{INFO_PATH}").type.name != "NotFound":
+    return filesystem.get_file_info(f"{base}/{INFO_PATH}").type.name != "NotFound"
+
+
+def refuse_existing(root: str) -> None:
+    if holds_dataset(root):
         raise DatasetExistsError(f"{root} already holds a committed dataset (meta/info.json); choose another --out")
 
 
@@ -138,17 +113,17 @@ def run_generation(
     large job does not flood the scheduler; on_progress is called about once a second.
     """
     refuse_existing(root)
-    ensure_ray(ray_address, num_workers)
+    connect_ray(ray_address, num_workers)
     start = time.perf_counter()
     plans = plan_shards(spec)
-    limit = max_in_flight or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    pool: ShardPool[ShardPlan] = ShardPool(max_in_flight)
     board = ProgressBoard.remote()
-    queued, running, results = list(reversed(plans)), [], []
-    while queued or running:
-        while queued and len(running) < limit:
-            running.append(submit_shard(queued.pop(), spec, root, board, crash))
-        done, running = ray.wait(running, num_returns=1, timeout=PROGRESS_INTERVAL_S)
-        results += ray.get(done)
+    queued, results = list(reversed(plans)), []
+    while queued or pool:
+        for _ in range(min(pool.free(), len(queued))):
+            plan = queued.pop()
+            pool.add(submit_shard(plan, spec, root, board, crash), plan)
+        results += [ray.get(ref) for _, ref in pool.finished(PROGRESS_INTERVAL_S)]
         if on_progress is not None:
             robots = ray.get(board.robots_done.remote())
             on_progress(Progress(len(results), len(plans), robots, spec.robots, time.perf_counter() - start))
