@@ -3,7 +3,7 @@ logs what each dispatcher tick cost. Started by bench/scale.py as a subprocess:
 
     python bench/scale_coordinator.py --home DIR --port N --log TICKS.jsonl
 
-Only the physics is replaced (the dispatcher's submit_shard, patched here, not through a
+Only the physics is replaced (the generate handler's submit_shard, patched here, not through a
 production hook). Each line of the log is one tick: wall and thread-CPU seconds, the SQL
 statements it ran, the ORM rows it loaded, the SQLite VM steps (thousands) they took, and
 the shards done when it ended; plus one line per planned job and per commit.
@@ -26,6 +26,8 @@ from sqlalchemy.orm import Session
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from morphid.services import dispatcher as dispatcher_module
 from morphid.services.app import create_app
+from morphid.services.jobs import dataset_kinds
+from morphid.services.jobs import generate as generate_kind
 from morphid.services.settings import Settings
 from morphid.services.store import ShardRow
 
@@ -108,11 +110,11 @@ def instrument(counters: TickCounters, log_path: Path) -> None:
         log.write(json.dumps({"commit_s": time.perf_counter() - start}) + "\n")
         return info
 
-    commit = dispatcher_module.commit
-    dispatcher_module.commit = timed_commit
+    commit = dataset_kinds.commit
+    dataset_kinds.commit = timed_commit
     dispatcher_module.Dispatcher.tick = timed_tick
     dispatcher_module.Dispatcher._plan = timed_plan
-    dispatcher_module.submit_shard = standin_submit
+    generate_kind.submit_shard = standin_submit
 
 
 def main() -> None:

@@ -1,4 +1,9 @@
-"""What a dataset-generation job asks for, and how it is cut into shards."""
+"""What a dataset-generation job asks for, and how it is cut into shards.
+
+The specs are built from parts, each declaring its fields once: `SamplingSpec` (how many
+robots, the seed, robots per shard) and `BabblingPart` (how each robot is babbled). A
+job kind's spec (schemas/jobs.py) is these parts plus its `kind`.
+"""
 
 from __future__ import annotations
 
@@ -12,15 +17,28 @@ MAX_SHARD_SIZE = 10_000
 DEFAULT_SHARD_SIZE = 25
 
 
-class GenerateSpec(BaseModel):
-    """N robots that stand, babbled and written as shards. Unknown fields are errors."""
+class Spec(BaseModel):
+    """Every spec and spec part: unknown fields are errors, so a misspelt setting is
+    refused naming it instead of being silently ignored."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SamplingSpec(Spec):
+    """Which robots a job draws: shard k holds robots k*shard_size onwards, drawn from
+    sampling stream k, so the same fields give the same robots."""
 
     robots: int = Field(ge=1, le=MAX_ROBOTS_PER_JOB, description="robots in the dataset")
     seed: int = Field(0, ge=0, description="every random draw of the job derives from it")
     shard_size: int = Field(DEFAULT_SHARD_SIZE, ge=1, le=MAX_SHARD_SIZE, description="robots per shard")
+
+
+class BabblingPart(Spec):
     babbling: BabblingSettings = Field(default_factory=BabblingSettings)
+
+
+class GenerateSpec(BabblingPart, SamplingSpec):
+    """N robots that stand, babbled and written as shards: what a dataset records it was made with."""
 
 
 @dataclass(frozen=True)
@@ -33,7 +51,7 @@ class ShardPlan:
     robots: int
 
 
-def plan_shards(spec: GenerateSpec) -> list[ShardPlan]:
+def plan_shards(spec: SamplingSpec) -> list[ShardPlan]:
     return [
         ShardPlan(k, first, min(spec.shard_size, spec.robots - first))
         for k, first in enumerate(range(0, spec.robots, spec.shard_size))

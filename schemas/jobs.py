@@ -1,78 +1,70 @@
 """Job contracts of the coordinator: what can be submitted, and what a job looks like.
 
-A job spec is discriminated by `kind`. Unknown fields are errors, so a misspelt setting is
-refused with a 422 naming it instead of being silently ignored.
+A job spec is discriminated by `kind` and composed of the parts in schemas/generation.py
+and the two below, so no field is declared twice. Each kind has one handler in
+services/jobs/, whose registry also builds the union the API accepts.
 """
 
 from __future__ import annotations
 
 import enum
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_format import DatasetId
-from morphid.schemas.generation import DEFAULT_SHARD_SIZE, MAX_ROBOTS_PER_JOB, MAX_SHARD_SIZE, GenerateSpec
+from morphid.schemas.generation import MAX_ROBOTS_PER_JOB, BabblingPart, GenerateSpec, SamplingSpec, Spec
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 JOB_ID_REGEX = r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$"  # a uuid, as the store makes them
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class WritesDataset(Spec):
+    dataset_id: DatasetId | None = Field(None, description="default: '<kind>-<first 8 of the job id>'")
 
 
-class SampleJob(_Spec):
+class ReadsDataset(Spec):
+    dataset_id: DatasetId
+
+
+class SampleJob(SamplingSpec):
     """Draw robots that stand (codes with rest postures); no babbling."""
 
     kind: Literal["sample"]
-    robots: int = Field(ge=1, le=MAX_ROBOTS_PER_JOB)
-    seed: int = Field(0, ge=0)
-    shard_size: int = Field(DEFAULT_SHARD_SIZE, ge=1, le=MAX_SHARD_SIZE)
 
 
-class RolloutJob(_Spec):
+class RolloutJob(BabblingPart, WritesDataset):
     """Babble the robots a finished sample job drew, into a dataset."""
 
     kind: Literal["rollout"]
     sample_job: str = Field(pattern=JOB_ID_REGEX, description="id of a succeeded sample job")
-    babbling: BabblingSettings = Field(default_factory=BabblingSettings)
-    dataset_id: DatasetId | None = None
 
 
-class GenerateJob(_Spec):
+class GenerateJob(GenerateSpec, WritesDataset):
     """Sample and babble in one job: the usual way to make a dataset."""
 
     kind: Literal["generate"]
-    robots: int = Field(ge=1, le=MAX_ROBOTS_PER_JOB)
-    seed: int = Field(0, ge=0)
-    shard_size: int = Field(DEFAULT_SHARD_SIZE, ge=1, le=MAX_SHARD_SIZE)
-    babbling: BabblingSettings = Field(default_factory=BabblingSettings)
-    dataset_id: DatasetId | None = None
 
     def generation(self) -> GenerateSpec:
-        return GenerateSpec(robots=self.robots, seed=self.seed, shard_size=self.shard_size, babbling=self.babbling)
+        return GenerateSpec.model_validate(self.model_dump(include=set(GenerateSpec.model_fields)))
 
 
-class TrainJob(_Spec):
+class TrainJob(ReadsDataset):
     """Fit a classifier on a dataset of this server and register it. `training` holds the
     trainer's options (architecture, epochs, width, workers, ...); the server checks them
     against the trainer's config when the job is submitted."""
 
     kind: Literal["train"]
-    dataset_id: DatasetId
     training: dict[str, Any] = Field(default_factory=dict, examples=[{"architecture": "om", "epochs": 30}])
 
 
-class IdentifyJob(_Spec):
+class IdentifyJob(ReadsDataset):
     """Identify a committed dataset's robots with no trained model (kinematic ranking, then
     physics replays that certify), one Ray task per dataset shard. Writes each robot's
     result and the paper's metrics of identified against true codes."""
 
     kind: Literal["identify"]
-    dataset_id: DatasetId
     robots: list[str] | None = Field(
         None,
         min_length=1,
@@ -110,9 +102,6 @@ class IdentifyJob(_Spec):
         if self.version is not None and self.model is None:
             raise ValueError("version is given without a model")
         return self
-
-
-JobSpec = Annotated[SampleJob | RolloutJob | GenerateJob | TrainJob | IdentifyJob, Field(discriminator="kind")]
 
 
 class JobState(str, enum.Enum):

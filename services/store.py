@@ -96,7 +96,6 @@ class DatasetOwnerRow(Base):
 
 
 SUBMIT_RETRIES = 5
-DATASET_KINDS = ("generate", "rollout")  # jobs that write a dataset
 
 
 class IdempotencyConflict(Exception):
@@ -188,7 +187,12 @@ class JobStore:
         return job
 
     def submit(
-        self, kind: str, spec: dict[str, Any], dataset_id: str | None, idempotency_key: str | None
+        self,
+        kind: str,
+        spec: dict[str, Any],
+        dataset_id: str | None,
+        idempotency_key: str | None,
+        writes_dataset: bool = False,
     ) -> tuple[JobRow, bool]:
         """(job, created). The same key with the same spec returns the first job. A job that
         writes a dataset without naming it gets the id '<kind>-<first 8 of the job id>'; the
@@ -202,7 +206,7 @@ class JobStore:
                 with self.session() as s, s.begin():
                     seq = (s.scalar(select(JobRow.seq).order_by(JobRow.seq.desc()).limit(1)) or 0) + 1
                     job_id = str(uuid.uuid4())
-                    owned = dataset_id or (f"{kind}-{job_id[:8]}" if kind in DATASET_KINDS else None)
+                    owned = dataset_id or (f"{kind}-{job_id[:8]}" if writes_dataset else None)
                     job = JobRow(
                         id=job_id,
                         seq=seq,

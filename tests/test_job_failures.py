@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 from morphid.schemas.jobs import JobState
 from morphid.services.client import Client
-from morphid.services.dispatcher import discard_output
+from morphid.services.jobs import discard_output
 from morphid.services.settings import Settings
 from morphid.services.store import JobStore
 from morphid.trainer.dataset import Dataset
@@ -80,8 +80,8 @@ def test_a_cancel_deletes_only_uncommitted_files_it_owns(tmp_path):
     --out`) survives that job's cancel; the job's own partial output does not."""
     settings = Settings(home=tmp_path)
     store = JobStore(settings.db_url)
-    partial, _ = store.submit("generate", _generate("partial"), "partial", None)
-    committed, _ = store.submit("generate", _generate("committed"), "committed", None)
+    partial, _ = store.submit("generate", _generate("partial"), "partial", None, writes_dataset=True)
+    committed, _ = store.submit("generate", _generate("committed"), "committed", None, writes_dataset=True)
     (tmp_path / "datasets" / "partial" / "data").mkdir(parents=True)
     (tmp_path / "datasets" / "committed" / "meta").mkdir(parents=True)
     (tmp_path / "datasets" / "committed" / "meta" / "info.json").write_text("{}")

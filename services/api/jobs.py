@@ -5,111 +5,15 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Depends, Header, HTTPException, Path, Query, Response, status
-from morphid.schemas.dataset_format import INFO_PATH
-from morphid.schemas.jobs import (
-    JOB_ID_REGEX,
-    GenerateJob,
-    IdentifyJob,
-    JobPage,
-    JobSpec,
-    JobState,
-    JobView,
-    RolloutJob,
-    TrainJob,
-)
+from morphid.schemas.jobs import JOB_ID_REGEX, JobPage, JobState, JobView
 from morphid.services.api.deps import errors, field_error, require_token, settings, store
-from morphid.services.dispatcher import dataset_root, discard_output
-from morphid.services.identify_task import IdentifyPlanError, chosen_robots, resolve_model
+from morphid.services.jobs import HANDLERS, JobSpec, discard_output
+from morphid.services.jobs.base import Refused, check_limits
 from morphid.services.metrics import JOBS_SUBMITTED
 from morphid.services.settings import Settings
 from morphid.services.store import DatasetTaken, IdempotencyConflict, JobStore, view
-from morphid.services.train_task import train_config
-from morphid.trainer.dataset import Dataset
-from morphid.trainer.registry import ModelNotFoundError
-from pydantic import ValidationError
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
-
-
-def _check_limits(spec, config: Settings) -> None:
-    robots = getattr(spec, "robots", None)
-    if isinstance(robots, int) and robots > config.max_robots_per_job:
-        raise field_error(
-            "robots", f"{robots} robots is over this server's limit of {config.max_robots_per_job} per job", 413
-        )
-    babbling = getattr(spec, "babbling", None)
-    if babbling is not None and babbling.trials > config.max_trials_per_robot:
-        raise field_error(
-            "babbling.trials",
-            f"{babbling.trials} trials is over this server's limit of {config.max_trials_per_robot}",
-            413,
-        )
-    if babbling is not None and babbling.steps > config.max_steps_per_trial:
-        raise field_error(
-            "babbling.steps", f"{babbling.steps} steps is over this server's limit of {config.max_steps_per_trial}", 413
-        )
-
-
-def _dataset_id(spec, jobs: JobStore, config: Settings) -> str | None:
-    """The id the job will write, if it names one that is free. That it stays free is the
-    database's to keep (JobStore.submit): this only answers the usual case early."""
-    if not isinstance(spec, (GenerateJob, RolloutJob)) or spec.dataset_id is None:
-        return None
-    if (owner := jobs.dataset_owner(spec.dataset_id)) is not None:
-        raise DatasetTaken(spec.dataset_id, owner)
-    if (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
-        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} exists on this server", 409)
-    return spec.dataset_id
-
-
-def _check_training(spec, config: Settings) -> None:
-    if not isinstance(spec, TrainJob):
-        return
-    if not (dataset_root(config, spec.dataset_id) / INFO_PATH).exists():
-        raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
-    try:
-        train_config(spec.dataset_id, spec.training, config.datasets_dir, config.models_dir)
-    except ValidationError as e:
-        raise HTTPException(
-            status.HTTP_422_UNPROCESSABLE_CONTENT,
-            [
-                {**err, "loc": ["body", "training", *map(str, err["loc"])]}
-                for err in e.errors(include_url=False, include_context=False)
-            ],
-        ) from None
-
-
-def _check_identify(spec, config: Settings) -> None:
-    """The dataset, the chosen robots and the model exist, before anything is queued."""
-    if not isinstance(spec, IdentifyJob):
-        return
-    root = dataset_root(config, spec.dataset_id)
-    if not (root / INFO_PATH).exists():
-        raise field_error("dataset_id", f"no committed dataset {spec.dataset_id!r} on this server")
-    try:
-        dataset = Dataset.open(root)
-        robots = len(chosen_robots(dataset, spec))
-    except IdentifyPlanError as e:
-        raise field_error(e.field, str(e)) from None
-    except (ValueError, OSError) as e:  # a dataset this morphid cannot read
-        raise field_error("dataset_id", f"dataset {spec.dataset_id!r} cannot be read: {type(e).__name__}") from None
-    if robots > config.max_robots_per_job:
-        raise field_error(
-            "robots", f"{robots} robots is over this server's limit of {config.max_robots_per_job} per job", 413
-        )
-    try:
-        resolve_model(spec, dataset, config.models_dir)
-    except IdentifyPlanError as e:
-        raise field_error(e.field, str(e)) from None
-    except (ModelNotFoundError, ValueError) as e:  # no such model, or a name no model can have
-        raise field_error("model", str(e).strip("'\"")) from None
-
-
-def _check_sample_job(spec, jobs: JobStore) -> None:
-    if isinstance(spec, RolloutJob):
-        sample = jobs.get(spec.sample_job)
-        if sample is None or sample.kind != "sample" or sample.state != JobState.SUCCEEDED.value:
-            raise field_error("sample_job", f"{spec.sample_job!r} is not a succeeded sample job")
 
 
 @router.post(
@@ -130,17 +34,20 @@ def submit_job(
     config: Settings = Depends(settings),
 ) -> JobView:
     """Queue a job. The same Idempotency-Key with the same body returns the first job (200)."""
-    _check_limits(spec, config)
+    handler = HANDLERS[spec.kind]
     normalised = spec.model_dump(mode="json")
     try:
+        check_limits(spec, config)
         existing = jobs.by_idempotency_key(idempotency_key, normalised) if idempotency_key else None
         if existing is None:
-            _check_sample_job(spec, jobs)
-            _check_training(spec, config)
-            _check_identify(spec, config)
-            job, created = jobs.submit(spec.kind, normalised, _dataset_id(spec, jobs, config), idempotency_key)
+            handler.check(spec, jobs, config)
+            job, created = jobs.submit(
+                spec.kind, normalised, handler.claims(spec), idempotency_key, handler.writes_dataset
+            )
         else:
             job, created = existing, False
+    except Refused as e:
+        raise HTTPException(e.status_code, [{**err, "loc": ["body", *err["loc"]]} for err in e.errors]) from None
     except IdempotencyConflict as e:
         raise HTTPException(status.HTTP_409_CONFLICT, str(e)) from None
     except DatasetTaken as e:
