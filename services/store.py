@@ -47,9 +47,10 @@ class Base(DeclarativeBase):
 
 class JobRow(Base):
     __tablename__ = "jobs"
+    __table_args__ = ({"sqlite_autoincrement": True},)  # a seq is never handed out twice
 
-    id: Mapped[str] = mapped_column(String(36), primary_key=True)
-    seq: Mapped[int] = mapped_column(Integer, unique=True, index=True)  # submission order, for cursors
+    seq: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)  # submission order, for cursors
+    id: Mapped[str] = mapped_column(String(36), unique=True)
     kind: Mapped[str] = mapped_column(String(16))
     state: Mapped[str] = mapped_column(String(16), index=True)
     spec: Mapped[dict] = mapped_column(JSON)
@@ -93,9 +94,6 @@ class DatasetOwnerRow(Base):
 
     dataset_id: Mapped[str] = mapped_column(String(64), primary_key=True)
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), unique=True)
-
-
-SUBMIT_RETRIES = 5
 
 
 class IdempotencyConflict(Exception):
@@ -197,46 +195,37 @@ class JobStore:
         """(job, created). The same key with the same spec returns the first job. A job that
         writes a dataset without naming it gets the id '<kind>-<first 8 of the job id>'; the
         id's owner row is inserted with the job, so of two jobs naming one id one fails here
-        (DatasetTaken), whatever checks they passed before."""
-        digest = spec_hash(spec)
+        (DatasetTaken), whatever checks they passed before. The database numbers the job."""
         if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
             return existing, False
-        for _ in range(SUBMIT_RETRIES):  # two submissions may race for the next seq, the key or the id
-            try:
-                with self.session() as s, s.begin():
-                    seq = (s.scalar(select(JobRow.seq).order_by(JobRow.seq.desc()).limit(1)) or 0) + 1
-                    job_id = str(uuid.uuid4())
-                    owned = dataset_id or (f"{kind}-{job_id[:8]}" if writes_dataset else None)
-                    job = JobRow(
-                        id=job_id,
-                        seq=seq,
-                        kind=kind,
-                        state=JobState.QUEUED.value,
-                        spec=spec,
-                        spec_hash=digest,
-                        idempotency_key=idempotency_key,
-                        dataset_id=owned,
-                        created_at=utcnow(),
-                    )
-                    s.add(job)
-                    if owned is not None:
-                        s.add(DatasetOwnerRow(dataset_id=owned, job_id=job_id))
-                break
-            except IntegrityError:
-                if (
-                    idempotency_key is not None
-                    and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None
-                ):
-                    return existing, False
-                if dataset_id is not None and (owner := self.dataset_owner(dataset_id)) is not None:
-                    raise DatasetTaken(dataset_id, owner) from None
-        else:
-            raise RuntimeError("could not allocate a job sequence number")
+        job_id = str(uuid.uuid4())
+        owned = dataset_id or (f"{kind}-{job_id[:8]}" if writes_dataset else None)
+        job = JobRow(
+            id=job_id,
+            kind=kind,
+            state=JobState.QUEUED.value,
+            spec=spec,
+            spec_hash=spec_hash(spec),
+            idempotency_key=idempotency_key,
+            dataset_id=owned,
+            created_at=utcnow(),
+        )
+        try:
+            with self.session() as s, s.begin():
+                s.add(job)
+                if owned is not None:
+                    s.add(DatasetOwnerRow(dataset_id=owned, job_id=job_id))
+        except IntegrityError:  # a racing submission took the key or the dataset id
+            if idempotency_key is not None and (existing := self.by_idempotency_key(idempotency_key, spec)) is not None:
+                return existing, False
+            if dataset_id is not None and (owner := self.dataset_owner(dataset_id)) is not None:
+                raise DatasetTaken(dataset_id, owner) from None
+            raise
         return job, True
 
     def get(self, job_id: str) -> JobRow | None:
         with self.session() as s:
-            return s.get(JobRow, job_id)
+            return _job(s, job_id)
 
     def list(self, state: JobState | None = None, limit: int = 50, cursor: str | None = None) -> JobPage:
         """Newest first; next_cursor continues after the last job of this page."""
@@ -266,7 +255,7 @@ class JobStore:
         whose shards are on disk, when the dispatcher sees it (it stops the shards, then
         deletes the uncommitted files). A failed job is the caller's: see `end`."""
         with self.session() as s, s.begin():
-            job = s.get(JobRow, job_id)
+            job = _job(s, job_id)
             if job is None or JobState(job.state).finished:
                 return job
             never_ran = (
@@ -335,7 +324,7 @@ class JobStore:
                         updated_at=utcnow(),
                     )
                 )
-            job = s.get(JobRow, job_id)
+            job = _job(s, job_id)
             job.shards_total, job.robots_total = len(shards), robots_total
 
     def shards(self, job_id: str) -> list[ShardRow]:
@@ -387,6 +376,10 @@ class JobStore:
             return s.execute(
                 update(ShardRow).where(ShardRow.state == "running").values(state="queued", updated_at=utcnow())
             ).rowcount
+
+
+def _job(s: Session, job_id: str) -> JobRow | None:
+    return s.scalar(select(JobRow).where(JobRow.id == job_id))
 
 
 def _end(s: Session, job_id: str, state: JobState, was: JobState, **values: Any) -> bool:

@@ -8,7 +8,7 @@ import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from morphid.services import migrations
-from morphid.services.store import Base
+from morphid.services.store import Base, JobStore
 
 from tests.server import Server
 
@@ -102,4 +102,22 @@ def test_serve_upgrades_a_previous_database_and_its_jobs_survive(tmp_path):
     finally:
         server.stop()
     with _engine(home / "jobs.db").connect() as connection:
-        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalar() == "0003"
+        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalar() == "0004"
+
+
+def test_the_database_numbers_jobs_after_the_upgrade_continuing_the_old_order(tmp_path):
+    """0003 kept `seq` as a plain column the store counted up; from 0004 the database
+    numbers jobs itself, after the ones already there, and the cursors' order stands."""
+    engine = _engine(tmp_path / "jobs.db")
+    migrations.upgrade(engine, "0003")
+    _insert_job(engine, "00000000-0000-4000-8000-000000000001", 1, "succeeded", "old-a")
+    _insert_job(engine, "00000000-0000-4000-8000-000000000007", 7, "failed", "old-b")
+    engine.dispose()
+    store = JobStore(f"sqlite:///{tmp_path / 'jobs.db'}")  # upgrades to head
+    first, _ = store.submit("generate", {"kind": "generate", "robots": 1}, None, None, writes_dataset=True)
+    second, _ = store.submit("train", {"kind": "train", "dataset_id": "old-a"}, None, None)
+    assert (first.seq, second.seq) == (8, 9)
+    page = store.list(limit=3)
+    assert [j.id for j in page.jobs] == [second.id, first.id, "00000000-0000-4000-8000-000000000007"]
+    assert [j.id for j in store.list(limit=3, cursor=page.next_cursor).jobs] == ["00000000-0000-4000-8000-000000000001"]
+    store.close()
