@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
+from morphid.schemas.jobs import JobState
 
 from bench.latency import percentiles_ms
 from bench.memory import rss_bytes
@@ -116,7 +117,7 @@ def run_job(robots: int, trials: int, workdir: Path, max_seconds: float) -> JobF
                 http.get("/v1/jobs", params={"limit": 50}).raise_for_status()
                 lists.append(time.perf_counter() - t)
                 state = job["state"]
-                if state in ("succeeded", "failed", "cancelled"):
+                if JobState(state).finished:
                     finished = state
                 elif time.perf_counter() - start > max_seconds:
                     http.post(f"/v1/jobs/{job_id}/cancel")

@@ -8,9 +8,8 @@ from typing import Any
 
 import httpx
 import numpy as np
+from morphid.schemas.jobs import JobState
 from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow
-
-FINISHED = ("succeeded", "failed", "cancelled")
 
 
 class ApiError(Exception):
@@ -91,7 +90,7 @@ class Client:
             job = self.job(job_id)
             if on_update is not None:
                 on_update(job)
-            if job["state"] in FINISHED:
+            if JobState(job["state"]).finished:
                 return job
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"job {job_id} still {job['state']} after {timeout_s} s")
