@@ -6,27 +6,28 @@ from __future__ import annotations
 
 import shutil
 from abc import abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 from morphid.schemas.dataset_format import ShardIntegrityError, resolve_path, verify_shard
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.jobs import WritesDataset
-from morphid.services.jobs.base import JobHandler, JobRun, Refused, S, dataset_root
+from morphid.services.jobs.base import JobHandler, JobRun, Refused, dataset_root
 from morphid.services.settings import Settings
 from morphid.services.store import DatasetTaken, JobStore
 from morphid.workers.generate import commit, holds_dataset
 from morphid.workers.shard_codec import result_from_json, result_to_json
 
+D = TypeVar("D", bound=WritesDataset)
 
-class DatasetHandler(JobHandler[S]):
+
+class DatasetHandler(JobHandler[D]):
     """Subclasses say which generation the dataset records (`generation`) and build the tasks."""
 
     writes_dataset: ClassVar[bool] = True
 
-    def check(self, spec: S, store: JobStore, settings: Settings) -> None:
+    def check(self, spec: D, store: JobStore, settings: Settings) -> None:
         """The id the job names is free. That it stays free is the database's to keep
         (JobStore.submit): this only answers the usual case early."""
-        assert isinstance(spec, WritesDataset)
         if spec.dataset_id is None:
             return
         if (owner := store.dataset_owner(spec.dataset_id)) is not None:
@@ -34,18 +35,17 @@ class DatasetHandler(JobHandler[S]):
         if holds_dataset(str(dataset_root(settings, spec.dataset_id))):
             raise Refused("dataset_id", f"dataset {spec.dataset_id!r} exists on this server", 409)
 
-    def claims(self, spec: S) -> str | None:
-        assert isinstance(spec, WritesDataset)
+    def claims(self, spec: D) -> str | None:
         return spec.dataset_id
 
     @abstractmethod
-    def generation(self, run: JobRun[S]) -> GenerateSpec:
+    def generation(self, run: JobRun[D]) -> GenerateSpec:
         """What the dataset's info.json records it was made with."""
 
     def encode(self, value: Any) -> dict[str, Any]:
         return result_to_json(value)
 
-    def intact(self, run: JobRun[S], result: dict[str, Any] | None) -> bool:
+    def intact(self, run: JobRun[D], result: dict[str, Any] | None) -> bool:
         if not result:
             return False
         filesystem, base = resolve_path(str(run.dataset_root))
@@ -55,7 +55,7 @@ class DatasetHandler(JobHandler[S]):
             return False
         return True
 
-    def finalize(self, run: JobRun[S], results: list[dict[str, Any]]) -> dict[str, Any]:
+    def finalize(self, run: JobRun[D], results: list[dict[str, Any]]) -> dict[str, Any]:
         shards = [result_from_json(r) for r in results]
         info = commit(self.generation(run), str(run.dataset_root), run.dataset_id, shards)
         return {
@@ -68,7 +68,7 @@ class DatasetHandler(JobHandler[S]):
             "nodes": sorted({r.node_id for r in shards}),
         }
 
-    def discard(self, run: JobRun[S]) -> None:
+    def discard(self, run: JobRun[D]) -> None:
         """The folder goes only while this job owns the id and holds no meta/info.json:
         never a dataset another job (or `morphid generate --out`) committed there."""
         owner = run.store.dataset_owner(run.dataset_id)
