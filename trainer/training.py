@@ -35,6 +35,7 @@ import torch
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
 from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS
+from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.version import __version__
 from morphid.trainer.checkpoint import TrainState
@@ -71,12 +72,6 @@ RUNS_DIR = ".runs"  # under the registry root; not a valid model name, so never 
 CHECKPOINTS_KEPT = 2
 ProgressCallback = Callable[[int, int, Mapping[str, float]], None]  # (epoch, epochs, metrics)
 ReportHook = Callable[[Evaluation, Path], Mapping[str, str]]  # -> extra figures {title: file}
-
-
-def connect_ray(address: str | None = None) -> None:
-    """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
 
 
 @contextlib.contextmanager

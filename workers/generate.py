@@ -10,7 +10,6 @@ from __future__ import annotations
 import collections
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import ray
@@ -18,8 +17,10 @@ from morphid.schemas import constants as C
 from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
 from morphid.schemas.dataset_layout import DatasetLayout
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
+from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.version import __version__
 from morphid.workers.progress import ProgressBoard
+from morphid.workers.scheduling import Progress, ShardPool
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
 from morphid.workers.tasks import ShardResult, rollout_task, sample_task
 
@@ -28,24 +29,6 @@ PROGRESS_INTERVAL_S = 1.0
 
 class DatasetExistsError(FileExistsError):
     """The output folder already holds a committed dataset; nothing is overwritten."""
-
-
-@dataclass(frozen=True)
-class Progress:
-    shards_done: int
-    shards_total: int
-    robots_done: int
-    robots_total: int
-    elapsed_s: float
-
-    @property
-    def robots_per_s(self) -> float:
-        return self.robots_done / self.elapsed_s if self.elapsed_s > 0 else 0.0
-
-    @property
-    def eta_s(self) -> float | None:
-        rate = self.robots_per_s
-        return (self.robots_total - self.robots_done) / rate if rate > 0 else None
 
 
 def physics_settings() -> dict:
@@ -65,19 +48,6 @@ def physics_settings() -> dict:
         "fall_limit_rad": C.FALL_LIMIT_RAD,
         "upright_limit_rad": C.UPRIGHT_LIMIT_RAD,
     }
-
-
-def ensure_ray(address: str | None = None, num_cpus: int | None = None) -> None:
-    """Join `address` (or RAY_ADDRESS) if given, else start a local Ray; no-op if connected."""
-    if ray.is_initialized():
-        return
-    ray.init(
-        address=address,
-        num_cpus=None if address else num_cpus,
-        include_dashboard=False,
-        log_to_driver=False,
-        configure_logging=False,
-    )
 
 
 def submit_shard(
@@ -135,17 +105,17 @@ def run_generation(
     large job does not flood the scheduler; on_progress is called about once a second.
     """
     refuse_existing(root)
-    ensure_ray(ray_address, num_workers)
+    connect_ray(ray_address, num_workers)
     start = time.perf_counter()
     plans = plan_shards(spec)
-    limit = max_in_flight or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    pool: ShardPool[ShardPlan] = ShardPool(max_in_flight)
     board = ProgressBoard.remote()
-    queued, running, results = list(reversed(plans)), [], []
-    while queued or running:
-        while queued and len(running) < limit:
-            running.append(submit_shard(queued.pop(), spec, root, board))
-        done, running = ray.wait(running, num_returns=1, timeout=PROGRESS_INTERVAL_S)
-        results += ray.get(done)
+    queued, results = list(reversed(plans)), []
+    while queued or pool:
+        for _ in range(min(pool.free(), len(queued))):
+            plan = queued.pop()
+            pool.add(submit_shard(plan, spec, root, board), plan)
+        results += [ray.get(ref) for _, ref in pool.finished(PROGRESS_INTERVAL_S)]
         if on_progress is not None:
             robots = ray.get(board.robots_done.remote())
             on_progress(Progress(len(results), len(plans), robots, spec.robots, time.perf_counter() - start))
