@@ -62,14 +62,19 @@ def validate_shard_name(name: str) -> str:
     return name
 
 
-def validate_dataset_id(dataset_id: str) -> str:
-    """The id itself if it is safe as a folder name (datasets/<id>/), else ValueError."""
-    if len(dataset_id) > NAME_MAX_LENGTH or not DATASET_ID_PATTERN.fullmatch(dataset_id):
+def validate_folder_name(name: str, what: str) -> str:
+    """The name itself if it is safe as a folder under the home (datasets/<id>/,
+    models/<name>/), else a ValueError that names `what` was wrong."""
+    if len(name) > NAME_MAX_LENGTH or not DATASET_ID_PATTERN.fullmatch(name):
         raise ValueError(
-            f"dataset id {dataset_id!r} must be 1-64 characters of a-z, 0-9, '.', '_', '-', "
+            f"{what} {name!r} must be 1-64 characters of a-z, 0-9, '.', '_', '-', "
             "start with a letter or digit and contain no '..'"
         )
-    return dataset_id
+    return name
+
+
+def validate_dataset_id(dataset_id: str) -> str:
+    return validate_folder_name(dataset_id, "dataset id")
 
 
 # --- Arrow schemas -----------------------------------------------------------------------

@@ -21,7 +21,7 @@ from morphid.schemas.constants import (
     VALIDATION_FRACTION,
     WEIGHT_DECAY,
 )
-from morphid.schemas.dataset_format import DATASET_ID_PATTERN, NAME_MAX_LENGTH
+from morphid.schemas.dataset_format import validate_folder_name
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
@@ -35,16 +35,7 @@ MAX_WORKERS = 1024  # Ray Train workers of one run
 
 
 def validate_model_name(name: str) -> str:
-    """The name itself if it is safe as a folder (models/<name>/), else ValueError.
-
-    Same rule as dataset ids: lower-case letters, digits, '.', '_', '-', no '..'.
-    """
-    if len(name) > NAME_MAX_LENGTH or not DATASET_ID_PATTERN.fullmatch(name):
-        raise ValueError(
-            f"model name {name!r} must be 1-64 characters of a-z, 0-9, '.', '_', '-', "
-            "start with a letter or digit and contain no '..'"
-        )
-    return name
+    return validate_folder_name(name, "model name")
 
 
 class TrainingOptions(BaseModel):

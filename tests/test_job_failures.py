@@ -1,6 +1,7 @@
 """Dataset ids have one owner, and failures clean up: a real coordinator (uvicorn, local Ray,
 SQLite), real failing shards and a real failing commit."""
 
+import json
 import sqlite3
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -9,6 +10,7 @@ import httpx
 import pyarrow.parquet as pq
 import pytest
 from morphid.schemas.jobs import JobState
+from morphid.services.cli import main
 from morphid.services.client import Client
 from morphid.services.jobs import discard_output
 from morphid.services.settings import Settings
@@ -98,7 +100,7 @@ def test_an_id_the_commit_would_refuse_is_refused_at_submission(server):
     assert response.status_code == 422 and "dataset_id" in response.text
 
 
-def test_a_failed_commit_keeps_the_shards_and_a_retry_commits_them(server, client):
+def test_a_failed_commit_keeps_the_shards_and_a_retry_commits_them(server, client, capsys):
     """meta/ made a plain file: the commit fails as the OS refuses the folder (root ignores a
     read-only folder), and nobody else may claim the id meanwhile."""
     root = server.home / "datasets" / "full-disk"
@@ -115,10 +117,9 @@ def test_a_failed_commit_keeps_the_shards_and_a_retry_commits_them(server, clien
     assert taken.status_code == 409 and job["id"] in taken.text and "retry" in taken.text
 
     (root / "meta").unlink()
-    retried = httpx.post(f"{server.url}/v1/jobs/{job['id']}/retry", headers=AUTH)
-    assert retried.status_code == 202 and retried.json()["state"] == "queued"
-    final = client.wait(job["id"], timeout_s=120, poll_s=0.5)
-    assert final["state"] == "succeeded", final
+    assert main(["jobs", "--server", server.url, "--token", TOKEN, "retry", job["id"], "--wait", "--json"]) == 0
+    final = json.loads(capsys.readouterr().out)
+    assert final["id"] == job["id"] and final["state"] == "succeeded", final
     assert _files(root) == shard_files and _shards(server, job["id"]) == [(0, "done", 1), (1, "done", 1)]
     assert Dataset.open(root, verify=True).info.counts.robots == 2
     assert httpx.post(f"{server.url}/v1/jobs/{job['id']}/retry", headers=AUTH).status_code == 409

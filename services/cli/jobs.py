@@ -1,4 +1,4 @@
-"""`morphid serve` and `morphid jobs {submit,list,show,cancel}`."""
+"""`morphid serve` and `morphid jobs {submit,list,show,cancel,retry}`."""
 
 from __future__ import annotations
 
@@ -107,6 +107,16 @@ def cmd_cancel(args: argparse.Namespace) -> int:
     return _run(lambda: _print(remote.client(args).cancel(args.job_id), args) or 0)
 
 
+def cmd_retry(args: argparse.Namespace) -> int:
+    def call() -> int:
+        client = remote.client(args)
+        job = client.retry(args.job_id)
+        _print(wait_with_bar(client, job) if args.wait else job, args)
+        return 0
+
+    return _run(call)
+
+
 JOB_KINDS = "sample, rollout, generate, train or identify"
 
 
@@ -157,3 +167,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("job_id", help="the id submit printed")
     p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
     p.set_defaults(func=cmd_cancel)
+    p = verbs.add_parser("retry", help="run a failed job again: its done shards are kept, only the rest run")
+    p.add_argument("job_id", help="the id submit printed")
+    p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
+    p.set_defaults(func=cmd_retry)
