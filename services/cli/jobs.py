@@ -6,12 +6,17 @@ import argparse
 import json
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from morphid.services.cli import remote
 from morphid.services.cli.errors import UsageError
 from morphid.services.cli.job_summary import job_summary
 from morphid.services.console import wait_with_bar
+
+if TYPE_CHECKING:
+    from morphid.services.client import Client
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -64,16 +69,23 @@ def _run(call) -> int:
         raise UsageError(str(e)) from None
 
 
-def cmd_submit(args: argparse.Namespace) -> int:
+def _follow(args: argparse.Namespace, start: Callable[[Client], dict]) -> int:
+    """Print the job `start` returns, after following it to its end with --wait; exit 1
+    when it failed."""
+
     def call() -> int:
         client = remote.client(args)
-        job = client.submit(_spec(args.spec), args.idempotency_key)
+        job = start(client)
         if args.wait:
             job = wait_with_bar(client, job)
         _print(job, args)
         return 0 if job["state"] != "failed" else 1
 
     return _run(call)
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    return _follow(args, lambda client: client.submit(_spec(args.spec), args.idempotency_key))
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -94,13 +106,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    def call() -> int:
-        client = remote.client(args)
-        job = client.job(args.job_id)
-        _print(wait_with_bar(client, job) if args.wait else job, args)
-        return 0
-
-    return _run(call)
+    return _follow(args, lambda client: client.job(args.job_id))
 
 
 def cmd_cancel(args: argparse.Namespace) -> int:
@@ -108,13 +114,7 @@ def cmd_cancel(args: argparse.Namespace) -> int:
 
 
 def cmd_retry(args: argparse.Namespace) -> int:
-    def call() -> int:
-        client = remote.client(args)
-        job = client.retry(args.job_id)
-        _print(wait_with_bar(client, job) if args.wait else job, args)
-        return 0
-
-    return _run(call)
+    return _follow(args, lambda client: client.retry(args.job_id))
 
 
 JOB_KINDS = "sample, rollout, generate, train or identify"
