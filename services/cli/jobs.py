@@ -158,17 +158,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--limit", type=int, default=50, help="jobs per page")
     p.add_argument("--cursor", help="the page after the one that printed it")
     p.set_defaults(func=cmd_list)
-    p = verbs.add_parser("show", help="show one job")
+    _job_verb(verbs, "show", "show one job", cmd_show, wait=True)
+    _job_verb(verbs, "cancel", "cancel a job", cmd_cancel, wait=False)
+    _job_verb(
+        verbs, "retry", "run a failed job again: its done shards are kept, only the rest run", cmd_retry, wait=True
+    )
+
+
+def _job_verb(verbs: argparse._SubParsersAction, name: str, help: str, func: Callable, *, wait: bool) -> None:
+    """A verb on one existing job, printing its view."""
+    p = verbs.add_parser(name, help=help)
     p.add_argument("job_id", help="the id submit printed")
-    p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    if wait:
+        p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
     p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
-    p.set_defaults(func=cmd_show)
-    p = verbs.add_parser("cancel", help="cancel a job")
-    p.add_argument("job_id", help="the id submit printed")
-    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
-    p.set_defaults(func=cmd_cancel)
-    p = verbs.add_parser("retry", help="run a failed job again: its done shards are kept, only the rest run")
-    p.add_argument("job_id", help="the id submit printed")
-    p.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
-    p.add_argument("--json", action="store_true", help="print the job's whole JSON view, not a summary")
-    p.set_defaults(func=cmd_retry)
+    p.set_defaults(func=func)
