@@ -13,19 +13,17 @@ from __future__ import annotations
 import shutil
 import time
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 from morphid.schemas.babbling import BabblingSettings
-from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.dataset_format import robots_schema
 from morphid.schemas.dataset_layout import INFO_PATH, ROBOTS_PATH
 from morphid.schemas.generation import GenerateSpec, plan_shards
 from morphid.trainer.dataset import Dataset
-from morphid.workers.generate import physics_settings
 from morphid.workers.shard_writer import commit_dataset, rows_to_table
 from morphid.workers.tasks import ShardResult
 
-from bench.standin import standin_rollout
+from bench.standin import standin_info, standin_rollout
 
 ROBOTS_PER_SHARD = 1  # the shard count is what is measured; bytes per shard come from the coordinator runs
 
@@ -55,14 +53,7 @@ def _commit(root: Path, spec: GenerateSpec, results: list[ShardResult], hashed_b
     for meta in (INFO_PATH, ROBOTS_PATH):
         (root / meta).unlink(missing_ok=True)
     rows = [row for r in results for row in r.robots]
-    info = DatasetInfo(
-        generator_version="scale-bench",
-        created_at=datetime.now(UTC),
-        dataset_id=root.name,
-        physics=physics_settings(),
-        generation=spec,
-        counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)),
-    )
+    info = standin_info(root.name, spec, results)
     start = time.perf_counter()
     commit_dataset(
         str(root),

@@ -24,7 +24,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -56,13 +55,12 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
     """A committed stand-in dataset of `robots`; returns its shard bytes in GB."""
     import ray
     from morphid.schemas.babbling import BabblingSettings
-    from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+    from morphid.schemas.dataset_format import robots_schema
     from morphid.schemas.dataset_layout import DatasetLayout
     from morphid.schemas.generation import GenerateSpec, plan_shards
-    from morphid.workers.generate import physics_settings
     from morphid.workers.shard_writer import commit_dataset, rows_to_table
 
-    from bench.standin import standin_task
+    from bench.standin import standin_info, standin_task
 
     if (layout := DatasetLayout.at(root)).is_committed():
         return sum(s.bytes for s in layout.read_info().shards) / 1e9
@@ -70,14 +68,7 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
     spec = GenerateSpec(robots=robots, seed=4, shard_size=25, babbling=BabblingSettings(trials=trials))
     results = ray.get([standin_task.remote(plan, spec, str(root)) for plan in plan_shards(spec)])
     rows = [row for r in results for row in r.robots]
-    info = DatasetInfo(
-        generator_version="scale-bench",
-        created_at=datetime.now(UTC),
-        dataset_id=root.name,
-        physics=physics_settings(),
-        generation=spec,
-        counts=DatasetCounts(robots=len(rows), trials=sum(r.shard.rows for r in results)),
-    )
+    info = standin_info(root.name, spec, results)
     shards = [r.shard for r in results]
     commit_dataset(str(root), info, rows_to_table(rows, robots_schema()), shards, hashed_by_writers=True)
     return sum(r.shard.bytes for r in results) / 1e9

@@ -12,16 +12,18 @@ walks in float32 whose Parquet size per trial is within a few percent of real sh
 from __future__ import annotations
 
 import hashlib
+from datetime import UTC, datetime
 
 import numpy as np
 import pyarrow as pa
 import ray
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
-from morphid.schemas.dataset_format import RobotRow, shard_name, trial_schema
+from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, RobotRow, shard_name, trial_schema
 from morphid.schemas.generation import GenerateSpec, ShardPlan
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.workers.gait import draw_gait_parameters, gait_targets
+from morphid.workers.generate import physics_settings
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.tasks import ShardResult
 
@@ -99,3 +101,16 @@ def standin_submit(plan: ShardPlan, spec: GenerateSpec, root: str, progress=None
     """The dispatcher's submit_shard with the stand-in in place of sample -> rollout (the
     progress board is still made and polled each tick; the stand-in reports nothing to it)."""
     return standin_task.remote(plan, spec, root)
+
+
+def standin_info(dataset_id: str, spec: GenerateSpec, results: list[ShardResult]) -> DatasetInfo:
+    """The info.json a commit of stand-in shards records (the benches commit it themselves,
+    so that each times only what it measures)."""
+    return DatasetInfo(
+        generator_version="scale-bench",
+        created_at=datetime.now(UTC),
+        dataset_id=dataset_id,
+        physics=physics_settings(),
+        generation=spec,
+        counts=DatasetCounts(robots=sum(len(r.robots) for r in results), trials=sum(r.shard.rows for r in results)),
+    )

@@ -1,6 +1,6 @@
 """What the kinds that write a dataset share: the dataset id they own, shards that are
-Parquet files checked by sha256, a commit at the end, and a cancel that deletes the
-uncommitted folder."""
+Parquet files (their writers record size and sha256; a restart checks the size), a commit
+at the end, and a cancel that deletes the uncommitted folder."""
 
 from __future__ import annotations
 
