@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-from morphid.schemas.dataset_format import column_array
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
 from morphid.schemas.features import trial_inputs
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
@@ -35,7 +35,6 @@ from morphid.workers.identify import certify, kinematic_candidates, ranked_codes
 from morphid.workers.replay import Trial, replay_error
 from morphid.workers.sim import PhysicsSession
 
-RAW = ("targets", "base_position", "base_orientation", "joint_positions")
 CAMERA = NoiseModel.camera_and_encoders()
 
 
@@ -62,12 +61,12 @@ def draw_robots(folder: Path, count: int, seed: int, skip_shards: int, shards_dr
     robots, seen = [], set()
     for index in rng.permutation(len(rows)):
         path, row = rows[index]
-        table = pq.read_table(path).slice(row, 1)
+        table = with_derived_columns(pq.read_table(path).slice(row, 1))
         code = table.column("code")[0].as_py()
         if code in seen:
             continue
         seen.add(code)
-        robots.append(Robot(code, Trial(*(column_array(table, n)[0].astype(np.float64) for n in RAW))))
+        robots.append(Robot(code, Trial(*(column_array(table, n)[0].astype(np.float64) for n in RAW_COLUMNS))))
         if len(robots) == count:
             break
     return robots
@@ -101,7 +100,7 @@ def noisy_trials(robots: list[Robot], level: float, known_ground: bool, seed: in
 
 
 def _inputs(trial: Trial) -> np.ndarray:
-    return trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW))
+    return trial_inputs(*(np.asarray(getattr(trial, n), np.float32)[None] for n in RAW_COLUMNS))
 
 
 def classifier_level(robots: list[Robot], level: float, seed: int, predictor) -> dict:

@@ -31,7 +31,6 @@ from morphid.schemas.constants import (
     PAPER_JNT_ACC_MEAN,
     PAPER_LEG_ACC,
     PAPER_TRAIN_ROBOTS,
-    SUBSTEPS_PER_STEP,
     TARGET_SCALE_RAD,
 )
 from morphid.schemas.dataset_format import (
@@ -41,6 +40,7 @@ from morphid.schemas.dataset_format import (
     ShardInfo,
     column_array,
     field_shape,
+    read_trials,
     robots_schema,
     shard_name,
 )
@@ -67,7 +67,8 @@ def robot_rows(shard: Path) -> list[RobotRow]:
     written can serve: the rest posture is what the targets oscillate about (exact), the
     rest pose the first recorded frame (every trial starts there); the filter's counters
     are not in the shard and read 0."""
-    table = pq.read_table(shard, columns=["code", "robot_index", "trial", *RAW])
+    with pq.ParquetFile(shard) as parquet:
+        table = read_trials(parquet, ["code", "robot_index", "trial", *RAW])
     first = pc.equal(table.column("trial"), 0)
     table = table.filter(first)
     targets, position, orientation = (column_array(table, n) for n in ("targets", "base_position", "base_orientation"))
@@ -115,10 +116,7 @@ def view(source: Path, shards: range, root: Path, seed: int) -> Dataset:
             )
         )
         robots += rows
-    steps = (
-        field_shape(pq.read_schema(source_layout.shard_file(shard_name(shards[0]))).field("targets"))[0]
-        // SUBSTEPS_PER_STEP
-    )
+    steps = field_shape(pq.read_schema(source_layout.shard_file(shard_name(shards[0]))).field("gait_parameters"))[0]
     trials = sum(i.rows for i in infos)
     spec = GenerateSpec(
         robots=len(robots),

@@ -92,7 +92,7 @@ def dataset(args: argparse.Namespace) -> None:
 
 
 def shard_bytes(args: argparse.Namespace) -> None:
-    from bench.scale_bytes import measure_shards, targets_recomputed
+    from bench.scale_bytes import measure_shards
 
     figures = [measure_shards(str(path), sorted(path.glob("data/shard-*.parquet"))) for path in args.datasets]
     for f in figures:
@@ -105,12 +105,6 @@ def shard_bytes(args: argparse.Namespace) -> None:
             print(
                 f"  {name:36s} {size:8.0f} B/trial ({size / f.bytes_per_trial:6.1%}), encode {seconds:6.2f} s per 1,000 trials"
             )
-    for path in args.targets_from:
-        values, same, worst = targets_recomputed(path)
-        print(
-            f"\ntargets of {path} recomputed from stored gait parameters + rest posture: {same} of {values} "
-            f"bit-identical ({same / values:.1%}), largest difference {worst:.2e}"
-        )
     _save(args.workdir, "bytes", figures)
 
 
@@ -232,13 +226,6 @@ def main() -> None:
         nargs="+",
         default=[Path("/work/data/lc3200"), DEFAULT_WORKDIR / "ten"],
         help="dataset folders (data/shard-*.parquet are read, never written)",
-    )
-    p.add_argument(
-        "--targets-from",
-        type=Path,
-        nargs="*",
-        default=[DEFAULT_WORKDIR / "ten"],
-        help="committed datasets (robots.parquet gives the rest posture)",
     )
     p.set_defaults(run=shard_bytes)
     p = sections.add_parser("ingest")

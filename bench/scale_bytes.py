@@ -1,8 +1,9 @@
-"""Bytes per robot: where a shard's bytes go, what other Parquet options would save, and
-whether the commanded targets could be recomputed instead of stored.
+"""Bytes per robot: where a shard's bytes go and what other Parquet options or layouts
+would save.
 
 Measured on real shards (physics, not the stand-in): each file is re-encoded in memory
-with each option set, nothing is written next to it.
+with each option set, nothing is written next to it. Shards of format 1 (the targets
+stored) are also re-encoded as format 2 would write them, so one old run measures both.
 """
 
 from __future__ import annotations
@@ -15,10 +16,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from morphid.schemas.constants import TARGET_SCALE_RAD
-from morphid.schemas.dataset_format import column_array, parquet_write_options
-from morphid.trainer.dataset import Dataset
-from morphid.workers.gait import gait_targets
+from morphid.schemas.dataset_format import column_array, parquet_write_options, trial_schema
+from morphid.workers.gait import rest_from_targets
 
 ZSTD_LEVELS = (1, 3, 9, 19)  # pyarrow's default for zstd is 1
 
@@ -53,39 +52,48 @@ def _per_column(paths: list[Path]) -> tuple[dict[str, float], int]:
     return {name: size / rows for name, size in sizes.most_common()}, rows
 
 
+def as_format_2(table: pa.Table) -> pa.Table:
+    """A format 1 table of trials as format 2 stores it: no targets, the rest posture they
+    oscillate about (recovered exactly from them) in their place."""
+    if "targets" not in table.column_names:
+        return table
+    rest = np.stack([rest_from_targets(t) for t in column_array(table, "targets")]).astype(np.float32)
+    field = trial_schema(1).field("rest_targets")
+    values = pa.FixedSizeListArray.from_arrays(pa.array(rest.reshape(-1)), type=field.type)
+    return table.drop_columns(["targets"]).append_column(field, values)
+
+
+def time_major(table: pa.Table) -> pa.Table:
+    """The recordings laid out channel by channel (each joint's 161 samples together)
+    instead of sub-step by sub-step: a layout measured, not used."""
+    for name in ("base_position", "base_orientation", "joint_positions"):
+        array = np.ascontiguousarray(np.swapaxes(column_array(table, name), 1, 2))
+        field = table.schema.field(name)
+        values = pa.FixedSizeListArray.from_arrays(pa.array(array.reshape(-1)), type=field.type)
+        table = table.set_column(table.schema.get_field_index(name), field, values)
+    return table
+
+
 def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
     per_column, rows = _per_column(paths)
     table = pa.concat_tables([pq.read_table(p) for p in paths])
     robots = len(set(table.column("robot_index").to_pylist()))
     bytes_per_trial = sum(p.stat().st_size for p in paths) / rows
-    base = parquet_write_options(table.schema)
-    variants = {f"today, zstd level {level}": base | {"compression_level": level} for level in ZSTD_LEVELS}
-    variants["no byte-stream-split, zstd 3"] = base | {"use_byte_stream_split": False, "compression_level": 3}
-    variants["dictionary on floats too, zstd 3"] = base | {"use_dictionary": True, "compression_level": 3}
+    current = as_format_2(table)
+    base = parquet_write_options(current.schema)
+    tables = {"format 2": current, "format 2, time-major arrays": time_major(current)}
+    if "targets" in table.column_names:
+        tables = {"format 1 (targets stored)": table, **tables}
+    variants = {
+        f"{label}, zstd level {level}": (t, parquet_write_options(t.schema) | {"compression_level": level})
+        for label, t in tables.items()
+        for level in ZSTD_LEVELS
+    }
+    variants["format 2, no byte-stream-split, zstd 1"] = (current, base | {"use_byte_stream_split": False})
+    variants["format 2, dictionary on floats too, zstd 1"] = (current, base | {"use_dictionary": True})
     _encode(table.slice(0, 10), **base)  # the first write loads codecs; keep it out of the timings
     options = {}
-    for name, kwargs in variants.items():
-        size, seconds = _encode(table, **kwargs)
+    for name, (t, kwargs) in variants.items():
+        size, seconds = _encode(t, **kwargs)
         options[name] = (size / rows, seconds / rows * 1000)
-    without_targets = table.drop_columns(["targets"])
-    size, seconds = _encode(without_targets, **parquet_write_options(without_targets.schema))
-    options["targets not stored (zstd 1)"] = (size / rows, seconds / rows * 1000)
     return BytesFigures(source, rows / robots, bytes_per_trial, bytes_per_trial * 10 * 1000 / 1e6, per_column, options)
-
-
-def targets_recomputed(dataset_root: Path) -> tuple[int, int, float]:
-    """(stored target values, values a recomputation from the stored gait parameters and
-    rest posture gets bit-identical, largest difference): what dropping the column would
-    rest on."""
-    dataset = Dataset.open(dataset_root)
-    robots = dataset.robots()
-    rest = dict(zip(robots.column("robot_index").to_pylist(), column_array(robots, "rest_posture")))
-    trials = dataset.trials(["robot_index", "gait_parameters", "targets"])
-    parameters, stored = column_array(trials, "gait_parameters"), column_array(trials, "targets")
-    same, worst = 0, 0.0
-    for index, p, targets in zip(trials.column("robot_index").to_pylist(), parameters, stored):
-        normalised = np.asarray(rest[index], np.float64) / TARGET_SCALE_RAD
-        again = np.concatenate([gait_targets(normalised, cycle.astype(np.float64)) for cycle in p]).astype(np.float32)
-        same += int((again.view(np.int32) == targets.view(np.int32)).sum())
-        worst = max(worst, float(np.abs(again - targets).max()))
-    return stored.size, same, worst

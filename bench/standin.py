@@ -4,7 +4,7 @@ The paper's 160k robots cost ~15 core-days of physics, which this machine cannot
 so the scale benchmark replaces only the rollout. Everything after it is production code:
 the real shard writer (write_shard), ShardResult and its JSON, the dispatcher, the
 commit and the readers. Codes are real family members (sample_code), targets are the real
-sine gait (gait_targets) of drawn parameters, and the recorded states are smooth random
+sine gait (trial_targets) of drawn parameters, and the recorded states are smooth random
 walks in float32 whose Parquet size per trial is within a few percent of real shards
 (bench/scale.py prints both), so shard bytes, hashing and reading cost what they would.
 """
@@ -20,9 +20,10 @@ import ray
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
 from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, RobotRow, shard_name, trial_schema
+from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec, ShardPlan
 from morphid.schemas.morphology import RobotCode, sample_code
-from morphid.workers.gait import draw_gait_parameters, gait_targets
+from morphid.workers.gait import draw_gait_parameters
 from morphid.workers.generate import physics_settings
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.tasks import ShardResult
@@ -43,10 +44,12 @@ def _trials(
 ) -> tuple[pa.Table, np.ndarray]:
     """(trials of the shard's robots in trial_schema, their rest postures (robots, 12) normalised)."""
     n, trials, T = len(codes), settings.trials, settings.substeps
-    rest = rng.uniform(-0.5, 0.5, (n, NUM_JOINTS))
-    parameters = np.stack([draw_gait_parameters(rng, settings.gait_ranges, settings.steps) for _ in range(n * trials)])
+    rest = rng.uniform(-0.5, 0.5, (n, NUM_JOINTS)).astype(np.float32)
+    parameters = np.stack(
+        [draw_gait_parameters(rng, settings.gait_ranges, settings.steps) for _ in range(n * trials)]
+    ).astype(np.float32)
     robot_rest = np.repeat(rest, trials, axis=0)
-    targets = np.stack([np.concatenate([gait_targets(r, p) for p in ps]) for r, ps in zip(robot_rest, parameters)])
+    targets = trial_targets(robot_rest, parameters)
     walk = np.cumsum(rng.normal(0.0, STATE_NOISE, size=(n * trials, T + 1, 3 + 4 + NUM_JOINTS)), axis=1)
     orientation = walk[..., 3:7] + (0.0, 0.0, 0.0, 1.0)
     orientation /= np.linalg.norm(orientation, axis=-1, keepdims=True)
@@ -59,7 +62,7 @@ def _trials(
         "leg_class_unordered": [label.leg_unordered for label in labels],
         "joint_codes": np.array([label.joints for label in labels]),
         "gait_parameters": parameters,
-        "targets": targets,
+        "rest_targets": robot_rest,
         "base_position": walk[..., :3] + (0.0, 0.0, 0.12),
         "base_orientation": orientation,
         "joint_positions": np.concatenate([robot_rest[:, None], targets], axis=1) * TARGET_SCALE_RAD * 0.8

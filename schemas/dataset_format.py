@@ -12,6 +12,7 @@ import dataclasses
 import json
 import re
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from functools import cached_property
@@ -28,11 +29,13 @@ from morphid.schemas.constants import (
     SUBSTEPS_PER_STEP,
 )
 from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, trial_features, trial_inputs
+from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: targets are recomputed, not stored (DERIVED_COLUMNS)
+READABLE_FORMAT_VERSIONS = (1, 2)
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
 # is followed by another character or ends the name). One regex for the API's patterns too.
@@ -105,7 +108,7 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
             pa.field("leg_class_unordered", pa.int8(), nullable=False),
             _array_field("joint_codes", pa.int8(), (NUM_JOINT_HEADS,)),
             _array_field("gait_parameters", pa.float32(), (steps, NUM_GAIT_PARAMETERS)),
-            _array_field("targets", pa.float32(), (substeps, NUM_JOINTS)),
+            _array_field("rest_targets", pa.float32(), (NUM_JOINTS,)),
             _array_field("base_position", pa.float32(), (substeps + 1, POSITION_DIM)),
             _array_field("base_orientation", pa.float32(), (substeps + 1, QUATERNION_DIM)),
             _array_field("joint_positions", pa.float32(), (substeps + 1, NUM_JOINTS)),
@@ -178,10 +181,45 @@ def column_array(table: pa.Table, name: str) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False).reshape(table.num_rows, *field_shape(field))
 
 
+# Columns a reader computes instead of reading: the commanded targets are a function of
+# the trial's stored rest posture and gait parameters (schemas.gait). Format 1 shards
+# stored them, and a column a file holds is read as it is.
+DERIVED_COLUMNS = {"targets": ("rest_targets", "gait_parameters")}
+RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")  # what features read
+
+
+def columns_to_read(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
+    """The columns to read from a file that stores `stored` to give `columns` (None: all of
+    them and every derived one): a derived column the file lacks is read as its inputs."""
+    wanted = list(stored) + [d for d in DERIVED_COLUMNS if d not in stored] if columns is None else list(columns)
+    read: list[str] = []
+    for name in wanted:
+        inputs = DERIVED_COLUMNS[name] if name in DERIVED_COLUMNS and name not in stored else (name,)
+        read.extend(n for n in inputs if n not in read)
+    return read
+
+
+def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) -> pa.Table:
+    """`table` (as read with columns_to_read) with its derived columns computed; only
+    `columns`, in their order, when given."""
+    if "targets" not in table.column_names and {"rest_targets", "gait_parameters"} <= set(table.column_names):
+        targets = trial_targets(column_array(table, "rest_targets"), column_array(table, "gait_parameters"))
+        field = _array_field("targets", pa.float32(), targets.shape[1:])
+        values = pa.FixedSizeListArray.from_arrays(pa.array(targets.reshape(-1)), type=field.type)
+        table = table.append_column(field, values)
+    return table if columns is None else table.select(list(columns))
+
+
+def read_trials(parquet: pq.ParquetFile, columns: Sequence[str] | None = None) -> pa.Table:
+    """A shard's trials (all columns or `columns`), derived ones computed from what the
+    file stores."""
+    table = parquet.read(columns=columns_to_read(columns, parquet.schema_arrow.names))
+    return with_derived_columns(table, columns)
+
+
 def _raw(table: pa.Table) -> tuple[np.ndarray, ...]:
-    return tuple(
-        column_array(table, name) for name in ("targets", "base_position", "base_orientation", "joint_positions")
-    )
+    table = with_derived_columns(table)
+    return tuple(column_array(table, name) for name in RAW_COLUMNS)
 
 
 def table_features(table: pa.Table) -> np.ndarray:
@@ -230,7 +268,7 @@ def parquet_bytes(table: pa.Table) -> pa.Buffer:
 # --- One trial as the workers record it --------------------------------------------------
 
 
-_RECORDED_ARRAYS = ("gait_parameters", "targets", "base_position", "base_orientation", "joint_positions")
+_RECORDED_ARRAYS = ("gait_parameters", "rest_targets", "base_position", "base_orientation", "joint_positions")
 
 
 @dataclass(frozen=True)
@@ -244,8 +282,8 @@ class TrialRecord:
     code: str
     robot_index: int
     trial: int
-    gait_parameters: np.ndarray  # (steps, 10)
-    targets: np.ndarray  # (T, 12) normalised
+    gait_parameters: np.ndarray  # (steps, 10) float32
+    rest_targets: np.ndarray  # (12,) float32, the normalised rest posture the gait oscillates about
     base_position: np.ndarray  # (T+1, 3) m
     base_orientation: np.ndarray  # (T+1, 4) quaternion x y z w
     joint_positions: np.ndarray  # (T+1, 12) rad
@@ -270,6 +308,11 @@ class TrialRecord:
     def steps(self) -> int:
         """Gait cycles in the trial; T = steps * SUBSTEPS_PER_STEP."""
         return len(self.gait_parameters)
+
+    @cached_property
+    def targets(self) -> np.ndarray:
+        """(T, 12) float32 normalised targets the trial commanded, recomputed (schemas.gait)."""
+        return trial_targets(self.rest_targets, self.gait_parameters)
 
     @cached_property
     def labels(self) -> Labels:
@@ -336,8 +379,8 @@ class DatasetInfo(_Model):
     @field_validator("format_version")
     @classmethod
     def _format_version(cls, version: int) -> int:
-        if version != FORMAT_VERSION:
-            raise ValueError(f"format_version {version} is not the one this morphid reads ({FORMAT_VERSION})")
+        if version not in READABLE_FORMAT_VERSIONS:
+            raise ValueError(f"format_version {version} is not one this morphid reads {READABLE_FORMAT_VERSIONS}")
         return version
 
     @model_validator(mode="after")

@@ -24,7 +24,13 @@ from dataclasses import dataclass
 import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
-from morphid.schemas.dataset_format import DatasetInfo, ShardInfo, parquet_bytes, validate_shard_name
+from morphid.schemas.dataset_format import (
+    DatasetInfo,
+    ShardInfo,
+    parquet_bytes,
+    read_trials,
+    validate_shard_name,
+)
 from morphid.schemas.files import write_atomic
 from pydantic import ValidationError
 
@@ -123,8 +129,10 @@ class DatasetLayout:
         return pq.ParquetFile(self.shard_file(name), filesystem=self.filesystem)
 
     def read_shard(self, name: str, columns: list[str] | None = None) -> pa.Table:
-        """One shard's trials (all columns or `columns`)."""
-        return pq.read_table(self.shard_file(name), columns=columns, filesystem=self.filesystem)
+        """One shard's trials (all columns or `columns`), derived columns (the targets)
+        computed from what the file stores."""
+        with self.open_shard(name) as parquet:
+            return read_trials(parquet, columns)
 
     def write_shard(self, name: str, data: pa.Buffer) -> None:
         """Put one shard's Parquet bytes in data/, whole or not at all."""

@@ -23,7 +23,7 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 import ray
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.dataset_format import column_array, parquet_bytes
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, parquet_bytes
 from morphid.schemas.dataset_layout import file_sha256
 from morphid.schemas.features import trial_inputs
 from morphid.schemas.files import write_atomic
@@ -35,7 +35,6 @@ from morphid.trainer.metrics import score
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
 from morphid.workers.tasks import TASK_RETRIES
 
-RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")
 RESULTS_FILE = "results.parquet"
 METRICS_FILE = "metrics.json"
 RESULTS_SCHEMA = pa.schema(

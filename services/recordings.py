@@ -6,10 +6,8 @@ from typing import Any
 
 import numpy as np
 import pyarrow.compute as pc
-from morphid.schemas.dataset_format import column_array
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array
 from morphid.trainer.dataset import Dataset
-
-RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")
 
 
 def robot_trials(dataset: Dataset, code: str) -> dict[str, np.ndarray]:

@@ -47,7 +47,7 @@ from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.dataset import Dataset
 from morphid.workers.shard_codec import result_from_json, result_to_json
-from morphid.workers.shard_writer import commit_dataset, rows_to_table, write_shard
+from morphid.workers.shard_writer import commit_dataset, records_table, rows_to_table, write_shard
 from morphid.workers.tasks import ShardResult
 from pyarrow._fs import _MockFileSystem
 
@@ -68,8 +68,8 @@ def make_trial(code: RobotCode, robot_index: int, trial: int) -> TrialRecord:
         code=str(code),
         robot_index=robot_index,
         trial=trial,
-        gait_parameters=rng.uniform(-1, 1, (STEPS, 10)),
-        targets=rng.uniform(-1, 1, (T, 12)),
+        gait_parameters=rng.uniform(-1, 1, (STEPS, 10)).astype(np.float32),
+        rest_targets=rng.uniform(-0.5, 0.5, 12).astype(np.float32),
         base_position=rng.normal(size=(T + 1, 3)),
         base_orientation=q / np.linalg.norm(q, axis=1, keepdims=True),
         joint_positions=rng.uniform(-1, 1, (T + 1, 12)),
@@ -144,7 +144,7 @@ def test_schema_shapes_in_field_metadata() -> None:
     assert shapes == {
         "joint_codes": [6],
         "gait_parameters": [10, 10],
-        "targets": [160, 12],
+        "rest_targets": [12],
         "base_position": [161, 3],
         "base_orientation": [161, 4],
         "joint_positions": [161, 12],
@@ -159,7 +159,7 @@ def test_layout_and_info(committed) -> None:
     assert sorted(os.listdir(root / "meta")) == ["info.json", "robots.parquet"]  # no stats.json, no temp files
     assert sorted(os.listdir(root / "data")) == ["shard-00000.parquet", "shard-00001.parquet"]  # no temp files
     info = json.loads((root / INFO_PATH).read_text())
-    assert info["format_version"] == 1
+    assert info["format_version"] == 2
     assert [s["name"] for s in info["shards"]] == ["shard-00000.parquet", "shard-00001.parquet"]
     assert [s["rows"] for s in info["shards"]] == [n * TRIALS for n in ROBOTS_PER_SHARD]
     assert [s["robots"] for s in info["shards"]] == list(ROBOTS_PER_SHARD)
@@ -186,7 +186,7 @@ def test_plain_pyarrow_reads_and_reshapes(committed) -> None:
 def test_pandas_and_duckdb_read(committed) -> None:
     frame = pd.read_parquet(committed.root / "data/shard-00000.parquet")
     assert len(frame) == ROBOTS_PER_SHARD[0] * TRIALS
-    assert len(frame["targets"].iloc[0]) == T * 12
+    assert len(frame["gait_parameters"].iloc[0]) == STEPS * 10
     robots = pd.read_parquet(committed.root / ROBOTS_PATH)
     assert robots["code"].tolist() == [str(c) for c in committed.codes]
     count = duckdb.sql(f"select count(*) from '{committed.root}/data/*.parquet'").fetchall()[0][0]
@@ -213,7 +213,8 @@ def test_zstd_byte_stream_split_and_no_float_dictionary(committed) -> None:
                 assert "RLE_DICTIONARY" not in column.encodings, path
     group = pq.ParquetFile(committed.root / "data/shard-00000.parquet").metadata.row_group(0)
     paths = [group.column(i).path_in_schema for i in range(group.num_columns)]
-    assert "targets.list.element" in paths
+    assert "joint_positions.list.element" in paths
+    assert "targets.list.element" not in paths  # recomputed by readers (DERIVED_COLUMNS)
     assert "RLE_DICTIONARY" in group.column(paths.index("code")).encodings
 
 
@@ -234,7 +235,7 @@ def test_dataset_class(committed) -> None:
 
     trials = dataset.trials()
     assert trials.num_rows == n
-    np.testing.assert_array_equal(column_array(trials, "targets")[4], committed.records[4].targets.astype(np.float32))
+    np.testing.assert_array_equal(column_array(trials, "targets")[4], committed.records[4].targets)
     np.testing.assert_array_equal(arrays["features"], table_inputs(trials))
     np.testing.assert_array_equal(arrays["features"][..., :NUM_FEATURES], table_features(trials))
 
@@ -340,7 +341,49 @@ def test_trial_record_checks_shapes() -> None:
 
 
 def test_ray_dataset_reads_the_listed_shards(committed, ray_local) -> None:
-    assert Dataset.open(committed.root).ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
+    dataset = Dataset.open(committed.root)
+    assert dataset.ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
+    batch = dataset.ray_dataset(columns=["robot_index", "trial", "targets"]).take_batch(100, batch_format="pyarrow")
+    assert batch.column_names == ["robot_index", "trial", "targets"]
+    expected = {(r.robot_index, r.trial): r.targets for r in committed.records}
+    for index, trial, targets in zip(
+        batch.column("robot_index").to_pylist(), batch.column("trial").to_pylist(), column_array(batch, "targets")
+    ):
+        np.testing.assert_array_equal(targets, expected[index, trial])
+
+
+def test_a_format_1_dataset_that_stores_its_targets_still_reads(tmp_path: Path, ray_local) -> None:
+    """Before format 2 the shards held the targets; a reader takes them from the file, not
+    from a recomputation (these ones are not the gait's, so the test sees which is read)."""
+    codes, shards, stored, start = make_codes(), [], [], 0
+    field = pa.field(
+        "targets", pa.list_(pa.field("element", pa.float32(), nullable=False), T * 12), False, {b"shape": b"[32, 12]"}
+    )
+    for index, count in enumerate(ROBOTS_PER_SHARD):
+        table = records_table([make_trial(codes[r], r, t) for r in range(start, start + count) for t in range(TRIALS)])
+        targets = np.random.default_rng(index).uniform(-1, 1, (table.num_rows, T, 12)).astype(np.float32)
+        old = table.drop_columns(["rest_targets"]).append_column(
+            field, pa.FixedSizeListArray.from_arrays(pa.array(targets.reshape(-1)), type=field.type)
+        )
+        shards.append(write_shard(old, tmp_path, shard_name(index)))
+        stored.append(targets)
+        start += count
+    info = make_info(codes).model_copy(update={"format_version": 1})
+    commit_dataset(tmp_path, info, robots_table(codes), shards)
+
+    dataset = Dataset.open(tmp_path, verify=True)
+    assert dataset.info.format_version == 1
+    np.testing.assert_array_equal(column_array(dataset.trials(["targets"]), "targets"), np.concatenate(stored))
+    assert dataset.arrays()["features"].shape == (sum(ROBOTS_PER_SHARD) * TRIALS, T, NUM_INPUTS)
+    batch = dataset.ray_dataset(columns=["robot_index", "targets"]).take_batch(100, batch_format="pyarrow")
+    assert batch.column_names == ["robot_index", "targets"]
+
+
+def test_a_format_version_this_morphid_cannot_read_is_refused(committed) -> None:
+    info = json.loads((committed.root / INFO_PATH).read_text())
+    (committed.root / INFO_PATH).write_text(json.dumps(info | {"format_version": 3}))
+    with pytest.raises(ValueError, match="format_version 3"):
+        Dataset.open(committed.root)
 
 
 def test_file_uri_roots(tmp_path: Path) -> None:

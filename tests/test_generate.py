@@ -32,7 +32,8 @@ def test_dataset_reads_without_morphid(two_workers):
     table = pq.read_table(f"{root}/{DATA_DIR}")
     assert table.num_rows == 4 * 2
     assert field_shape(table.schema.field("base_position")) == (2 * 16 + 1, 3)
-    assert table.schema.field("targets").type.value_type == "float"
+    assert table.schema.field("rest_targets").type.value_type == "float"
+    assert "targets" not in table.schema.names  # recomputed by readers from rest_targets and gait_parameters
     count = duckdb.sql(f"select count(distinct robot_index) from '{root}/{DATA_DIR}/*.parquet'").fetchall()[0][0]
     assert count == 4
     robots = pq.read_table(f"{root}/meta/robots.parquet").to_pandas()

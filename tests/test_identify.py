@@ -3,13 +3,13 @@ refused, noise and an unknown ground handled, the endpoint and the CLI guarded."
 
 import json
 import math
+from types import SimpleNamespace
 
 import httpx
 import numpy as np
 import pytest
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import RIGHT_FACES
-from morphid.schemas.dataset_format import TrialRecord
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.schemas.noise import NoiseModel, add_noise
@@ -38,7 +38,8 @@ def session():
 
 @pytest.fixture(scope="module")
 def robots(session):
-    """(code, [trial]) of a few robots that stand, babbled one trial of 2 gait cycles each."""
+    """(code, [trial], babbled) of a few robots that stand, babbled one trial of 2 gait
+    cycles each; babbled holds the rest posture and the TrialRecords as a shard stores them."""
     accepted, _ = take_accepted(session, ROBOTS, SEED)
     settings = BabblingSettings(trials=1, steps=2)
     out = []
@@ -48,7 +49,7 @@ def robots(session):
         )
         assert not recording.dropped
         trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
-        out.append((result.code, trials, result.posture))
+        out.append((result.code, trials, SimpleNamespace(posture=result.posture, records=recording.trials)))
     return out
 
 
@@ -69,9 +70,9 @@ def test_true_code_is_identified_and_certified(session, robots):
 
 
 def test_the_rest_posture_comes_back_from_the_targets(robots):
-    for _, trials, posture in robots:
+    for _, trials, babbled in robots:
         rest = rest_from_targets(trials[0].targets)
-        assert np.allclose(rest, posture.normalised, atol=1e-6)
+        assert np.allclose(rest, babbled.posture.normalised, atol=1e-6)
 
 
 def test_a_changed_joint_does_not_replay_and_is_not_the_answer(session, robots):
@@ -170,13 +171,9 @@ def test_nan_in_the_body_is_a_422(server, robots):
 
 
 def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path, capsys):
-    code, trials, _ = robots[2]
+    code, trials, babbled = robots[2]
     arrays = _arrays(trials)
-    records = [
-        TrialRecord(str(code), 0, k, np.zeros((2, 10), np.float32), *(arrays[n][k].astype(np.float32) for n in arrays))
-        for k in range(len(trials))
-    ]
-    rows = write_shard(records, tmp_path, "shard-00000.parquet")
+    rows = write_shard(babbled.records, tmp_path, "shard-00000.parquet")  # a shard: targets recomputed on read
     assert main(["identify", str(tmp_path / "data" / rows.name)]) == 0
     line = json.loads(capsys.readouterr().out.strip())
     assert line["code"] == line["true_code"] == str(code) and line["certified"]

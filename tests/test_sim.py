@@ -2,9 +2,12 @@ import hashlib
 
 import numpy as np
 import pytest
+from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import TOTAL_MASS_KG, UPRIGHT_LIMIT_RAD
+from morphid.schemas.gait import trial_targets
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
+from morphid.workers.babbling import babble_trial
 from morphid.workers.body_mesh import BODY_MESH_NAME
 from morphid.workers.bullet import pybullet
 from morphid.workers.posture import REJECTION_REASONS, find_rest_posture
@@ -47,6 +50,21 @@ def test_accepted_rest_posture_stands_for_1000_more_steps(session):
         assert np.linalg.norm(pose.position - posture.base_position) < 0.02
         assert "base" not in robot.ground_contacts()
         assert pose.position[2] > robot.foot_positions()[:, 2].max()
+
+
+def test_a_trial_commands_exactly_the_targets_a_reader_recomputes(session):
+    """Shards store no targets (format 2); what the motors were told must be what
+    trial_targets gives from the stored rest posture and gait parameters, bit for bit."""
+    [(_, result)], _ = take_accepted(session, 1, seed=2)
+    robot = session.load(result.code)
+    commanded, command = [], robot.command
+    robot.command = lambda targets: (commanded.append(np.array(targets)), command(targets))
+    arrays = babble_trial(robot, result.posture, BabblingSettings(trials=1, steps=2), rng_for(0, Purpose.BABBLING, 0))
+    assert arrays is not None
+    parameters, rest = arrays[0], arrays[1]
+    assert parameters.dtype == rest.dtype == np.float32
+    recomputed = trial_targets(rest, parameters)
+    assert np.array_equal(np.array(commanded), recomputed.astype(np.float64))
 
 
 def test_filter_is_deterministic_and_reports_reasons(session):

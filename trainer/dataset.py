@@ -12,7 +12,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
-from morphid.schemas.dataset_format import DatasetInfo, column_array, table_inputs
+from morphid.schemas.dataset_format import (
+    DERIVED_COLUMNS,
+    DatasetInfo,
+    column_array,
+    columns_to_read,
+    table_inputs,
+    with_derived_columns,
+)
 from morphid.schemas.dataset_layout import DatasetLayout
 
 if TYPE_CHECKING:
@@ -97,12 +104,18 @@ class Dataset:
             yield model_arrays(table)
 
     def ray_dataset(self, columns: list[str] | None = None) -> ray.data.Dataset:
-        """The trial rows as a Ray Dataset over exactly the listed shards (raw columns,
-        all of them or just `columns`)."""
+        """The trial rows as a Ray Dataset over exactly the listed shards (all columns or
+        just `columns`), derived columns (the targets) computed in the read tasks."""
         import ray.data
 
+        with self._layout.open_shard(self._info.shards[0].name) as parquet:  # one job writes every shard alike
+            stored = parquet.schema_arrow.names
         dataset = ray.data.read_parquet(self.shard_paths(), filesystem=self._layout.filesystem)
-        return dataset if columns is None else dataset.select_columns(columns)  # pushed down into the read
+        dataset = dataset.select_columns(columns_to_read(columns, stored))  # pushed down into the read
+        derive = [d for d in DERIVED_COLUMNS if d not in stored and (columns is None or d in columns)]
+        if not derive:
+            return dataset
+        return dataset.map_batches(with_derived_columns, fn_kwargs={"columns": columns}, batch_format="pyarrow")
 
     def _shard_tables(self, columns: list[str] | None) -> Iterator[pa.Table]:
         """One shard at a time, so a caller that reduces each never holds them all."""

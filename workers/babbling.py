@@ -14,6 +14,7 @@ import numpy as np
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import TrialRecord
+from morphid.schemas.gait import trial_targets
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
@@ -36,13 +37,19 @@ def babble_trial(
     robot: SimRobot, posture: RestPosture, settings: BabblingSettings, rng: np.random.Generator
 ) -> tuple[np.ndarray, ...] | None:
     """One trial from the settled rest posture, the arrays of a TrialRecord in its field
-    order (gait parameters, targets, base position, base orientation, joint positions);
-    None when the robot falls."""
+    order (gait parameters, rest targets, base position, base orientation, joint
+    positions); None when the robot falls.
+
+    The gait parameters and the rest posture are rounded to float32, what the shard
+    stores, before the targets are computed from them, so the targets commanded are the
+    ones a reader recomputes (schemas.gait) and need not be stored.
+    """
     T = settings.substeps
-    targets = np.empty((T, NUM_JOINTS), np.float32)
     positions, orientations = np.empty((T + 1, 3), np.float32), np.empty((T + 1, 4), np.float32)
     joints = np.empty((T + 1, NUM_JOINTS), np.float32)
-    parameters = draw_gait_parameters(rng, settings.gait_ranges, settings.steps)
+    parameters = draw_gait_parameters(rng, settings.gait_ranges, settings.steps).astype(np.float32)
+    rest = posture.normalised.astype(np.float32)
+    targets = trial_targets(rest, parameters)
 
     def record(row: int) -> None:
         pose = robot.base_pose()
@@ -50,14 +57,15 @@ def babble_trial(
 
     robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
     record(0)
-    for step in range(settings.steps):
-        first = step * SUBSTEPS_PER_STEP
-        targets[first : first + SUBSTEPS_PER_STEP] = walk_cycle(
-            robot, posture.normalised, parameters[step], on_substep=lambda sub, first=first: record(first + sub + 1)
+    for first in range(0, T, SUBSTEPS_PER_STEP):
+        walk_cycle(
+            robot,
+            targets[first : first + SUBSTEPS_PER_STEP],
+            on_substep=lambda sub, first=first: record(first + sub + 1),
         )
         if has_fallen(robot):
             return None
-    return parameters.astype(np.float32), targets, positions, orientations, joints
+    return parameters, rest, positions, orientations, joints
 
 
 def babble_robot(

@@ -1,17 +1,11 @@
-"""The sine gait of spec 3.2 and the fall test, shared by babbling and the validity filter."""
+"""Walking the sine gait of spec 3.2 and the fall test, shared by babbling and the validity filter."""
 
 from __future__ import annotations
 
 import numpy as np
 from morphid.schemas.constants import FALL_LIMIT_RAD, PHYSICS_STEPS_PER_SUBSTEP, SUBSTEPS_PER_STEP
+from morphid.schemas.gait import SUBSTEP_ANGLES
 from morphid.workers.sim import SimRobot
-
-# Which gait parameter drives each of the 12 joints (leg-major, joints 1..3 per leg):
-# amplitudes p0/p1 (joint 1), p6/p7 (joint 2), p8/p9 (joint 3) for legs 1 and 4 / 2 and 3,
-# and the phase of leg j is p(j + 1).
-_AMPLITUDE_INDEX = np.array([0, 6, 8, 1, 7, 9, 1, 7, 9, 0, 6, 8])
-_PHASE_INDEX = np.repeat([2, 3, 4, 5], 3)
-_SUBSTEP_ANGLES = 2 * np.pi * np.arange(1, SUBSTEPS_PER_STEP + 1) / SUBSTEPS_PER_STEP
 
 
 def draw_gait_parameters(rng: np.random.Generator, ranges: tuple[tuple[float, float], ...], steps: int) -> np.ndarray:
@@ -20,29 +14,18 @@ def draw_gait_parameters(rng: np.random.Generator, ranges: tuple[tuple[float, fl
     return rng.uniform(low, high, size=(steps, len(low)))
 
 
-def gait_targets(rest: np.ndarray, parameters: np.ndarray) -> np.ndarray:
-    """(16, 12) normalised targets of one gait cycle: clip(theta + A sin(2 pi t / 16 + phi))."""
-    amplitude = parameters[_AMPLITUDE_INDEX]
-    phase = parameters[_PHASE_INDEX]
-    return np.clip(rest + amplitude * np.sin(_SUBSTEP_ANGLES[:, None] + phase), -1.0, 1.0)
-
-
 def has_fallen(robot: SimRobot) -> bool:
     return bool(np.any(np.abs(robot.base_pose().euler[:2]) > FALL_LIMIT_RAD))
 
 
-def walk_cycle(robot: SimRobot, rest: np.ndarray, parameters: np.ndarray, on_substep=None) -> np.ndarray:
-    """Command one gait cycle (16 sub-steps of 30 physics steps); returns its targets.
-
-    on_substep(i) is called after each sub-step, e.g. to record the state.
-    """
-    cycle = gait_targets(rest, parameters)
+def walk_cycle(robot: SimRobot, cycle: np.ndarray, on_substep=None) -> None:
+    """Command one gait cycle's targets (16, 12), 30 physics steps each (schemas.gait
+    computes them); on_substep(i) is called after each sub-step, e.g. to record the state."""
     for sub, target in enumerate(cycle):
         robot.command(target)
         robot.step(PHYSICS_STEPS_PER_SUBSTEP)
         if on_substep is not None:
             on_substep(sub)
-    return cycle
 
 
 def rest_from_targets(targets: np.ndarray) -> np.ndarray | None:
@@ -58,9 +41,7 @@ def rest_from_targets(targets: np.ndarray) -> np.ndarray | None:
     if steps == 0 or remainder:
         return None
     cycles = np.asarray(targets, np.float64).reshape(steps, SUBSTEPS_PER_STEP, -1).transpose(0, 2, 1)  # (S, 12, 16)
-    design = np.stack(
-        [np.ones_like(_SUBSTEP_ANGLES), np.sin(_SUBSTEP_ANGLES), np.cos(_SUBSTEP_ANGLES)], axis=1
-    )  # (16, 3)
+    design = np.stack([np.ones_like(SUBSTEP_ANGLES), np.sin(SUBSTEP_ANGLES), np.cos(SUBSTEP_ANGLES)], axis=1)  # (16, 3)
     weight = (np.abs(cycles) < 1.0 - 1e-6).astype(np.float64)
     normal = np.einsum("sjt,ta,tb->sjab", weight, design, design)
     usable = weight.sum(axis=-1) >= design.shape[1] + 1

@@ -24,6 +24,7 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     UPRIGHT_LIMIT_RAD,
 )
+from morphid.schemas.gait import cycle_targets
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import body_radius
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
@@ -127,7 +128,7 @@ def _keeps_standing(robot: SimRobot, posture: RestPosture, rng: np.random.Genera
     a short babble with the default gait ranges, from the settled pose."""
     robot.reset(np.asarray(posture.angles), posture.base_position, posture.base_orientation)
     for parameters in draw_gait_parameters(rng, GAIT_PARAMETER_RANGES, MOTION_PROBE_STEPS):
-        walk_cycle(robot, posture.normalised, parameters)
+        walk_cycle(robot, cycle_targets(posture.normalised, parameters))
         if has_fallen(robot):
             return False
     return True

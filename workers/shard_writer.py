@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.fs as pafs
+from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import (
     DatasetInfo,
     ShardInfo,
@@ -104,7 +105,7 @@ def _check_shards_robots(layout: DatasetLayout, info: DatasetInfo, robots: pa.Ta
     seen = np.zeros(robots.num_rows, dtype=bool)
     for shard in info.shards:
         with layout.open_shard(shard.name) as parquet:
-            substeps = field_shape(parquet.schema_arrow.field("targets"))[0]
+            substeps = field_shape(parquet.schema_arrow.field("gait_parameters"))[0] * SUBSTEPS_PER_STEP
             # two small columns: Arrow's thread pool would cost more than the read (2 ms vs 0.7)
             table = parquet.read(columns=_ROBOT_COLUMNS, use_threads=False)
         if substeps != info.generation.babbling.substeps:

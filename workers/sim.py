@@ -79,7 +79,7 @@ class SimRobot:
             )
 
     def command(self, normalised: np.ndarray) -> None:
-        self.hold(np.asarray(normalised) * TARGET_SCALE_RAD)
+        self.hold(np.asarray(normalised, dtype=np.float64) * TARGET_SCALE_RAD)
 
     def step(self, n: int) -> None:
         for _ in range(n):

@@ -22,10 +22,10 @@ def recording_requests(path: Path) -> list[tuple[str | None, dict]]:
     """(true code if known, request body) per robot in the file."""
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
-        from morphid.schemas.dataset_format import column_array
-        from morphid.services.recordings import RAW_COLUMNS, recording_json
+        from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
+        from morphid.services.recordings import recording_json
 
-        table = pq.read_table(path)
+        table = with_derived_columns(pq.read_table(path))  # a shard stores the targets' inputs
         missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names]
         if missing:
             raise UsageError(f"{path}: Parquet rows need the columns {missing}")
