@@ -83,6 +83,12 @@ class TrainingOptions(BaseModel):
     )
     restore_best: bool = Field(True, description="register the weights of the best epoch by `monitor`, not the last")
     bf16: bool = Field(False, description="bfloat16 autocast (CPU or GPU)")
+    stream: bool = Field(
+        False,
+        description="recompute the windows' features from the shards every epoch instead of keeping them in "
+        "Ray's object store: for datasets whose windows (~2x the shards) outgrow the object stores and their "
+        "spill disks; costs ~1 ms of CPU per window per epoch, and trains the same model",
+    )
     workers: int = Field(1, ge=1, le=MAX_WORKERS, description="Ray Train workers")
     use_gpu: bool | None = Field(None, description="train on GPUs; none (JSON null): when the cluster has them")
     max_failures: int = Field(

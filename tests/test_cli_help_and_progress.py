@@ -91,6 +91,7 @@ CHANGED = TrainingOptions(
     monitor="val_tot_acc",
     restore_best=False,
     bf16=True,
+    stream=True,
     workers=2,
     use_gpu=False,
     max_failures=3,

@@ -45,9 +45,11 @@ def test_windows_come_in_dataset_order(blocks):
 def test_same_dataset_config_and_seed_train_the_same_model(blocks, tmp_path):
     """Two runs of one config into two registries, so the second cannot pick up anything
     the first left behind (a run folder of the same config is resumed, not retrained),
-    with dropout, training noise and mirroring on (all three draw from torch's RNG)."""
+    with dropout, training noise and mirroring on (all three draw from torch's RNG). The
+    second streams its windows from the shards every epoch instead of materialising them
+    once: that changes where the windows live, not the model."""
     runs = []
-    for name in ("a", "b"):
+    for name, stream in (("a", False), ("b", True)):
         config = TrainConfig(
             dataset=blocks.root,
             registry=str(tmp_path / name),
@@ -59,6 +61,7 @@ def test_same_dataset_config_and_seed_train_the_same_model(blocks, tmp_path):
             noise_std=0.1,
             mirror=True,
             patience=None,
+            stream=stream,
         )
         runs.append(run_training(config))
     a, b = (torch.load(r.path / "weights.pt", weights_only=True) for r in runs)

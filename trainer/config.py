@@ -14,7 +14,7 @@ from pydantic import Field
 
 # Fields that change where or how fast a run executes, not what it computes: a rerun that
 # differs only in these resumes the same run.
-_EXECUTION_FIELDS = frozenset({"workers", "use_gpu", "max_failures", "resume"})
+_EXECUTION_FIELDS = frozenset({"workers", "use_gpu", "max_failures", "resume", "stream"})
 
 
 class TrainConfig(TrainingOptions):

@@ -1,11 +1,14 @@
 """The training data path: Parquet shards -> Ray Data -> one window (trial) per row.
 
 A window is one trial, (T, 33) model inputs (schemas.features.INPUT_NAMES) with its 7 labels; T = steps x 16 (160 for the
-paper's protocol). Features are computed once per split in Ray tasks and the result is
-materialised in the object store (spilling to disk when it is full), because every epoch
-reads each window again and recomputing the features each time would cost more CPU than
-the small models spend training on them. The workers then stream their shard of the
-materialised blocks with `ray.train.get_dataset_shard`.
+paper's protocol). By default features are computed once per split in Ray tasks and the
+result is materialised in the object store (spilling to disk when it is full), because
+every epoch reads each window again and recomputing the features each time would cost more
+CPU than the small models spend training on them. The windows take ~2x the shards' bytes,
+so a dataset whose windows outgrow the object stores and their spill disks is streamed
+instead (`stream`): every epoch reads the shards again and recomputes the features in the
+read tasks, and nothing but the blocks in flight is held. Either way the workers read their
+part with `ray.train.get_dataset_shard`.
 """
 
 from __future__ import annotations
@@ -47,14 +50,15 @@ class _SplitWindows:
 
 
 def split_datasets(
-    dataset: Dataset, split: RobotSplit, names: tuple[str, ...] = ("train", "val")
+    dataset: Dataset, split: RobotSplit, names: tuple[str, ...] = ("train", "val"), *, stream: bool = False
 ) -> dict[str, ray.data.Dataset]:
-    """One materialised Ray Dataset of windows per named split (columns features, labels)."""
+    """One Ray Dataset of windows per named split (columns features, labels): materialised,
+    or with `stream` computed again from the shards on every pass."""
     base = dataset.ray_dataset(columns=MODEL_COLUMNS)
-    return {
-        name: base.map_batches(_SplitWindows(split.of(name)), batch_format="pyarrow", batch_size=None).materialize()
-        for name in names
+    windows = {
+        name: base.map_batches(_SplitWindows(split.of(name)), batch_format="pyarrow", batch_size=None) for name in names
     }
+    return windows if stream else {name: w.materialize() for name, w in windows.items()}
 
 
 def _moments(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -237,7 +237,7 @@ def run_training(
     codes = dataset.robots().column("code").to_pylist()
     split = split_robots(codes, config.split_seed, config.test_fraction, config.val_fraction)
     with ordered_data():
-        windows = split_datasets(dataset, split)
+        windows = split_datasets(dataset, split, stream=config.stream)
         normalisation = feature_normalisation(windows["train"])
     if not config.resume:
         shutil.rmtree(run_folder(config), ignore_errors=True)
