@@ -26,12 +26,14 @@ from pathlib import Path
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from morphid.schemas.constants import (
+    DROPOUT,
     NUM_JOINT_CODES,
     NUM_LEG_CLASSES,
     PAPER_JNT_ACC_MEAN,
     PAPER_LEG_ACC,
     PAPER_TRAIN_ROBOTS,
     TARGET_SCALE_RAD,
+    WEIGHT_DECAY,
 )
 from morphid.schemas.dataset_format import (
     DatasetCounts,
@@ -147,6 +149,8 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
         width=int(width) if width else args.width,
         epochs=args.epochs,
         learning_rate=args.learning_rate,
+        dropout=args.dropout,
+        weight_decay=args.weight_decay,
         patience=args.patience,
         monitor=args.monitor,
         test_fraction=0.02,
@@ -217,6 +221,8 @@ def main() -> None:
     )
     parser.add_argument("--width", type=int, default=64)
     parser.add_argument("--learning-rate", type=float, default=1e-3)
+    parser.add_argument("--dropout", type=float, default=DROPOUT)
+    parser.add_argument("--weight-decay", type=float, default=WEIGHT_DECAY)
     parser.add_argument("--split-seed", type=int, default=0)
     parser.add_argument("--seed", type=int, default=0, help="the run's generation seed, for the views' info.json")
     parser.add_argument("--out", type=Path, default=Path("/tmp/morphid-learning-curve"))
@@ -252,12 +258,16 @@ def main() -> None:
                 "test_robots": heldout.count,
                 "leg_acc": heldout.leg_acc,
                 "jnt_acc_mean": heldout.jnt_acc_mean,
+                "jnt_acc": heldout.jnt_acc,
                 "tot_acc": heldout.tot_acc,
                 "exact_rate": heldout.exact_rate,
                 "err_dist": heldout.err_dist_mean_all,
                 "train_leg_acc": card.metrics["train_robots"]["leg_acc"],
                 "train_jnt_acc_mean": card.metrics["train_robots"]["jnt_acc_mean"],
                 "stopped": card.training.stopped,
+                "epochs": args.epochs,
+                "dropout": args.dropout,
+                "weight_decay": args.weight_decay,
                 "seconds": time.perf_counter() - start,
             }
             rows.append(row)

@@ -3,7 +3,7 @@
     nice -n 10 .venv/bin/python bench/scale.py coordinator [--robots 1000 10000 160000] [--trials 2]
     nice -n 10 .venv/bin/python bench/scale.py dataset [--shards 160 1600 16000]
     nice -n 10 .venv/bin/python bench/scale.py bytes [--datasets /work/data/lc3200 /work/data/scale/ten]
-    nice -n 10 .venv/bin/python bench/scale.py ingest [--fits-robots 10000] [--large-robots 130000] [--cap-gib 3.5]
+    nice -n 10 .venv/bin/python bench/scale.py ingest [--fits-robots 10000] [--large-robots 130000] [--cap-gib 3.5] [--stream]
     .venv/bin/python bench/scale.py plot   (docs/img/scale.png from the JSON the others wrote)
 
 Every figure comes from production code (coordinator, dispatcher, store, shard writer,
@@ -118,20 +118,22 @@ def ingest(args: argparse.Namespace) -> None:
     written = {
         label: (
             args.workdir / f"ingest-{robots}",
-            write_dataset(args.workdir / f"ingest-{robots}", robots, args.trials),
+            write_dataset(args.workdir / f"ingest-{robots}", robots, args.trials, args.shard_size),
         )
         for label, robots in sizes.items()
     }
     ray.shutdown()
     cap, store = int(args.cap_gib * 2**30), int(args.object_store_gib * 2**30)
+    mode = "streamed (windows recomputed every epoch)" if args.stream else "materialised"
     print(
-        f"ingest: stand-in datasets ({args.trials} trials per robot), the trainer's data path (split_datasets + "
-        f"torch_batches, no model), 2 CPUs, object store {args.object_store_gib} GiB, all processes capped at "
-        f"{args.cap_gib} GiB"
+        f"ingest: stand-in datasets ({args.trials} trials per robot, {args.shard_size} robots per shard), the "
+        f"trainer's data path (split_datasets + torch_batches, no model), windows {mode}, 2 CPUs, object store "
+        f"{args.object_store_gib} GiB, all processes capped at {args.cap_gib} GiB"
     )
     figures = []
     for label, (root, gb) in written.items():
-        f = measure(label.replace(" ", "-"), root, gb, cap, store, args.workdir)
+        name = label.replace(" ", "-") + ("-streamed" if args.stream else "")
+        f = measure(name, root, gb, cap, store, args.workdir, stream=args.stream)
         figures.append(f)
         print(
             f"  {label:20s} {f.dataset_gb:5.2f} GB, {f.windows} windows: materialise {f.materialise_s:.0f} s, epoch "
@@ -140,7 +142,7 @@ def ingest(args: argparse.Namespace) -> None:
             f"spilled {f.spilled_gb:.2f} GB",
             flush=True,
         )
-    _save(args.workdir, "ingest", figures)
+    _save(args.workdir, "ingest", figures, key="label")
     if not args.keep:
         for root, _ in written.values():
             shutil.rmtree(root)
@@ -234,6 +236,10 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=2)
     p.add_argument("--cap-gib", type=float, default=3.5, help="memory of the whole process tree (cgroup)")
     p.add_argument("--object-store-gib", type=float, default=1.0)
+    p.add_argument("--shard-size", type=int, default=25, help="robots per shard")
+    p.add_argument(
+        "--stream", action="store_true", help="the stream training option: no materialisation, windows per epoch"
+    )
     p.add_argument("--keep", action="store_true", help="keep the datasets for another run")
     p.set_defaults(run=ingest)
     p = sections.add_parser("plot")

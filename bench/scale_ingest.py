@@ -9,9 +9,11 @@ The child runs what trainer.training.train runs before the model sees a batch:
 split_datasets (Ray Data reads the shards, computes the windows' features in Ray tasks,
 materialises them in the object store, which spills to disk past `object_store` bytes),
 then one epoch of torch_batches with the local shuffle buffer. The model itself is left
-out: this is the rate the data path can feed.
+out: this is the rate the data path can feed. Streamed (the `stream` training option),
+nothing is materialised: the epoch reads the shards and computes the windows as it goes,
+and the page cache is dropped first (when permitted), so the shards come from the disk.
 
-    python bench/scale_ingest.py ROOT OBJECT_STORE_BYTES RESULT.json   (the child)
+    python bench/scale_ingest.py ROOT OBJECT_STORE_BYTES RESULT.json [stream]   (the child)
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ class IngestFigures:
     spilled_gb: float
 
 
-def write_dataset(root: Path, robots: int, trials: int) -> float:
+def write_dataset(root: Path, robots: int, trials: int, shard_size: int = 25) -> float:
     """A committed stand-in dataset of `robots`; returns its shard bytes in GB."""
     import ray
     from morphid.schemas.babbling import BabblingSettings
@@ -65,7 +67,7 @@ def write_dataset(root: Path, robots: int, trials: int) -> float:
     if (layout := DatasetLayout.at(root)).is_committed():
         return sum(s.bytes for s in layout.read_info().shards) / 1e9
     shutil.rmtree(root, ignore_errors=True)
-    spec = GenerateSpec(robots=robots, seed=4, shard_size=25, babbling=BabblingSettings(trials=trials))
+    spec = GenerateSpec(robots=robots, seed=4, shard_size=shard_size, babbling=BabblingSettings(trials=trials))
     results = ray.get([standin_task.remote(plan, spec, str(root)) for plan in plan_shards(spec)])
     rows = [row for r in results for row in r.robots]
     info = standin_info(root.name, spec, results)
@@ -84,14 +86,28 @@ def _cgroup(cap: int) -> Path | None:
     return group
 
 
-def measure(label: str, root: Path, dataset_gb: float, cap: int, object_store: int, workdir: Path) -> IngestFigures:
+def measure(
+    label: str, root: Path, dataset_gb: float, cap: int, object_store: int, workdir: Path, *, stream: bool = False
+) -> IngestFigures:
     group = _cgroup(cap)
     out = workdir / f"ingest-{label}.json"
     enter = f"echo $$ > {group / 'cgroup.procs'} && " if group else ""
     env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    if stream:
+        _drop_page_cache()
     try:
         subprocess.run(
-            ["sh", "-c", f'{enter}exec "$0" "$@"', sys.executable, __file__, str(root), str(object_store), str(out)],
+            [
+                "sh",
+                "-c",
+                f'{enter}exec "$0" "$@"',
+                sys.executable,
+                __file__,
+                str(root),
+                str(object_store),
+                str(out),
+                *(["stream"] if stream else []),
+            ],
             env=env,
             check=True,
         )
@@ -109,6 +125,15 @@ def measure(label: str, root: Path, dataset_gb: float, cap: int, object_store: i
         windows_per_s_epoch=child["windows"] / child["epoch_s"],
         **child,
     )
+
+
+def _drop_page_cache() -> None:
+    """Written shards sit in the page cache; a streamed epoch should read them from disk."""
+    os.sync()
+    try:
+        Path("/proc/sys/vm/drop_caches").write_text("1")
+    except OSError:
+        print("  (the page cache could not be dropped: shards may come from memory)", flush=True)
 
 
 def _remove(group: Path) -> None:
@@ -131,7 +156,7 @@ def _spilled_bytes() -> int:
     return 0
 
 
-def child(root: Path, object_store: int, out: Path) -> None:
+def child(root: Path, object_store: int, out: Path, stream: bool) -> None:
     import ray
     import ray.data
     from morphid.trainer.data import split_datasets, torch_batches
@@ -159,7 +184,7 @@ def child(root: Path, object_store: int, out: Path) -> None:
     split = split_robots(dataset.robots().column("code").to_pylist(), 0, 0.15, 0.15)
     start = time.perf_counter()
     with ordered_data():
-        train = split_datasets(dataset, split, names=("train",))["train"]
+        train = split_datasets(dataset, split, names=("train",), stream=stream)["train"]
     materialise_s = time.perf_counter() - start
     start, windows = time.perf_counter(), 0
     for features, _labels in torch_batches(train.iterator(), BATCH_SIZE, shuffle_seed=0):
@@ -182,4 +207,4 @@ def child(root: Path, object_store: int, out: Path) -> None:
 
 
 if __name__ == "__main__":
-    child(Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]))
+    child(Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), sys.argv[4:] == ["stream"])
