@@ -24,7 +24,7 @@ from morphid.schemas.constants import (
 from morphid.schemas.dataset_format import validate_folder_name
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "stats-mlp", "stats3-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
+ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
 MonitorName = Literal["val_loss", "val_tot_acc"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
 DEFAULT_EPOCHS = 30

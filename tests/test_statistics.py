@@ -5,14 +5,7 @@ import torch
 from morphid.schemas.constants import TARGET_SCALE_RAD
 from morphid.schemas.features import NUM_INPUTS
 from morphid.trainer.models import build_model
-from morphid.trainer.statistics import (
-    MOMENT_DIM,
-    POSITIONS,
-    STATISTICS_DIM,
-    TARGETS,
-    THIRD_ORDER_DIM,
-    MotionStatistics,
-)
+from morphid.trainer.statistics import MOMENT_DIM, POSITIONS, STATISTICS_DIM, TARGETS, MotionStatistics
 
 MEAN, STD = np.linspace(-1, 1, NUM_INPUTS), np.linspace(0.5, 2, NUM_INPUTS)
 
@@ -47,28 +40,7 @@ def test_the_joint_velocity_twist_covariance_finds_a_coupled_joint():
     assert abs(velocity_dx[4]) > 10 * np.abs(np.delete(velocity_dx, 4)).max()
 
 
-def test_the_third_moments_find_a_coupling_that_changes_with_the_legs_angle():
-    """dx follows joint 4's velocity times joint 6's angle (both of leg 2): the sign of the
-    coupling flips as joint 6 swings, so the velocity-twist covariance is ~0, and only the
-    within-leg third moment (leg 2, j = 1, l = 3, dx) sees it."""
-    rng = np.random.default_rng(2)
-    raw = rng.normal(size=(1, 4000, NUM_INPUTS))
-    moving, angle = POSITIONS.start + 3, POSITIONS.start + 5
-    raw[0, :, 12] = np.diff(raw[0, :, moving], prepend=raw[0, 0, moving]) * raw[0, :, angle]
-    second = MotionStatistics(STD, width=4, dropout=0.0)
-    third = MotionStatistics(STD, width=4, dropout=0.0, third_order=True)
-    x = _standardised(raw)
-    plain, extended = second.statistics(x)[0].numpy(), third.statistics(x)[0].numpy()
-    assert extended.shape == (STATISTICS_DIM + THIRD_ORDER_DIM,)
-    np.testing.assert_allclose(extended[:STATISTICS_DIM], plain, rtol=1e-6)  # the second-order part is unchanged
-    moments = np.abs(extended[STATISTICS_DIM:].reshape(4, 3, 3, 6))
-    assert np.unravel_index(np.argmax(moments), moments.shape) == (1, 0, 2, 0)
-    velocity_dx = np.abs(plain[MOMENT_DIM : MOMENT_DIM + 72].reshape(12, 6)[:, 0])
-    assert velocity_dx[3] < 0.1 * moments[1, 0, 2, 0]
-
-
 def test_the_statistics_model_takes_any_window():
     x = torch.randn(6, 50, NUM_INPUTS)
-    for architecture in ("stats-mlp", "stats3-mlp"):
-        model = build_model(architecture, 8, 50, MEAN, STD).eval()
-        assert [tuple(t.shape) for t in model(x[:, :30])] == [(6, 30)] + [(6, 12)] * 6
+    model = build_model("stats-mlp", 8, 50, MEAN, STD).eval()
+    assert [tuple(t.shape) for t in model(x[:, :30])] == [(6, 30)] + [(6, 12)] * 6

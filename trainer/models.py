@@ -175,7 +175,6 @@ class Architecture:
     build_encoder: Callable[[int, int, int, float], nn.Module] | None  # (inputs, width, window, dropout)
     gradient_clip: float | None = None  # max gradient norm, for recurrent encoders
     statistics: bool = False  # a MotionStatistics branch beside the encoder (needs all inputs)
-    third_order: bool = False  # the statistics' within-leg third moments too
 
 
 ARCHITECTURES: dict[str, Architecture] = {
@@ -187,7 +186,6 @@ ARCHITECTURES: dict[str, Architecture] = {
     ),
     "om-pose": Architecture("OM-pose", ALL_COLUMNS + POSE_COLUMNS, lambda c, h, t, p: ConvSEEncoder(c, h, p)),
     "stats-mlp": Architecture("Stats-MLP", ALL_COLUMNS + POSE_COLUMNS, None, statistics=True),
-    "stats3-mlp": Architecture("Stats3-MLP", ALL_COLUMNS + POSE_COLUMNS, None, statistics=True, third_order=True),
     "bl-lstm": Architecture("BL-LSTM", ALL_COLUMNS, lambda c, h, t, p: LSTMEncoder(c, h), LSTM_GRADIENT_CLIP),
     "bl-mlp": Architecture("BL-MLP", ALL_COLUMNS, lambda c, h, t, p: MLPEncoder(c, h, t, p)),
     "mlstm-fcn": Architecture(
@@ -218,7 +216,7 @@ class MorphologyClassifier(nn.Module):
         self.mirror = MirrorAugment(mirror)
         self.input = Standardise(mean, std, spec.columns, noise_std)
         self.encoder = spec.build_encoder(len(spec.columns), width, window, dropout) if spec.build_encoder else None
-        self.statistics = MotionStatistics(std, width, dropout, spec.third_order) if spec.statistics else None
+        self.statistics = MotionStatistics(std, width, dropout) if spec.statistics else None
         encoded = sum(m.out_features for m in (self.encoder, self.statistics) if m is not None)
         self.latent = nn.Sequential(  # dropout on the first MLP layer only (spec 5)
             nn.Linear(encoded, width),

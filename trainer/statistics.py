@@ -9,20 +9,13 @@ from a few thousand robots and does not (its joint heads stay at chance, docs/re
 computed here, a small MLP reads them. Every statistic pools over time, so any window
 length works, and all are taken on standardised inputs so that no product underflows the
 BatchNorm that follows.
-
-The second-order statistics see the Jacobian at the leg's mean angles only. How it changes
-as the leg swings is what tells apart codes whose feet sit alike at rest (the distal
-link's twist, c3, is the joint learnt worst): the third-order block (`third_order`) adds,
-within each leg, the moments E[dq_j (q_l - mean q_l) V_i] of a joint's velocity, another
-joint's angle of the same leg and the body twist, the first-order change of the
-velocity-twist coupling with the leg's own configuration.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
-from morphid.schemas.constants import NUM_JOINTS, NUM_LEGS, TARGET_SCALE_RAD
+from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
 from morphid.schemas.features import EULER_DIM, POSE_COLUMNS
 from torch import nn
 
@@ -37,8 +30,6 @@ TWIST_DIM, POSE_DIM = 2 * EULER_DIM, len(POSE_COLUMNS)
 MOMENT_DIM = 3 * POSE_DIM + NUM_JOINTS + 2 * NUM_JOINTS + 2 * TWIST_DIM
 COVARIANCE_DIM = NUM_JOINTS * TWIST_DIM + NUM_JOINTS * POSE_DIM + NUM_JOINTS * POSE_DIM + NUM_JOINTS * TWIST_DIM
 STATISTICS_DIM = MOMENT_DIM + COVARIANCE_DIM
-JOINTS_PER_LEG = NUM_JOINTS // NUM_LEGS
-THIRD_ORDER_DIM = NUM_LEGS * JOINTS_PER_LEG * JOINTS_PER_LEG * TWIST_DIM
 HIDDEN_FACTOR = 4  # the statistics MLP is HIDDEN_FACTOR * H wide
 
 
@@ -47,17 +38,6 @@ def _covariance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     a = a - a.mean(dim=1, keepdim=True)
     b = b - b.mean(dim=1, keepdim=True)
     return torch.einsum("bti,btj->bij", a, b).flatten(1) / a.shape[1]
-
-
-def _leg_third_moments(velocity: torch.Tensor, positions: torch.Tensor, twist: torch.Tensor) -> torch.Tensor:
-    """(B, T, 12) x2, (B, T, 6) -> (B, 4 * 3 * 3 * 6): E[dq_j (q_l - mean) V_i] over time for
-    the joints j, l of each leg, all three centred."""
-    batch, steps = velocity.shape[:2]
-    legs = (batch, steps, NUM_LEGS, JOINTS_PER_LEG)
-    v = (velocity - velocity.mean(dim=1, keepdim=True)).reshape(legs)
-    q = (positions - positions.mean(dim=1, keepdim=True)).reshape(legs)
-    w = twist - twist.mean(dim=1, keepdim=True)
-    return torch.einsum("btkj,btkl,bti->bkjli", v, q, w).flatten(1) / steps
 
 
 class MotionStatistics(nn.Module):
@@ -69,16 +49,14 @@ class MotionStatistics(nn.Module):
     `q - (pi/3) target` exactly (up to a constant the covariances remove).
     """
 
-    def __init__(self, std: np.ndarray, width: int, dropout: float, third_order: bool = False) -> None:
+    def __init__(self, std: np.ndarray, width: int, dropout: float) -> None:
         super().__init__()
-        self.third_order = third_order
-        dim = STATISTICS_DIM + (THIRD_ORDER_DIM if third_order else 0)
         std_t = torch.as_tensor(np.asarray(std, dtype=np.float32))
         std_t = torch.where(std_t > 0, std_t, torch.ones_like(std_t))
         self.register_buffer("target_to_position", TARGET_SCALE_RAD * std_t[TARGETS] / std_t[POSITIONS])
-        self.norm = nn.BatchNorm1d(dim)
+        self.norm = nn.BatchNorm1d(STATISTICS_DIM)
         self.dense = nn.Sequential(
-            nn.Linear(dim, HIDDEN_FACTOR * width),
+            nn.Linear(STATISTICS_DIM, HIDDEN_FACTOR * width),
             nn.ReLU(inplace=True),
             nn.Dropout(dropout),
         )
@@ -91,7 +69,6 @@ class MotionStatistics(nn.Module):
         targets, twist, positions, pose = x[..., TARGETS], x[..., TWIST], x[..., POSITIONS], x[..., POSE]
         error = positions - self.target_to_position * targets
         velocity = torch.diff(positions, dim=1, prepend=positions[:, :1])
-        third = [_leg_third_moments(velocity, positions, twist)] if self.third_order else []
         return torch.cat(
             [
                 pose.mean(dim=1),
@@ -106,7 +83,6 @@ class MotionStatistics(nn.Module):
                 _covariance(positions, pose),
                 _covariance(error, pose),
                 _covariance(error, twist),
-                *third,
             ],
             dim=1,
         )
