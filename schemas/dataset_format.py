@@ -188,21 +188,29 @@ DERIVED_COLUMNS = {"targets": ("rest_targets", "gait_parameters")}
 RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")  # what features read
 
 
+def derived_to_compute(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
+    """The derived columns a read of `columns` (None: all) from a file that stores `stored`
+    must compute: those asked for that the file lacks."""
+    return [d for d in DERIVED_COLUMNS if d not in stored and (columns is None or d in columns)]
+
+
 def columns_to_read(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
     """The columns to read from a file that stores `stored` to give `columns` (None: all of
     them and every derived one): a derived column the file lacks is read as its inputs."""
-    wanted = list(stored) + [d for d in DERIVED_COLUMNS if d not in stored] if columns is None else list(columns)
+    computed = derived_to_compute(columns, stored)
+    wanted = list(stored) + computed if columns is None else list(columns)
     read: list[str] = []
     for name in wanted:
-        inputs = DERIVED_COLUMNS[name] if name in DERIVED_COLUMNS and name not in stored else (name,)
-        read.extend(n for n in inputs if n not in read)
+        read.extend(n for n in (DERIVED_COLUMNS[name] if name in computed else (name,)) if n not in read)
     return read
 
 
 def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) -> pa.Table:
-    """`table` (as read with columns_to_read) with its derived columns computed; only
-    `columns`, in their order, when given."""
-    if "targets" not in table.column_names and {"rest_targets", "gait_parameters"} <= set(table.column_names):
+    """`table` (as read with columns_to_read) with the derived columns of `columns` (None:
+    all) computed where it lacks them and holds their inputs; only `columns`, in their
+    order, when given."""
+    present = table.column_names
+    if "targets" in derived_to_compute(columns, present) and set(DERIVED_COLUMNS["targets"]) <= set(present):
         targets = trial_targets(column_array(table, "rest_targets"), column_array(table, "gait_parameters"))
         field = _array_field("targets", pa.float32(), targets.shape[1:])
         values = pa.FixedSizeListArray.from_arrays(pa.array(targets.reshape(-1)), type=field.type)

@@ -13,10 +13,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
 from morphid.schemas.dataset_format import (
-    DERIVED_COLUMNS,
     DatasetInfo,
     column_array,
     columns_to_read,
+    derived_to_compute,
     table_inputs,
     with_derived_columns,
 )
@@ -112,8 +112,7 @@ class Dataset:
             stored = parquet.schema_arrow.names
         dataset = ray.data.read_parquet(self.shard_paths(), filesystem=self._layout.filesystem)
         dataset = dataset.select_columns(columns_to_read(columns, stored))  # pushed down into the read
-        derive = [d for d in DERIVED_COLUMNS if d not in stored and (columns is None or d in columns)]
-        if not derive:
+        if not derived_to_compute(columns, stored):
             return dataset
         return dataset.map_batches(with_derived_columns, fn_kwargs={"columns": columns}, batch_format="pyarrow")
 
