@@ -22,33 +22,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from morphid.schemas.features import mirror_inputs
 from morphid.trainer.dataset import Dataset
-from morphid.trainer.metrics import Metrics, combine_windows, score
+from morphid.trainer.evaluation import evaluate
+from morphid.trainer.metrics import Metrics
 from morphid.trainer.predict import Predictor
 
 
-def with_mirror_views(predictor: Predictor, features: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(log-probabilities of the windows, the same averaged with their mirror images')."""
-    plain = predictor.log_probs(features)
-    mirrored = predictor.log_probs(mirror_inputs(features).astype(np.float32))
-    averaged = [torch.log_softmax(torch.from_numpy((a + b) / 2), dim=1).numpy() for a, b in zip(plain, mirrored)]
-    return plain, averaged
+class MirrorViews:
+    """A predictor whose window log-probabilities are averaged with their mirror image's;
+    what trainer.evaluation.evaluate needs of a predictor is `log_probs`."""
+
+    def __init__(self, predictor: Predictor) -> None:
+        self._predictor = predictor
+
+    def log_probs(self, features: np.ndarray) -> list[np.ndarray]:
+        plain = self._predictor.log_probs(features)
+        mirrored = self._predictor.log_probs(mirror_inputs(features).astype(np.float32))
+        return [torch.log_softmax(torch.from_numpy((a + b) / 2), dim=1).numpy() for a, b in zip(plain, mirrored)]
 
 
 def robot_scores(predictor: Predictor, dataset: Dataset) -> tuple[Metrics, Metrics]:
-    rows, truth, plain, averaged = [], [], [], []
-    for shard in dataset.shard_arrays():
-        a, b = with_mirror_views(predictor, shard["features"])
-        rows.append(shard["robot_index"])
-        truth.append(shard["labels"])
-        plain.append(a)
-        averaged.append(b)
-    rows, truth = np.concatenate(rows), np.concatenate(truth)
-    _, first = np.unique(rows, return_index=True)
-    scores = []
-    for parts in (plain, averaged):
-        _, predicted = combine_windows([np.concatenate(head) for head in zip(*parts)], rows)
-        scores.append(score(predicted, truth[first]))
-    return scores[0], scores[1]
+    """Per-robot metrics on every robot of `dataset`, plain and with mirror views."""
+    codes = set(dataset.robots().column("code").to_pylist())
+    return evaluate(predictor, dataset, codes).robots, evaluate(MirrorViews(predictor), dataset, codes).robots
 
 
 def main() -> None:
