@@ -11,7 +11,7 @@ is scored on), and each size trains on the robots that follow (the smaller sets 
 prefixes of the larger, as a longer run grows them). Each block is published as a dataset
 of its own whose shards are links to the run's, so the curve can start while the run is
 still writing its later shards. Accuracy is per robot, its trials combined. A model name
-takes "+mirror" and "+noise" for the augmentations and "@W" for its own width H.
+takes "+mirror", "+rename" (legs 1 and 2 renamed) and "+noise" for the augmentations and "@W" for its own width H.
 """
 
 from __future__ import annotations
@@ -156,6 +156,7 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
         test_fraction=0.02,
         val_fraction=0.1,
         mirror="mirror" in augmentations,
+        rename_legs="rename" in augmentations,
         noise_std=NOISE_STD if "noise" in augmentations else 0.0,
         split_seed=args.split_seed,
     )

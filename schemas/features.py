@@ -199,6 +199,15 @@ MIRROR_SIGN = np.ones(NUM_INPUTS, np.float32)
 MIRROR_SIGN[[FEATURE_NAMES.index(n) for n in ("dx_heading", "dpitch", "dyaw")] + [INPUT_NAMES.index("pitch")]] = -1.0
 
 
+# --- Renaming the right-side legs ---------------------------------------------------------------
+# Legs 1 and 2 are only names: the robot with legs 1 and 2 (and so 4 and 3) swapped is the
+# same body, whose code has the two right-side groups exchanged (a different family member
+# unless they are equal). Its recording is this one with the leg channels renamed; only
+# the gait it was babbled with lies outside the spec's per-leg ranges.
+_SIDE_SWAP = np.concatenate([np.arange(3, 6), np.arange(0, 3), np.arange(9, 12), np.arange(6, 9)])
+LEG_RENAME_PERMUTATION = np.concatenate([_SIDE_SWAP, np.arange(12, 18), 18 + _SIDE_SWAP, np.array(POSE_COLUMNS)])
+
+
 def mirror_inputs(inputs: np.ndarray) -> np.ndarray:
     """Model inputs (..., 33) of the mirrored recording."""
     return np.asarray(inputs)[..., MIRROR_PERMUTATION] * MIRROR_SIGN

@@ -29,6 +29,8 @@ UNORDERED_LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(
 # The 7 classifier heads, in Labels order: the leg-pair class, then the codes c1..c3 of the
 # right-side legs 1 and 2 (legs 3 and 4 mirror them).
 HEAD_NAMES: tuple[str, ...] = ("leg", *(f"leg{leg}_c{c}" for leg in (1, 2) for c in (1, 2, 3)))
+# The leg class of each class with legs 1 and 2 renamed: (face1, face2) -> (face2, face1).
+RENAMED_LEG_CLASS: tuple[int, ...] = tuple(LEG_PAIRS.index((b, a)) for a, b in LEG_PAIRS)
 FAMILY_SIZE = len(LEG_PAIRS) * NUM_JOINT_CODES**6  # 89,579,520 robots
 _MIRROR_OF_FACE = {**FACE_MIRROR, **{v: k for k, v in FACE_MIRROR.items()}}
 

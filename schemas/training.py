@@ -65,6 +65,11 @@ class TrainingOptions(BaseModel):
     mirror: bool = Field(
         False, description="training-time mirror augmentation: legs 1<->4 and 2<->3 swapped, x, pitch and yaw negated"
     )
+    rename_legs: bool = Field(
+        False,
+        description="training-time augmentation: legs 1 and 2 (and 4 and 3) renamed in half the windows, their "
+        "joint labels exchanged and the face pair reversed, so each joint head learns from both right-side legs",
+    )
     split_seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the train / validation / test split by robot")
     test_fraction: float = Field(TEST_FRACTION, gt=0.0, lt=1.0, description="robots held out for evaluation")
     val_fraction: float = Field(

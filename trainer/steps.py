@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
+from morphid.trainer.augment import rename_half
 from morphid.trainer.metrics import NUM_HEADS
 from morphid.trainer.models import Logits
 from torch import nn
@@ -83,8 +84,10 @@ def train_epoch(
     gradient_clip: float | None,
     device: torch.device,
     bf16: bool = False,
+    rename_legs: bool = False,
 ) -> EpochTotals:
-    """One pass of optimisation. Batches of one window are skipped: BatchNorm cannot take
+    """One pass of optimisation; with rename_legs, half the windows have legs 1 and 2 renamed
+    (trainer.augment). Batches of one window are skipped: BatchNorm cannot take
     statistics from a single sample (the data shards of all workers have equal row counts,
     so every worker skips the same step and DDP stays in lockstep)."""
     model.train()
@@ -93,6 +96,8 @@ def train_epoch(
         if len(labels) < 2:
             continue
         features, labels = features.to(device), labels.to(device)
+        if rename_legs:
+            features, labels = rename_half(features, labels)
         with autocast(device, bf16):
             logits = model(features)
         loss = morphology_loss(logits, labels, leg_weight)

@@ -159,6 +159,7 @@ def train_loop_per_worker(loop: dict[str, Any]) -> None:
             gradient_clip=clip,
             device=device,
             bf16=config.bf16,
+            rename_legs=config.rename_legs,
         )
         val = validate_epoch(
             model,
