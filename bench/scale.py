@@ -105,6 +105,10 @@ def shard_bytes(args: argparse.Namespace) -> None:
             print(
                 f"  {name:36s} {size:8.0f} B/trial ({size / f.bytes_per_trial:6.1%}), encode {seconds:6.2f} s per 1,000 trials"
             )
+        print(
+            f"  an ideal coder of format 3's joint residuals needs {f.joint_residual_bits:.1f} bits a sample "
+            f"(float32 stored: 32)"
+        )
     _save(args.workdir, "bytes", figures)
 
 

@@ -2,8 +2,8 @@
 would save.
 
 Measured on real shards (physics, not the stand-in): each file is re-encoded in memory
-with each option set, nothing is written next to it. Shards of format 1 (the targets
-stored) are also re-encoded as format 2 would write them, so one old run measures both.
+with each option set, nothing is written next to it. Shards of every format are read as
+their trials and re-encoded as formats 2 and 3 write them, so one old run measures all.
 """
 
 from __future__ import annotations
@@ -16,7 +16,15 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from morphid.schemas.dataset_format import column_array, parquet_write_options, trial_schema
+from morphid.schemas.dataset_format import (
+    column_array,
+    parquet_write_options,
+    stored_trials,
+    trial_schema,
+    with_derived_columns,
+)
+from morphid.schemas.gait import trial_targets
+from morphid.schemas.recording_codec import encode_joint_positions
 from morphid.workers.gait import rest_from_targets
 
 ZSTD_LEVELS = (1, 3, 9, 19)  # pyarrow's default for zstd is 1
@@ -29,6 +37,7 @@ class BytesFigures:
     bytes_per_trial: float
     mb_per_1000_robots_at_10_trials: float
     per_column: dict[str, float]  # bytes per trial, as written today
+    joint_residual_bits: float  # what an ideal coder of format 3's joint residuals needs, bits per sample
     options: dict[str, tuple[float, float]]  # option -> (bytes per trial, encode seconds per 1,000 trials)
 
 
@@ -53,10 +62,11 @@ def _per_column(paths: list[Path]) -> tuple[dict[str, float], int]:
 
 
 def as_format_2(table: pa.Table) -> pa.Table:
-    """A format 1 table of trials as format 2 stores it: no targets, the rest posture they
-    oscillate about (recovered exactly from them) in their place."""
+    """A shard's trials as format 2 stored them: no targets, the rest posture they oscillate
+    about in their place (recovered exactly from a format 1 shard's targets), the joint
+    angles and the orientation as plain float32 (decoded from a format 3 shard)."""
     if "targets" not in table.column_names:
-        return table
+        return with_derived_columns(table).drop_columns(["targets"])
     rest = np.stack([rest_from_targets(t) for t in column_array(table, "targets")]).astype(np.float32)
     field = trial_schema(1).field("rest_targets")
     values = pa.FixedSizeListArray.from_arrays(pa.array(rest.reshape(-1)), type=field.type)
@@ -74,6 +84,22 @@ def time_major(table: pa.Table) -> pa.Table:
     return table
 
 
+def _joint_residuals(table: pa.Table) -> np.ndarray:
+    rest = column_array(table, "rest_targets")
+    targets = trial_targets(rest, column_array(table, "gait_parameters"))
+    return encode_joint_positions(column_array(table, "joint_positions"), targets, rest)
+
+
+def residual_entropy_bits(residuals: np.ndarray) -> float:
+    """Bits per zigzag-coded residual an ideal coder needs if it knows each one's binary
+    order of magnitude from their histogram and nothing about the bits below it: the
+    order's entropy and the bits under the leading one (the lowest is the sign)."""
+    order = np.floor(np.log2(np.maximum(residuals, 1))).astype(np.int64)
+    _, counts = np.unique(order, return_counts=True)
+    p = counts / counts.sum()
+    return float(-(p * np.log2(p)).sum() + order.mean())
+
+
 def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
     per_column, rows = _per_column(paths)
     table = pa.concat_tables([pq.read_table(p) for p in paths])
@@ -81,7 +107,11 @@ def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
     bytes_per_trial = sum(p.stat().st_size for p in paths) / rows
     current = as_format_2(table)
     base = parquet_write_options(current.schema)
-    tables = {"format 2": current, "format 2, time-major arrays": time_major(current)}
+    tables = {
+        "format 2": current,
+        "format 2, time-major arrays": time_major(current),
+        "format 3 (joints, w predicted)": stored_trials(current),
+    }
     if "targets" in table.column_names:
         tables = {"format 1 (targets stored)": table, **tables}
     variants = {
@@ -96,4 +126,12 @@ def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
     for name, (t, kwargs) in variants.items():
         size, seconds = _encode(t, **kwargs)
         options[name] = (size / rows, seconds / rows * 1000)
-    return BytesFigures(source, rows / robots, bytes_per_trial, bytes_per_trial * 10 * 1000 / 1e6, per_column, options)
+    return BytesFigures(
+        source,
+        rows / robots,
+        bytes_per_trial,
+        bytes_per_trial * 10 * 1000 / 1e6,
+        per_column,
+        residual_entropy_bits(_joint_residuals(current)),
+        options,
+    )

@@ -3,7 +3,9 @@
 Where each file lives is schemas.dataset_layout's. Arrays are FixedSizeList columns whose
 field metadata holds their shape as JSON (for example {"shape": "[161, 3]"}), so pandas,
 DuckDB, Ray Data or plain pyarrow read the files as they are and can reshape without
-morphid.
+morphid. Three of a trial's columns are not stored as they are read (DERIVED_COLUMNS):
+the commanded targets are recomputed, and the joint angles and the orientation's w are
+stored as residuals against a prediction (schemas.recording_codec).
 """
 
 from __future__ import annotations
@@ -32,10 +34,16 @@ from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, trial_feature
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
+from morphid.schemas.recording_codec import (
+    decode_joint_positions,
+    decode_orientation,
+    encode_joint_positions,
+    encode_orientation,
+)
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
-FORMAT_VERSION = 2  # 2: targets are recomputed, not stored (DERIVED_COLUMNS)
-READABLE_FORMAT_VERSIONS = (1, 2)
+FORMAT_VERSION = 3  # 2: targets recomputed; 3: joints and orientation's w predicted (DERIVED_COLUMNS)
+READABLE_FORMAT_VERSIONS = (1, 2, 3)
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
 # is followed by another character or ends the name). One regex for the API's patterns too.
@@ -95,7 +103,8 @@ def _array_field(name: str, value_type: pa.DataType, shape: tuple[int, ...]) -> 
 
 
 def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
-    """One row per trial of `steps` gait cycles, T = steps * SUBSTEPS_PER_STEP sub-steps."""
+    """One row per trial of `steps` gait cycles, T = steps * SUBSTEPS_PER_STEP sub-steps, as
+    writers give it and readers see it; stored_trial_schema is what a file holds."""
     if steps < 1:
         raise ValueError(f"a trial has at least one gait step, got steps={steps}")
     substeps = steps * SUBSTEPS_PER_STEP
@@ -112,6 +121,22 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
             _array_field("base_position", pa.float32(), (substeps + 1, POSITION_DIM)),
             _array_field("base_orientation", pa.float32(), (substeps + 1, QUATERNION_DIM)),
             _array_field("joint_positions", pa.float32(), (substeps + 1, NUM_JOINTS)),
+        ]
+    )
+
+
+def stored_trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
+    """A shard's columns: trial_schema's, the joint angles and the orientation replaced by
+    their coded form (ENCODED_COLUMNS)."""
+    rows = steps * SUBSTEPS_PER_STEP + 1
+    logical = trial_schema(steps)
+    fields = [f for f in logical if f.name not in ("base_orientation", "joint_positions")]
+    return pa.schema(
+        [
+            *fields,
+            _array_field("base_orientation_xyz", pa.float32(), (rows, POSITION_DIM)),
+            _array_field("base_orientation_w_residuals", pa.int64(), (rows,)),
+            _array_field("joint_position_residuals", pa.int64(), (rows, NUM_JOINTS)),
         ]
     )
 
@@ -181,11 +206,18 @@ def column_array(table: pa.Table, name: str) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False).reshape(table.num_rows, *field_shape(field))
 
 
-# Columns a reader computes instead of reading: the commanded targets are a function of
-# the trial's stored rest posture and gait parameters (schemas.gait). Format 1 shards
-# stored them, and a column a file holds is read as it is.
-DERIVED_COLUMNS = {"targets": ("rest_targets", "gait_parameters")}
+# Columns a reader computes instead of reading, from the stored columns named here: the
+# commanded targets from the trial's rest posture and gait parameters (schemas.gait), the
+# joint angles and the orientation from their residuals (schemas.recording_codec). Format 1
+# shards stored all three, format 2 the last two; a column a file holds is read as it is.
+DERIVED_COLUMNS = {
+    "targets": ("rest_targets", "gait_parameters"),
+    "base_orientation": ("base_orientation_xyz", "base_orientation_w_residuals"),
+    "joint_positions": ("joint_position_residuals", "rest_targets", "gait_parameters"),
+}
+ENCODED_COLUMNS = ("base_orientation_xyz", "base_orientation_w_residuals", "joint_position_residuals")
 RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")  # what features read
+_READ_ORDER = {name: k for k, name in enumerate((*trial_schema().names, "targets"))}  # of a whole read
 
 
 def derived_to_compute(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
@@ -205,17 +237,61 @@ def columns_to_read(columns: Sequence[str] | None, stored: Sequence[str]) -> lis
     return read
 
 
+def _decoded(table: pa.Table, name: str, targets: np.ndarray | None) -> np.ndarray:
+    if name == "base_orientation":
+        return decode_orientation(
+            column_array(table, "base_orientation_xyz"), column_array(table, "base_orientation_w_residuals")
+        )
+    rest = column_array(table, "rest_targets")
+    targets = trial_targets(rest, column_array(table, "gait_parameters")) if targets is None else targets
+    return (
+        targets
+        if name == "targets"
+        else decode_joint_positions(column_array(table, "joint_position_residuals"), targets, rest)
+    )
+
+
 def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) -> pa.Table:
     """`table` (as read with columns_to_read) with the derived columns of `columns` (None:
-    all) computed where it lacks them and holds their inputs; only `columns`, in their
-    order, when given."""
+    all, and the coded columns they replace dropped) computed where it lacks them and holds
+    their inputs; only `columns`, in their order, when given."""
     present = table.column_names
-    if "targets" in derived_to_compute(columns, present) and set(DERIVED_COLUMNS["targets"]) <= set(present):
-        targets = trial_targets(column_array(table, "rest_targets"), column_array(table, "gait_parameters"))
-        field = _array_field("targets", pa.float32(), targets.shape[1:])
-        values = pa.FixedSizeListArray.from_arrays(pa.array(targets.reshape(-1)), type=field.type)
-        table = table.append_column(field, values)
-    return table if columns is None else table.select(list(columns))
+    targets = None
+    for name in derived_to_compute(columns, present):
+        if not set(DERIVED_COLUMNS[name]) <= set(present):
+            continue
+        values = _decoded(table, name, targets)
+        targets = values if name == "targets" else targets
+        field = _array_field(name, pa.float32(), values.shape[1:])
+        table = table.append_column(
+            field, pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=field.type)
+        )
+    if columns is None:
+        decoded = [c for c in table.column_names if c not in ENCODED_COLUMNS]
+        return table.select(sorted(decoded, key=lambda c: _READ_ORDER.get(c, len(_READ_ORDER))))
+    return table.select(list(columns))
+
+
+def stored_trials(table: pa.Table) -> pa.Table:
+    """A table of trial_schema as a shard stores it (stored_trial_schema): the joint angles
+    and the orientation coded; ValueError if a recording holds NaN or inf."""
+    steps = field_shape(table.schema.field("gait_parameters"))[0]
+    rest = column_array(table, "rest_targets")
+    targets = trial_targets(rest, column_array(table, "gait_parameters"))
+    xyz, w_residuals = encode_orientation(column_array(table, "base_orientation"))
+    coded = {
+        "base_orientation_xyz": xyz,
+        "base_orientation_w_residuals": w_residuals,
+        "joint_position_residuals": encode_joint_positions(column_array(table, "joint_positions"), targets, rest),
+    }
+    schema = stored_trial_schema(steps)
+    arrays = [
+        pa.FixedSizeListArray.from_arrays(pa.array(coded[f.name].reshape(-1)), type=f.type)
+        if f.name in coded
+        else table.column(f.name).combine_chunks()
+        for f in schema
+    ]
+    return pa.Table.from_arrays(arrays, schema=schema)
 
 
 def read_trials(parquet: pq.ParquetFile, columns: Sequence[str] | None = None) -> pa.Table:
@@ -241,24 +317,27 @@ def table_inputs(table: pa.Table) -> np.ndarray:
 
 
 # --- Parquet writer options --------------------------------------------------------------
+ZSTD_LEVEL = 19
 
 
 def parquet_write_options(schema: pa.Schema) -> dict[str, Any]:
     """Keyword arguments for pyarrow.parquet.write_table (spec 7 measured the choice).
 
-    Floats get byte-stream-split and no dictionary; every other column a dictionary
-    (codes and indices repeat once per trial). Both options take Parquet leaf paths: a
-    FixedSizeList column's values live at "<name>.list.element", and pyarrow silently
-    ignores a top-level name for a nested column.
+    Floats and residuals get byte-stream-split and no dictionary; every other column a
+    dictionary (codes and indices repeat once per trial). zstd at level 19: a recording
+    encodes in ~2 ms a trial (against ~0.8 s of its physics) and decodes as fast as at
+    level 1. Both options take Parquet leaf paths: a FixedSizeList column's values live at
+    "<name>.list.element", and pyarrow silently ignores a top-level name for a nested column.
     """
     floats, others = [], []
     for field in schema:
         nested = pa.types.is_fixed_size_list(field.type)
         path = f"{field.name}.list.element" if nested else field.name
         value_type = field.type.value_type if nested else field.type
-        (floats if pa.types.is_floating(value_type) else others).append(path)
+        (floats if pa.types.is_floating(value_type) or field.name in ENCODED_COLUMNS else others).append(path)
     return {
         "compression": "zstd",
+        "compression_level": ZSTD_LEVEL,
         "use_dictionary": others,
         "use_byte_stream_split": floats,
         "use_compliant_nested_type": True,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import re
@@ -23,11 +24,14 @@ from morphid.schemas.dataset_format import (
     DatasetCounts,
     DatasetInfo,
     RobotRow,
+    ShardInfo,
     TrialRecord,
     column_array,
+    parquet_bytes,
     parquet_write_options,
     robots_schema,
     shard_name,
+    stored_trial_schema,
     table_features,
     table_inputs,
     trial_schema,
@@ -159,7 +163,7 @@ def test_layout_and_info(committed) -> None:
     assert sorted(os.listdir(root / "meta")) == ["info.json", "robots.parquet"]  # no stats.json, no temp files
     assert sorted(os.listdir(root / "data")) == ["shard-00000.parquet", "shard-00001.parquet"]  # no temp files
     info = json.loads((root / INFO_PATH).read_text())
-    assert info["format_version"] == 2
+    assert info["format_version"] == 3
     assert [s["name"] for s in info["shards"]] == ["shard-00000.parquet", "shard-00001.parquet"]
     assert [s["rows"] for s in info["shards"]] == [n * TRIALS for n in ROBOTS_PER_SHARD]
     assert [s["robots"] for s in info["shards"]] == list(ROBOTS_PER_SHARD)
@@ -169,7 +173,7 @@ def test_layout_and_info(committed) -> None:
 
 def test_plain_pyarrow_reads_and_reshapes(committed) -> None:
     table = pq.read_table(committed.root / "data/shard-00001.parquet")
-    assert table.schema.equals(trial_schema(STEPS), check_metadata=True)
+    assert table.schema.equals(stored_trial_schema(STEPS), check_metadata=True)
     assert table.num_rows == ROBOTS_PER_SHARD[1] * TRIALS
     field = table.schema.field("base_position")
     shape = json.loads(field.metadata[b"shape"])
@@ -213,8 +217,9 @@ def test_zstd_byte_stream_split_and_no_float_dictionary(committed) -> None:
                 assert "RLE_DICTIONARY" not in column.encodings, path
     group = pq.ParquetFile(committed.root / "data/shard-00000.parquet").metadata.row_group(0)
     paths = [group.column(i).path_in_schema for i in range(group.num_columns)]
-    assert "joint_positions.list.element" in paths
-    assert "targets.list.element" not in paths  # recomputed by readers (DERIVED_COLUMNS)
+    assert "joint_position_residuals.list.element" in paths and "base_orientation_xyz.list.element" in paths
+    for derived in ("targets", "joint_positions", "base_orientation"):  # computed by readers (DERIVED_COLUMNS)
+        assert f"{derived}.list.element" not in paths
     assert "RLE_DICTIONARY" in group.column(paths.index("code")).encodings
 
 
@@ -235,7 +240,11 @@ def test_dataset_class(committed) -> None:
 
     trials = dataset.trials()
     assert trials.num_rows == n
+    assert trials.schema.names == [*trial_schema(STEPS).names, "targets"]  # the coded columns decoded, then dropped
     np.testing.assert_array_equal(column_array(trials, "targets")[4], committed.records[4].targets)
+    for name in ("joint_positions", "base_orientation"):  # bit for bit what was recorded
+        recorded = np.stack([getattr(r, name) for r in committed.records]).astype(np.float32)
+        np.testing.assert_array_equal(column_array(trials, name).view(np.uint32), recorded.view(np.uint32))
     np.testing.assert_array_equal(arrays["features"], table_inputs(trials))
     np.testing.assert_array_equal(arrays["features"][..., :NUM_FEATURES], table_features(trials))
 
@@ -343,46 +352,83 @@ def test_trial_record_checks_shapes() -> None:
 def test_ray_dataset_reads_the_listed_shards(committed, ray_local) -> None:
     dataset = Dataset.open(committed.root)
     assert dataset.ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
-    batch = dataset.ray_dataset(columns=["robot_index", "trial", "targets"]).take_batch(100, batch_format="pyarrow")
-    assert batch.column_names == ["robot_index", "trial", "targets"]
-    expected = {(r.robot_index, r.trial): r.targets for r in committed.records}
-    for index, trial, targets in zip(
-        batch.column("robot_index").to_pylist(), batch.column("trial").to_pylist(), column_array(batch, "targets")
+    columns = ["robot_index", "trial", "targets", "joint_positions"]
+    batch = dataset.ray_dataset(columns=columns).take_batch(100, batch_format="pyarrow")
+    assert batch.column_names == columns
+    expected = {(r.robot_index, r.trial): r for r in committed.records}
+    for index, trial, targets, joints in zip(
+        batch.column("robot_index").to_pylist(),
+        batch.column("trial").to_pylist(),
+        column_array(batch, "targets"),
+        column_array(batch, "joint_positions"),
     ):
-        np.testing.assert_array_equal(targets, expected[index, trial])
+        np.testing.assert_array_equal(targets, expected[index, trial].targets)
+        np.testing.assert_array_equal(joints, expected[index, trial].joint_positions.astype(np.float32))
+    assert set(dataset.ray_dataset().take_batch(1, batch_format="pyarrow").column_names) == set(
+        trial_schema(STEPS).names
+    ) | {"targets"}
 
 
-def test_a_format_1_dataset_that_stores_its_targets_still_reads(tmp_path: Path, ray_local) -> None:
-    """Before format 2 the shards held the targets; a reader takes them from the file, not
-    from a recomputation (these ones are not the gait's, so the test sees which is read)."""
-    codes, shards, stored, start = make_codes(), [], [], 0
-    field = pa.field(
-        "targets", pa.list_(pa.field("element", pa.float32(), nullable=False), T * 12), False, {b"shape": b"[32, 12]"}
+def _write_as_stored(table: pa.Table, root: Path, name: str) -> ShardInfo:
+    """A shard written as an older morphid wrote it: the table's columns as they are."""
+    buffer = parquet_bytes(table)
+    DatasetLayout.at(root).write_shard(name, buffer)
+    robots = len(set(table.column("robot_index").to_pylist()))
+    return ShardInfo(
+        name=name, rows=table.num_rows, robots=robots, sha256=hashlib.sha256(buffer).hexdigest(), bytes=buffer.size
     )
+
+
+def _old_format(table: pa.Table, version: int, rng: np.random.Generator) -> tuple[pa.Table, dict[str, np.ndarray]]:
+    """A trial_schema table as format `version` stored it, and the arrays a reader must take
+    from the file (the targets are not the gait's, so the test sees which is read)."""
+    stored = {name: column_array(table, name) for name in ("joint_positions", "base_orientation")}
+    if version == 1:
+        field = pa.field(
+            "targets",
+            pa.list_(pa.field("element", pa.float32(), nullable=False), T * 12),
+            False,
+            {b"shape": b"[32, 12]"},
+        )
+        stored["targets"] = rng.uniform(-1, 1, (table.num_rows, T, 12)).astype(np.float32)
+        values = pa.FixedSizeListArray.from_arrays(pa.array(stored["targets"].reshape(-1)), type=field.type)
+        table = table.drop_columns(["rest_targets"]).append_column(field, values)
+    return table, stored
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_dataset_of_an_older_format_still_reads(tmp_path: Path, ray_local, version: int) -> None:
+    """Format 1 shards held the targets and format 2 the plain recordings; a reader takes
+    what a file holds from the file."""
+    codes, shards, stored, start = make_codes(), [], [], 0
+    rng = np.random.default_rng(version)
     for index, count in enumerate(ROBOTS_PER_SHARD):
         table = records_table([make_trial(codes[r], r, t) for r in range(start, start + count) for t in range(TRIALS)])
-        targets = np.random.default_rng(index).uniform(-1, 1, (table.num_rows, T, 12)).astype(np.float32)
-        old = table.drop_columns(["rest_targets"]).append_column(
-            field, pa.FixedSizeListArray.from_arrays(pa.array(targets.reshape(-1)), type=field.type)
-        )
-        shards.append(write_shard(old, tmp_path, shard_name(index)))
-        stored.append(targets)
+        old, arrays = _old_format(table, version, rng)
+        shards.append(_write_as_stored(old, tmp_path, shard_name(index)))
+        stored.append(arrays)
         start += count
-    info = make_info(codes).model_copy(update={"format_version": 1})
+    info = make_info(codes).model_copy(update={"format_version": version})
     commit_dataset(tmp_path, info, robots_table(codes), shards)
 
     dataset = Dataset.open(tmp_path, verify=True)
-    assert dataset.info.format_version == 1
-    np.testing.assert_array_equal(column_array(dataset.trials(["targets"]), "targets"), np.concatenate(stored))
+    assert dataset.info.format_version == version
+    trials = dataset.trials(list(stored[0]))
+    for name in stored[0]:
+        np.testing.assert_array_equal(column_array(trials, name), np.concatenate([s[name] for s in stored]))
     assert dataset.arrays()["features"].shape == (sum(ROBOTS_PER_SHARD) * TRIALS, T, NUM_INPUTS)
-    batch = dataset.ray_dataset(columns=["robot_index", "targets"]).take_batch(100, batch_format="pyarrow")
-    assert batch.column_names == ["robot_index", "targets"]
+    batch = dataset.ray_dataset(columns=["robot_index", "trial", *stored[0]]).take_batch(100, batch_format="pyarrow")
+    assert batch.column_names == ["robot_index", "trial", *stored[0]]
+    order = np.lexsort((column_array(batch, "trial"), column_array(batch, "robot_index")))  # Ray may reorder shards
+    np.testing.assert_array_equal(
+        column_array(batch, "joint_positions")[order], column_array(trials, "joint_positions")
+    )
 
 
 def test_a_format_version_this_morphid_cannot_read_is_refused(committed) -> None:
     info = json.loads((committed.root / INFO_PATH).read_text())
-    (committed.root / INFO_PATH).write_text(json.dumps(info | {"format_version": 3}))
-    with pytest.raises(ValueError, match="format_version 3"):
+    (committed.root / INFO_PATH).write_text(json.dumps(info | {"format_version": 4}))
+    with pytest.raises(ValueError, match="format_version 4"):
         Dataset.open(committed.root)
 
 

@@ -23,6 +23,7 @@ from morphid.schemas.dataset_format import (
     field_shape,
     parquet_bytes,
     robots_schema,
+    stored_trials,
     trial_schema,
 )
 from morphid.schemas.dataset_layout import DatasetLayout
@@ -45,13 +46,14 @@ def write_shard(
 ) -> ShardInfo:
     """Write shard `name` (such as shard-00000.parquet) of the dataset at `root` (a local
     path or URI, or a path inside `filesystem`) atomically, and return what info.json
-    records about it. Records are laid out with the trial schema their own shapes imply.
+    records about it. Records are laid out with the trial schema their own shapes imply, a
+    table is one of trial_schema; either is stored coded (stored_trials).
     """
     table = data if isinstance(data, pa.Table) else records_table(list(data))
     if table.num_rows == 0:
         raise ValueError(f"{os.fspath(root)}: shard {name} holds at least one trial, got none")
     layout = DatasetLayout.at(root, filesystem)
-    buffer = parquet_bytes(table)
+    buffer = parquet_bytes(stored_trials(table))
     layout.write_shard(name, buffer)
     return ShardInfo(
         name=name,
