@@ -4,6 +4,7 @@
         [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
         [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
         [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
+    (--sizes "" trains nothing and plots the --include rows)
 
 One generation run serves every size: its first --held-out-shards shards are the test set
 of every point (the same robots throughout, so the curve is not moved by which robots it
@@ -242,7 +243,7 @@ def main() -> None:
     per_shard = held.info.generation.shard_size
     rows, earlier = [], [row for path in args.include for row in json.loads(path.read_text())]
     print(f"held out: {held.info.counts.robots} robots ({held.info.counts.trials} trials)", flush=True)
-    for size in (int(s) for s in args.sizes.split(",")):
+    for size in (int(s) for s in args.sizes.split(",") if s):  # --sizes "": only plot the --include rows
         shards = range(held_shards, held_shards + -(-size // per_shard))
         if not (args.dataset / "data" / shard_name(shards[-1])).exists():
             print(f"{size}: shard {shard_name(shards[-1])} is not written yet; stopping here", flush=True)
@@ -275,7 +276,7 @@ def main() -> None:
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
             if args.json:
                 args.json.write_text(json.dumps(rows, indent=1))
-            plot(earlier + rows, args.plot)
+    plot(earlier + rows, args.plot)
     print(f"plot: {args.plot}")
 
 

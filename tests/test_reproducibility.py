@@ -45,7 +45,7 @@ def test_windows_come_in_dataset_order(blocks):
 def test_same_dataset_config_and_seed_train_the_same_model(blocks, tmp_path):
     """Two runs of one config into two registries, so the second cannot pick up anything
     the first left behind (a run folder of the same config is resumed, not retrained),
-    with dropout, training noise and mirroring on (all three draw from torch's RNG). The
+    with dropout, training noise, mirroring and leg renaming on (all four draw from torch's RNG). The
     second streams its windows from the shards every epoch instead of materialising them
     once: that changes where the windows live, not the model."""
     runs = []
@@ -60,6 +60,7 @@ def test_same_dataset_config_and_seed_train_the_same_model(blocks, tmp_path):
             dropout=0.3,
             noise_std=0.1,
             mirror=True,
+            rename_legs=True,
             patience=None,
             stream=stream,
         )
