@@ -84,6 +84,7 @@ CHANGED = TrainingOptions(
     leg_loss_weight=0.5,
     noise_std=0.2,
     mirror=True,
+    rename_legs=True,
     split_seed=7,
     test_fraction=0.3,
     val_fraction=0.2,
