@@ -67,6 +67,19 @@ def test_a_trial_commands_exactly_the_targets_a_reader_recomputes(session):
     assert np.array_equal(np.array(commanded), recomputed.astype(np.float64))
 
 
+def test_a_trial_whose_recording_is_not_finite_is_rerun_like_a_fall(session):
+    """PyBullet reporting NaN (a blown-up simulation; forced here on one sub-step's joint
+    readings) must not reach a shard, whose writer refuses it: the trial is aborted."""
+    [(_, result)], _ = take_accepted(session, 1, seed=2)
+    robot = session.load(result.code)
+    settings, rng = BabblingSettings(trials=1, steps=2), rng_for(0, Purpose.BABBLING, 0)
+    readings, read = [], robot.joint_positions
+    robot.joint_positions = lambda: (readings.append(1), np.full(12, np.nan) if len(readings) == 5 else read())[1]
+    assert babble_trial(robot, result.posture, settings, rng) is None
+    robot.joint_positions = read
+    assert babble_trial(robot, result.posture, settings, rng_for(0, Purpose.BABBLING, 0)) is not None
+
+
 def test_filter_is_deterministic_and_reports_reasons(session):
     first = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, Purpose.SAMPLING, 0, 0))
     again = find_rest_posture(session, PAPER_EXAMPLE, rng_for(1, Purpose.SAMPLING, 0, 0))

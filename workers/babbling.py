@@ -38,7 +38,8 @@ def babble_trial(
 ) -> tuple[np.ndarray, ...] | None:
     """One trial from the settled rest posture, the arrays of a TrialRecord in its field
     order (gait parameters, rest targets, base position, base orientation, joint
-    positions); None when the robot falls.
+    positions); None when the robot falls, or when the simulation blew up (a recording
+    that is not finite, which a shard cannot store): both are rerun from the rest posture.
 
     The gait parameters and the rest posture are rounded to float32, what the shard
     stores, before the targets are computed from them, so the targets commanded are the
@@ -65,6 +66,8 @@ def babble_trial(
         )
         if has_fallen(robot):
             return None
+    if not all(np.isfinite(a).all() for a in (positions, orientations, joints)):
+        return None
     return parameters, rest, positions, orientations, joints
 
 
