@@ -40,7 +40,7 @@ def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
     stored quaternion equal those from the Euler angles PyBullet reports. Quaternions are
     normalised first: float32 storage leaves them slightly off unit length.
     """
-    q = _as_finite("quaternion", q)
+    q = as_finite("quaternion", q)
     if q.shape[-1:] != (QUATERNION_DIM,):
         raise ValueError(f"quaternion must have shape (..., {QUATERNION_DIM}), got {q.shape}")
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
@@ -56,7 +56,7 @@ def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
 def quaternion_from_euler(euler: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) x y z w of roll, pitch, yaw (..., 3): the inverse of
     euler_from_quaternion (PyBullet's getQuaternionFromEuler)."""
-    euler = _as_finite("euler", euler)
+    euler = as_finite("euler", euler)
     if euler.shape[-1:] != (EULER_DIM,):
         raise ValueError(f"euler must have shape (..., {EULER_DIM}), got {euler.shape}")
     cr, cp, cy = np.moveaxis(np.cos(euler / 2), -1, 0)
@@ -87,7 +87,7 @@ def trial_features(
     """
     batch, steps = _trial_shape(targets)
     _check_shape("base_orientation", base_orientation, (*batch, steps + 1, QUATERNION_DIM))
-    orientation = _as_finite("base_orientation", base_orientation)
+    orientation = as_finite("base_orientation", base_orientation)
     return trial_features_from_euler(targets, base_position, euler_from_quaternion(orientation), joint_positions)
 
 
@@ -106,10 +106,10 @@ def trial_features_from_euler(
     _check_shape("base_position", base_position, (*rows, POSITION_DIM))
     _check_shape("base_euler", base_euler, (*rows, EULER_DIM))
     _check_shape("joint_positions", joint_positions, (*rows, NUM_JOINTS))
-    targets = _as_finite("targets", targets)
-    position = _as_finite("base_position", base_position)
-    euler = _as_finite("base_euler", base_euler)
-    joints = _as_finite("joint_positions", joint_positions)
+    targets = as_finite("targets", targets)
+    position = as_finite("base_position", base_position)
+    euler = as_finite("base_euler", base_euler)
+    joints = as_finite("joint_positions", joint_positions)
 
     dx, dy, dz = np.moveaxis(np.diff(position, axis=-2), -1, 0)
     heading = euler[..., :-1, 2]  # yaw before the sub-step
@@ -141,9 +141,10 @@ def _check_shape(name: str, array: np.ndarray, expected: tuple[int, ...]) -> Non
         )
 
 
-def _as_finite(name: str, array: np.ndarray) -> np.ndarray:
-    """float64 copy of the input; NaN or inf would silently poison every statistic."""
-    values = np.asarray(array, dtype=np.float64)
+def as_finite(name: str, array: np.ndarray, dtype: type = np.float64) -> np.ndarray:
+    """The input as `dtype` (float64: a copy); ValueError naming `name` and the first bad
+    index for NaN or inf, which would silently poison every statistic."""
+    values = np.asarray(array, dtype=dtype)
     bad = ~np.isfinite(values)
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])

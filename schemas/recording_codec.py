@@ -26,6 +26,7 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     TIME_STEP_S,
 )
+from morphid.schemas.features import as_finite
 
 MAX_JOINT_MOVE_RAD = np.float32(MOTOR_MAX_VELOCITY_RAD_S * PHYSICS_STEPS_PER_SUBSTEP * TIME_STEP_S)  # in a sub-step
 _TARGET_SCALE = np.float32(TARGET_SCALE_RAD)
@@ -61,14 +62,6 @@ def _corrected(predicted: np.ndarray, residuals: np.ndarray) -> np.ndarray:
     return _from_ordered(_ordered(predicted) + _unzigzag(residuals))
 
 
-def _finite(name: str, values: np.ndarray) -> np.ndarray:
-    values = np.asarray(values, dtype=np.float32)
-    if not np.isfinite(values).all():
-        index = tuple(int(i) for i in np.argwhere(~np.isfinite(values))[0])
-        raise ValueError(f"{name} contains NaN or inf (first at index {index}); a recording must be finite")
-    return values
-
-
 def _radians(normalised: np.ndarray) -> np.ndarray:
     """Normalised targets in rad, float32; a target far outside [-1, 1] may overflow to inf,
     which the clip to the reachable range then bounds."""
@@ -83,7 +76,7 @@ def _predicted_joints(previous: np.ndarray, target_rad: np.ndarray) -> np.ndarra
 def encode_joint_positions(joints: np.ndarray, targets: np.ndarray, rest_targets: np.ndarray) -> np.ndarray:
     """Residuals (..., T+1, 12) int64 of joint angles (..., T+1, 12) rad, recorded under
     the normalised targets (..., T, 12) about the rest posture (..., 12)."""
-    joints = _finite("joint_positions", joints)
+    joints = as_finite("joint_positions", joints, np.float32)
     target_rad = _radians(targets)
     first = _radians(rest_targets)[..., None, :]
     predicted = np.concatenate([first, _predicted_joints(joints[..., :-1, :], target_rad)], axis=-2)
@@ -111,7 +104,7 @@ def _predicted_w(xyz: np.ndarray, sign: np.ndarray) -> np.ndarray:
 def encode_orientation(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(x, y, z (..., T+1, 3) float32, residuals of w (..., T+1) int64) of quaternions
     (..., T+1, 4) x y z w."""
-    quaternions = _finite("base_orientation", quaternions)
+    quaternions = as_finite("base_orientation", quaternions, np.float32)
     xyz, w = quaternions[..., :3], quaternions[..., 3]
     sign = np.concatenate([np.ones_like(w[..., :1]), w[..., :-1]], axis=-1)
     return np.ascontiguousarray(xyz), _residuals(w, _predicted_w(xyz, sign))
