@@ -194,8 +194,24 @@ def widen_features(features: np.ndarray) -> np.ndarray:
 # code is unchanged, x flips, and so do pitch and yaw (R -> M R M with M = diag(-1, 1, 1)
 # keeps rotations about x, reverses those about y and z). A mirrored recording is a valid
 # recording of the same robot: free training data.
-_LEG_SWAP = np.concatenate([np.arange(3 * (NUM_LEGS - 1 - k), 3 * (NUM_LEGS - k)) for k in range(NUM_LEGS)])
-MIRROR_PERMUTATION = np.concatenate([_LEG_SWAP, np.arange(12, 18), 18 + _LEG_SWAP, np.array(POSE_COLUMNS)])
+_JOINTS_PER_LEG = NUM_JOINTS // NUM_LEGS
+
+
+def _joints_of_legs(legs: tuple[int, ...]) -> np.ndarray:
+    """The 12-vector order that puts leg legs[k]'s joints in leg k's place (legs 0-based)."""
+    return np.concatenate([np.arange(_JOINTS_PER_LEG * leg, _JOINTS_PER_LEG * (leg + 1)) for leg in legs])
+
+
+def _input_permutation(joints: np.ndarray) -> np.ndarray:
+    """The model-input column order that reorders the targets' and the joint positions'
+    12 columns by `joints` and keeps the base's motion and pose columns."""
+    positions = FEATURE_NAMES.index("position_leg1_joint1")
+    base = np.arange(NUM_JOINTS, positions)
+    return np.concatenate([joints, base, positions + joints, np.array(POSE_COLUMNS)])
+
+
+_LEG_SWAP = _joints_of_legs(tuple(reversed(range(NUM_LEGS))))
+MIRROR_PERMUTATION = _input_permutation(_LEG_SWAP)
 MIRROR_SIGN = np.ones(NUM_INPUTS, np.float32)
 MIRROR_SIGN[[FEATURE_NAMES.index(n) for n in ("dx_heading", "dpitch", "dyaw")] + [INPUT_NAMES.index("pitch")]] = -1.0
 
@@ -205,8 +221,7 @@ MIRROR_SIGN[[FEATURE_NAMES.index(n) for n in ("dx_heading", "dpitch", "dyaw")] +
 # same body, whose code has the two right-side groups exchanged (a different family member
 # unless they are equal). Its recording is this one with the leg channels renamed; only
 # the gait it was babbled with lies outside the spec's per-leg ranges.
-_SIDE_SWAP = np.concatenate([np.arange(3, 6), np.arange(0, 3), np.arange(9, 12), np.arange(6, 9)])
-LEG_RENAME_PERMUTATION = np.concatenate([_SIDE_SWAP, np.arange(12, 18), 18 + _SIDE_SWAP, np.array(POSE_COLUMNS)])
+LEG_RENAME_PERMUTATION = _input_permutation(_joints_of_legs((1, 0, 3, 2)))
 
 
 def mirror_inputs(inputs: np.ndarray) -> np.ndarray:
