@@ -16,15 +16,18 @@ from morphid.schemas.morphology import RENAMED_LEG_CLASS
 
 _JOINTS_PER_LEG = NUM_JOINT_HEADS // 2
 # Label columns: the leg class, then c1..c3 of leg 1 and of leg 2; renaming swaps the groups.
-_LABEL_PERMUTATION = (0, *range(1 + _JOINTS_PER_LEG, 1 + NUM_JOINT_HEADS), *range(1, 1 + _JOINTS_PER_LEG))
+_LABEL_PERMUTATION = torch.tensor(
+    [0, *range(1 + _JOINTS_PER_LEG, 1 + NUM_JOINT_HEADS), *range(1, 1 + _JOINTS_PER_LEG)], dtype=torch.long
+)
+_INPUT_PERMUTATION = torch.as_tensor(LEG_RENAME_PERMUTATION, dtype=torch.long)
+_LEG_CLASS = torch.tensor(RENAMED_LEG_CLASS, dtype=torch.long)
 
 
 def rename_legs(features: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Windows (B, T, inputs) and labels (B, 7) of the same robots with legs 1 <-> 2 and 4 <-> 3 renamed."""
-    permutation = torch.as_tensor(LEG_RENAME_PERMUTATION, dtype=torch.long, device=features.device)
-    renamed = labels[:, list(_LABEL_PERMUTATION)].clone()
-    renamed[:, 0] = torch.as_tensor(RENAMED_LEG_CLASS, dtype=labels.dtype, device=labels.device)[labels[:, 0]]
-    return features.index_select(-1, permutation), renamed
+    renamed = labels.index_select(1, _LABEL_PERMUTATION.to(labels.device))
+    renamed[:, 0] = _LEG_CLASS.to(labels.device)[labels[:, 0]].to(labels.dtype)
+    return features.index_select(-1, _INPUT_PERMUTATION.to(features.device)), renamed
 
 
 def rename_half(features: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
