@@ -23,8 +23,6 @@ from morphid.schemas.dataset_format import (
     trial_schema,
     with_derived_columns,
 )
-from morphid.schemas.gait import trial_targets
-from morphid.schemas.recording_codec import encode_joint_positions
 from morphid.workers.gait import rest_from_targets
 
 ZSTD_LEVELS = (1, 3, 9, 19)  # pyarrow's default for zstd is 1
@@ -84,12 +82,6 @@ def time_major(table: pa.Table) -> pa.Table:
     return table
 
 
-def _joint_residuals(table: pa.Table) -> np.ndarray:
-    rest = column_array(table, "rest_targets")
-    targets = trial_targets(rest, column_array(table, "gait_parameters"))
-    return encode_joint_positions(column_array(table, "joint_positions"), targets, rest)
-
-
 def residual_entropy_bits(residuals: np.ndarray) -> float:
     """Bits per zigzag-coded residual an ideal coder needs if it knows each one's binary
     order of magnitude from their histogram and nothing about the bits below it: the
@@ -107,10 +99,11 @@ def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
     bytes_per_trial = sum(p.stat().st_size for p in paths) / rows
     current = as_format_2(table)
     base = parquet_write_options(current.schema)
+    coded = stored_trials(current)
     tables = {
         "format 2": current,
         "format 2, time-major arrays": time_major(current),
-        "format 3 (joints, w predicted)": stored_trials(current),
+        "format 3 (joints, w predicted)": coded,
     }
     if "targets" in table.column_names:
         tables = {"format 1 (targets stored)": table, **tables}
@@ -132,6 +125,6 @@ def measure_shards(source: str, paths: list[Path]) -> BytesFigures:
         bytes_per_trial,
         bytes_per_trial * 10 * 1000 / 1e6,
         per_column,
-        residual_entropy_bits(_joint_residuals(current)),
+        residual_entropy_bits(column_array(coded, "joint_position_residuals")),
         options,
     )
