@@ -96,19 +96,16 @@ def shard_bytes(args: argparse.Namespace) -> None:
 
     figures = [measure_shards(str(path), sorted(path.glob("data/shard-*.parquet"))) for path in args.datasets]
     for f in figures:
-        print(
-            f"\n{f.source}: {f.trials_per_robot:.0f} trials per robot, {f.bytes_per_trial:.0f} B per trial, "
-            f"{f.mb_per_1000_robots_at_10_trials:.0f} MB per 1,000 robots at 10 trials"
-        )
-        print("  per column (B/trial): " + ", ".join(f"{k} {v:.0f}" for k, v in f.per_column.items()))
-        for name, (size, seconds) in f.options.items():
+        print(f"\n{f.source}: {f.trials_per_robot:.0f} trials per robot, {f.trials_per_shard:.0f} per shard")
+        for name, g in f.formats.items():
             print(
-                f"  {name:36s} {size:8.0f} B/trial ({size / f.bytes_per_trial:6.1%}), encode {seconds:6.2f} s per 1,000 trials"
+                f"  {name:40s} {g.bytes_per_trial:8.0f} B/trial, {g.mb_per_1000_robots_at_10_trials:6.1f} MB per 1,000 "
+                f"robots at 10 trials; encode {g.encode_s_per_1000_trials:5.2f} s per 1,000 trials, "
+                f"read {g.read_ms_per_trial:5.3f} ms a trial"
             )
-        print(
-            f"  an ideal coder of format 3's joint residuals needs {f.joint_residual_bits:.1f} bits a sample "
-            f"(float32 stored: 32)"
-        )
+        print("  format 4 per column (B/trial): " + ", ".join(f"{k} {v:.0f}" for k, v in f.per_column.items()))
+        for name, (size, seconds) in f.options.items():
+            print(f"  format 4, {name:26s} {size:8.0f} B/trial, encode {seconds:5.2f} s per 1,000 trials")
     _save(args.workdir, "bytes", figures)
 
 

@@ -67,6 +67,7 @@ def _trials(
         "base_orientation": orientation,
         "joint_positions": np.concatenate([robot_rest[:, None], targets], axis=1) * TARGET_SCALE_RAD * 0.8
         + walk[..., 7:],
+        "targets": targets,
     }
     schema = trial_schema(settings.steps)
     return pa.Table.from_arrays([_column(f, columns[f.name]) for f in schema], schema=schema), rest

@@ -1,11 +1,12 @@
 """The dataset's contents: Arrow schemas, Parquet options, meta/info.json and the records.
 
-Where each file lives is schemas.dataset_layout's. Arrays are FixedSizeList columns whose
-field metadata holds their shape as JSON (for example {"shape": "[161, 3]"}), so pandas,
-DuckDB, Ray Data or plain pyarrow read the files as they are and can reshape without
-morphid. Three of a trial's columns are not stored as they are read (DERIVED_COLUMNS):
-the commanded targets are recomputed, and the joint angles and the orientation's w are
-stored as residuals against a prediction (schemas.recording_codec).
+Where each file lives is schemas.dataset_layout's. Arrays are FixedSizeList<float32> (or
+int8) columns whose field metadata holds their shape as JSON (for example
+{"shape": "[161, 3]"}), and meta/info.json's `features` name every column's dimensions and
+unit, so pandas, DuckDB, Ray Data or plain pyarrow read the recording and the commanded
+targets as the numbers they are, without morphid. Shards of formats 1-3 stored some
+columns in a form a reader turns back into them (DERIVED_COLUMNS); format 4 stores every
+column as it is read.
 """
 
 from __future__ import annotations
@@ -30,20 +31,18 @@ from morphid.schemas.constants import (
     NUM_JOINTS,
     SUBSTEPS_PER_STEP,
 )
-from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, trial_features, trial_inputs
+from morphid.schemas.dataset_features import Feature, column_description
+from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, as_finite, trial_features, trial_inputs
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
-from morphid.schemas.recording_codec import (
-    decode_joint_positions,
-    decode_orientation,
-    encode_joint_positions,
-    encode_orientation,
-)
+from morphid.schemas.recording_codec import decode_joint_positions, decode_orientation
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
-FORMAT_VERSION = 3  # 2: targets recomputed; 3: joints and orientation's w predicted (DERIVED_COLUMNS)
-READABLE_FORMAT_VERSIONS = (1, 2, 3)
+# 2: targets recomputed; 3: also joints and orientation's w predicted (DERIVED_COLUMNS);
+# 4: every column stored as it is read, the recording and the targets plain float32
+FORMAT_VERSION = 4
+READABLE_FORMAT_VERSIONS = (1, 2, 3, 4)
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
 # is followed by another character or ends the name). One regex for the API's patterns too.
@@ -91,7 +90,7 @@ def validate_dataset_id(dataset_id: str) -> str:
 # --- Arrow schemas -----------------------------------------------------------------------
 
 
-def _array_field(name: str, value_type: pa.DataType, shape: tuple[int, ...]) -> pa.Field:
+def array_field(name: str, value_type: pa.DataType, shape: tuple[int, ...]) -> pa.Field:
     """A FixedSizeList column holding one array of `shape` per row, the shape in metadata.
 
     The child is named "element" because that is what Parquet's compliant nested type
@@ -104,7 +103,9 @@ def _array_field(name: str, value_type: pa.DataType, shape: tuple[int, ...]) -> 
 
 def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
     """One row per trial of `steps` gait cycles, T = steps * SUBSTEPS_PER_STEP sub-steps, as
-    writers give it and readers see it; stored_trial_schema is what a file holds."""
+    writers give it, a format 4 shard stores it and readers see it. Row t of a recording is
+    the state after t sub-steps; row t of the targets what the motors were commanded in
+    sub-step t + 1."""
     if steps < 1:
         raise ValueError(f"a trial has at least one gait step, got steps={steps}")
     substeps = steps * SUBSTEPS_PER_STEP
@@ -115,30 +116,32 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
             pa.field("trial", pa.int16(), nullable=False),
             pa.field("leg_class", pa.int8(), nullable=False),
             pa.field("leg_class_unordered", pa.int8(), nullable=False),
-            _array_field("joint_codes", pa.int8(), (NUM_JOINT_HEADS,)),
-            _array_field("gait_parameters", pa.float32(), (steps, NUM_GAIT_PARAMETERS)),
-            _array_field("rest_targets", pa.float32(), (NUM_JOINTS,)),
-            _array_field("base_position", pa.float32(), (substeps + 1, POSITION_DIM)),
-            _array_field("base_orientation", pa.float32(), (substeps + 1, QUATERNION_DIM)),
-            _array_field("joint_positions", pa.float32(), (substeps + 1, NUM_JOINTS)),
+            array_field("joint_codes", pa.int8(), (NUM_JOINT_HEADS,)),
+            array_field("gait_parameters", pa.float32(), (steps, NUM_GAIT_PARAMETERS)),
+            array_field("rest_targets", pa.float32(), (NUM_JOINTS,)),
+            array_field("base_position", pa.float32(), (substeps + 1, POSITION_DIM)),
+            array_field("base_orientation", pa.float32(), (substeps + 1, QUATERNION_DIM)),
+            array_field("joint_positions", pa.float32(), (substeps + 1, NUM_JOINTS)),
+            array_field("targets", pa.float32(), (substeps, NUM_JOINTS)),
         ]
     )
 
 
-def stored_trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
-    """A shard's columns: trial_schema's, the joint angles and the orientation replaced by
-    their coded form (ENCODED_COLUMNS)."""
-    rows = steps * SUBSTEPS_PER_STEP + 1
-    logical = trial_schema(steps)
-    fields = [f for f in logical if f.name not in ("base_orientation", "joint_positions")]
-    return pa.schema(
-        [
-            *fields,
-            _array_field("base_orientation_xyz", pa.float32(), (rows, POSITION_DIM)),
-            _array_field("base_orientation_w_residuals", pa.int64(), (rows,)),
-            _array_field("joint_position_residuals", pa.int64(), (rows, NUM_JOINTS)),
-        ]
-    )
+def trial_features_listing(steps: int = DEFAULT_STEPS) -> dict[str, Feature]:
+    """meta/info.json's `features`: every column of trial_schema(steps) with its dtype,
+    shape, unit and dimension names, the way LeRobot's info.json describes its columns."""
+    return {
+        field.name: Feature(
+            dtype=_dtype_name(field.type.value_type if field_shape(field) else field.type),
+            shape=list(field_shape(field)),
+            **column_description(field.name),
+        )
+        for field in trial_schema(steps)
+    }
+
+
+def _dtype_name(value_type: pa.DataType) -> str:
+    return "string" if pa.types.is_string(value_type) else str(value_type.to_pandas_dtype().__name__)
 
 
 @dataclass(frozen=True)
@@ -150,7 +153,7 @@ class Column:
     shape: tuple[int, ...] = ()
 
     def field(self, name: str) -> pa.Field:
-        return _array_field(name, self.type, self.shape) if self.shape else pa.field(name, self.type, nullable=False)
+        return array_field(name, self.type, self.shape) if self.shape else pa.field(name, self.type, nullable=False)
 
 
 def record_schema(record_type: type) -> pa.Schema:
@@ -206,18 +209,19 @@ def column_array(table: pa.Table, name: str) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False).reshape(table.num_rows, *field_shape(field))
 
 
-# Columns a reader computes instead of reading, from the stored columns named here: the
-# commanded targets from the trial's rest posture and gait parameters (schemas.gait), the
-# joint angles and the orientation from their residuals (schemas.recording_codec). Format 1
-# shards stored all three, format 2 the last two; a column a file holds is read as it is.
+# Columns a reader computes instead of reading when a shard of an older format lacks
+# them, from the stored columns named here: the commanded targets from the trial's rest
+# posture and gait parameters (schemas.gait; formats 2 and 3), the joint angles and the
+# orientation from their residuals (schemas.recording_codec; format 3). Formats 1 and 4
+# store all three, and a column a file holds is read as it is.
 DERIVED_COLUMNS = {
     "targets": ("rest_targets", "gait_parameters"),
     "base_orientation": ("base_orientation_xyz", "base_orientation_w_residuals"),
     "joint_positions": ("joint_position_residuals", "rest_targets", "gait_parameters"),
 }
-ENCODED_COLUMNS = ("base_orientation_xyz", "base_orientation_w_residuals", "joint_position_residuals")
+ENCODED_COLUMNS = ("base_orientation_xyz", "base_orientation_w_residuals", "joint_position_residuals")  # format 3's
 RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")  # what features read
-_READ_ORDER = {name: k for k, name in enumerate((*trial_schema().names, "targets"))}  # of a whole read
+_READ_ORDER = {name: k for k, name in enumerate(trial_schema().names)}  # of a whole read
 
 
 def derived_to_compute(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
@@ -254,7 +258,8 @@ def _decoded(table: pa.Table, name: str, targets: np.ndarray | None) -> np.ndarr
 def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) -> pa.Table:
     """`table` (as read with columns_to_read) with the derived columns of `columns` (None:
     all, and the coded columns they replace dropped) computed where it lacks them and holds
-    their inputs; only `columns`, in their order, when given."""
+    their inputs; only `columns`, in their order, when given. A format 4 table holds every
+    column already and comes back as it is (or selected)."""
     present = table.column_names
     targets = None
     for name in derived_to_compute(columns, present):
@@ -262,7 +267,7 @@ def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) 
             continue
         values = _decoded(table, name, targets)
         targets = values if name == "targets" else targets
-        field = _array_field(name, pa.float32(), values.shape[1:])
+        field = array_field(name, pa.float32(), values.shape[1:])
         table = table.append_column(
             field, pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=field.type)
         )
@@ -273,25 +278,19 @@ def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) 
 
 
 def stored_trials(table: pa.Table) -> pa.Table:
-    """A table of trial_schema as a shard stores it (stored_trial_schema): the joint angles
-    and the orientation coded; ValueError if a recording holds NaN or inf."""
-    steps = field_shape(table.schema.field("gait_parameters"))[0]
-    rest = column_array(table, "rest_targets")
-    targets = trial_targets(rest, column_array(table, "gait_parameters"))
-    xyz, w_residuals = encode_orientation(column_array(table, "base_orientation"))
-    coded = {
-        "base_orientation_xyz": xyz,
-        "base_orientation_w_residuals": w_residuals,
-        "joint_position_residuals": encode_joint_positions(column_array(table, "joint_positions"), targets, rest),
-    }
-    schema = stored_trial_schema(steps)
-    arrays = [
-        pa.FixedSizeListArray.from_arrays(pa.array(coded[f.name].reshape(-1)), type=f.type)
-        if f.name in coded
-        else table.column(f.name).combine_chunks()
-        for f in schema
-    ]
-    return pa.Table.from_arrays(arrays, schema=schema)
+    """A table of trial_schema as a shard stores it, its columns in the schema's order;
+    ValueError if one is missing or of another type, or a recording or the targets hold
+    NaN or inf (a blown-up simulation, which babbling reruns)."""
+    schema = trial_schema(field_shape(table.schema.field("gait_parameters"))[0])
+    missing = set(schema.names) - set(table.column_names)
+    if missing:
+        raise ValueError(f"trials lack the columns {sorted(missing)} of trial_schema")
+    table = table.select(schema.names)
+    if not table.schema.equals(schema, check_metadata=True):
+        raise ValueError(f"trials must have the columns of trial_schema:\n{schema}\ngot\n{table.schema}")
+    for name in RAW_COLUMNS:
+        as_finite(name, column_array(table, name), np.float32)
+    return table
 
 
 def read_trials(parquet: pq.ParquetFile, columns: Sequence[str] | None = None) -> pa.Table:
@@ -320,21 +319,24 @@ def table_inputs(table: pa.Table) -> np.ndarray:
 ZSTD_LEVEL = 19
 
 
+def leaf_path(field: pa.Field) -> str:
+    """The Parquet leaf path of a column: a FixedSizeList column's values live at
+    "<name>.list.element", and pyarrow silently ignores a top-level name for a nested
+    column in per-column options."""
+    return f"{field.name}.list.element" if pa.types.is_fixed_size_list(field.type) else field.name
+
+
 def parquet_write_options(schema: pa.Schema) -> dict[str, Any]:
     """Keyword arguments for pyarrow.parquet.write_table (spec 7 measured the choice).
 
-    Floats and residuals get byte-stream-split and no dictionary; every other column a
-    dictionary (codes and indices repeat once per trial). zstd at level 19: a recording
-    encodes in ~2 ms a trial (against ~0.8 s of its physics) and decodes as fast as at
-    level 1. Both options take Parquet leaf paths: a FixedSizeList column's values live at
-    "<name>.list.element", and pyarrow silently ignores a top-level name for a nested column.
+    Floats get byte-stream-split and no dictionary; every other column a dictionary
+    (codes and indices repeat once per trial). zstd at level 19: see docs/benchmarks.md,
+    "Bytes per robot", for what each level costs to write and saves.
     """
     floats, others = [], []
     for field in schema:
-        nested = pa.types.is_fixed_size_list(field.type)
-        path = f"{field.name}.list.element" if nested else field.name
-        value_type = field.type.value_type if nested else field.type
-        (floats if pa.types.is_floating(value_type) or field.name in ENCODED_COLUMNS else others).append(path)
+        value_type = field.type.value_type if pa.types.is_fixed_size_list(field.type) else field.type
+        (floats if pa.types.is_floating(value_type) else others).append(leaf_path(field))
     return {
         "compression": "zstd",
         "compression_level": ZSTD_LEVEL,
@@ -457,6 +459,7 @@ class DatasetInfo(_Model):
     counts: DatasetCounts
     shards: list[ShardInfo] = Field(default_factory=list)
     splits: dict[str, list[int]] = Field(default_factory=dict)  # name -> robot_index; trainer's
+    features: dict[str, Feature] = Field(default_factory=dict)  # column -> what it holds; from format 4
 
     @field_validator("dataset_id")
     @classmethod
@@ -469,6 +472,14 @@ class DatasetInfo(_Model):
         if version not in READABLE_FORMAT_VERSIONS:
             raise ValueError(f"format_version {version} is not one this morphid reads {READABLE_FORMAT_VERSIONS}")
         return version
+
+    @model_validator(mode="after")
+    def _describe_features(self) -> DatasetInfo:
+        """A format 4 dataset's shards hold trial_schema's columns, so their listing follows
+        from the babbling settings; an older info.json has none and keeps none."""
+        if self.format_version == FORMAT_VERSION and not self.features:
+            self.features = trial_features_listing(self.generation.babbling.steps)
+        return self
 
     @model_validator(mode="after")
     def _unique_shards(self) -> DatasetInfo:

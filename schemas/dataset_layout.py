@@ -3,7 +3,7 @@ metadata class is): which file is where, whether a dataset is committed, and how
 are read, listed, checked and written.
 
 ```
-<root>/meta/info.json        DatasetInfo: settings, counts, the shard list (written last)
+<root>/meta/info.json        DatasetInfo: settings, counts, the shard list, features (written last)
 <root>/meta/robots.parquet   one row per robot (robots_schema)
 <root>/data/shard-00000.parquet ...  one row per trial (trial_schema)
 ```
@@ -129,8 +129,8 @@ class DatasetLayout:
         return pq.ParquetFile(self.shard_file(name), filesystem=self.filesystem)
 
     def read_shard(self, name: str, columns: list[str] | None = None) -> pa.Table:
-        """One shard's trials (all columns or `columns`), derived columns (the targets)
-        computed from what the file stores."""
+        """One shard's trials (all columns or `columns`); an older format's derived
+        columns computed from what the file stores."""
         with self.open_shard(name) as parquet:
             return read_trials(parquet, columns)
 

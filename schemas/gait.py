@@ -1,9 +1,9 @@
 """The sine gait's commanded targets (spec 3.2), computed to the same bits on every machine.
 
-A shard stores each trial's gait parameters and rest posture (float32) instead of its
-T x 12 commanded targets, which were a third of its bytes: the targets are this module's
-function of those two, the generator commands exactly what it returns, and a reader
-recomputes the recording bit for bit. That needs a function whose bits do not depend on
+Shards of formats 2 and 3 stored each trial's gait parameters and rest posture (float32)
+instead of its T x 12 commanded targets: the targets are this module's function of those
+two, the generator commands exactly what it returns, and a reader of those shards
+recomputes them bit for bit (format 4 stores them as well). That needs a function whose bits do not depend on
 the CPU. np.sin gives no such promise (numpy picks SIMD kernels per machine and they are
 not correctly rounded, so two machines can differ in the last bit), so the sine here is a
 fixed polynomial evaluated with IEEE-754 double additions, multiplications and divisions

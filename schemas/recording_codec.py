@@ -1,4 +1,7 @@
-"""Lossless predictive coding of a trial's joint angles and body orientation (format 3).
+"""Lossless predictive coding of a trial's joint angles and body orientation: how format 3
+stored them. Readers decode format 3 shards with it; nothing writes it any more (format 4
+stores the recording plain), and bench/scale_bytes.py encodes with it to measure format 3
+beside format 4.
 
 A recording's float32 samples are mostly simulation noise in their low mantissa bits, so
 general-purpose compression leaves ~26 of their 32 bits. Two recordings are predictable

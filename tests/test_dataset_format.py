@@ -27,13 +27,14 @@ from morphid.schemas.dataset_format import (
     ShardInfo,
     TrialRecord,
     column_array,
+    leaf_path,
     parquet_bytes,
     parquet_write_options,
     robots_schema,
     shard_name,
-    stored_trial_schema,
     table_features,
     table_inputs,
+    trial_features_listing,
     trial_schema,
     validate_dataset_id,
 )
@@ -54,6 +55,8 @@ from morphid.workers.shard_codec import result_from_json, result_to_json
 from morphid.workers.shard_writer import commit_dataset, records_table, rows_to_table, write_shard
 from morphid.workers.tasks import ShardResult
 from pyarrow._fs import _MockFileSystem
+
+from bench.scale_bytes import as_format_2, as_format_3
 
 STEPS = 2
 T = STEPS * SUBSTEPS_PER_STEP
@@ -152,6 +155,7 @@ def test_schema_shapes_in_field_metadata() -> None:
         "base_position": [161, 3],
         "base_orientation": [161, 4],
         "joint_positions": [161, 12],
+        "targets": [160, 12],
     }
     assert schema.field("base_position").type.list_size == 161 * 3
 
@@ -163,7 +167,7 @@ def test_layout_and_info(committed) -> None:
     assert sorted(os.listdir(root / "meta")) == ["info.json", "robots.parquet"]  # no stats.json, no temp files
     assert sorted(os.listdir(root / "data")) == ["shard-00000.parquet", "shard-00001.parquet"]  # no temp files
     info = json.loads((root / INFO_PATH).read_text())
-    assert info["format_version"] == 3
+    assert info["format_version"] == 4
     assert [s["name"] for s in info["shards"]] == ["shard-00000.parquet", "shard-00001.parquet"]
     assert [s["rows"] for s in info["shards"]] == [n * TRIALS for n in ROBOTS_PER_SHARD]
     assert [s["robots"] for s in info["shards"]] == list(ROBOTS_PER_SHARD)
@@ -171,9 +175,30 @@ def test_layout_and_info(committed) -> None:
     assert info["splits"] == {}
 
 
+def test_info_lists_every_column_as_lerobot_features_do(committed) -> None:
+    features = json.loads((committed.root / INFO_PATH).read_text())["features"]
+    schema = pq.read_schema(committed.root / "data/shard-00000.parquet")
+    assert list(features) == schema.names
+    for field in schema:  # the shape a user reshapes with is the one the file carries
+        assert features[field.name]["shape"] == (json.loads(field.metadata[b"shape"]) if field.metadata else [])
+    joints = [f"leg{k}_joint{i}" for k in range(1, 5) for i in range(1, 4)]
+    assert features["joint_positions"] == {
+        "dtype": "float32",
+        "shape": [T + 1, 12],
+        "unit": "rad",
+        "names": {"substep": None, "joint": joints},
+    }
+    assert features["targets"]["shape"] == [T, 12] and features["targets"]["names"]["joint"] == joints
+    assert features["base_position"]["names"] == {"substep": None, "axis": ["x", "y", "z"]}
+    assert features["base_position"]["unit"] == "m"
+    assert features["base_orientation"]["names"] == {"substep": None, "component": ["qx", "qy", "qz", "qw"]}
+    assert features["code"] == {"dtype": "string", "shape": [], "unit": None, "names": None}
+    assert {name: f.model_dump() for name, f in trial_features_listing(STEPS).items()} == features
+
+
 def test_plain_pyarrow_reads_and_reshapes(committed) -> None:
     table = pq.read_table(committed.root / "data/shard-00001.parquet")
-    assert table.schema.equals(stored_trial_schema(STEPS), check_metadata=True)
+    assert table.schema.equals(trial_schema(STEPS), check_metadata=True)
     assert table.num_rows == ROBOTS_PER_SHARD[1] * TRIALS
     field = table.schema.field("base_position")
     shape = json.loads(field.metadata[b"shape"])
@@ -217,9 +242,7 @@ def test_zstd_byte_stream_split_and_no_float_dictionary(committed) -> None:
                 assert "RLE_DICTIONARY" not in column.encodings, path
     group = pq.ParquetFile(committed.root / "data/shard-00000.parquet").metadata.row_group(0)
     paths = [group.column(i).path_in_schema for i in range(group.num_columns)]
-    assert "joint_position_residuals.list.element" in paths and "base_orientation_xyz.list.element" in paths
-    for derived in ("targets", "joint_positions", "base_orientation"):  # computed by readers (DERIVED_COLUMNS)
-        assert f"{derived}.list.element" not in paths
+    assert paths == [leaf_path(f) for f in trial_schema(STEPS)]  # the recording and targets plain, nothing coded
     assert "RLE_DICTIONARY" in group.column(paths.index("code")).encodings
 
 
@@ -240,9 +263,8 @@ def test_dataset_class(committed) -> None:
 
     trials = dataset.trials()
     assert trials.num_rows == n
-    assert trials.schema.names == [*trial_schema(STEPS).names, "targets"]  # the coded columns decoded, then dropped
-    np.testing.assert_array_equal(column_array(trials, "targets")[4], committed.records[4].targets)
-    for name in ("joint_positions", "base_orientation"):  # bit for bit what was recorded
+    assert trials.schema.equals(trial_schema(STEPS), check_metadata=True)
+    for name in ("targets", "joint_positions", "base_orientation"):  # bit for bit what was recorded
         recorded = np.stack([getattr(r, name) for r in committed.records]).astype(np.float32)
         np.testing.assert_array_equal(column_array(trials, name).view(np.uint32), recorded.view(np.uint32))
     np.testing.assert_array_equal(arrays["features"], table_inputs(trials))
@@ -349,6 +371,23 @@ def test_trial_record_checks_shapes() -> None:
     assert good.steps == STEPS
 
 
+@pytest.mark.parametrize("name", ["joint_positions", "base_orientation", "targets"])
+def test_a_shard_writer_refuses_a_recording_or_targets_that_are_not_finite(tmp_path: Path, name: str) -> None:
+    table = records_table([make_trial(make_codes()[0], 0, 0)])
+    values = column_array(table, name).copy()
+    values[0, 3, 2] = np.nan
+    field = table.schema.field(name)
+    table = table.set_column(
+        table.schema.get_field_index(name),
+        field,
+        pa.FixedSizeListArray.from_arrays(values.reshape(-1), type=field.type),
+    )
+    with pytest.raises(ValueError, match=rf"{name} contains NaN or inf \(first at index \(0, 3, 2\)\)"):
+        write_shard(table, tmp_path, shard_name(0))
+    with pytest.raises(ValueError, match=r"lack the columns \['targets'\]"):
+        write_shard(table.drop_columns(["targets"]), tmp_path, shard_name(0))
+
+
 def test_ray_dataset_reads_the_listed_shards(committed, ray_local) -> None:
     dataset = Dataset.open(committed.root)
     assert dataset.ray_dataset().count() == sum(ROBOTS_PER_SHARD) * TRIALS
@@ -364,9 +403,7 @@ def test_ray_dataset_reads_the_listed_shards(committed, ray_local) -> None:
     ):
         np.testing.assert_array_equal(targets, expected[index, trial].targets)
         np.testing.assert_array_equal(joints, expected[index, trial].joint_positions.astype(np.float32))
-    assert set(dataset.ray_dataset().take_batch(1, batch_format="pyarrow").column_names) == set(
-        trial_schema(STEPS).names
-    ) | {"targets"}
+    assert dataset.ray_dataset().take_batch(1, batch_format="pyarrow").column_names == trial_schema(STEPS).names
 
 
 def _write_as_stored(table: pa.Table, root: Path, name: str) -> ShardInfo:
@@ -380,55 +417,56 @@ def _write_as_stored(table: pa.Table, root: Path, name: str) -> ShardInfo:
 
 
 def _old_format(table: pa.Table, version: int, rng: np.random.Generator) -> tuple[pa.Table, dict[str, np.ndarray]]:
-    """A trial_schema table as format `version` stored it, and the arrays a reader must take
-    from the file (the targets are not the gait's, so the test sees which is read)."""
-    stored = {name: column_array(table, name) for name in ("joint_positions", "base_orientation")}
-    if version == 1:
-        field = pa.field(
-            "targets",
-            pa.list_(pa.field("element", pa.float32(), nullable=False), T * 12),
-            False,
-            {b"shape": b"[32, 12]"},
-        )
-        stored["targets"] = rng.uniform(-1, 1, (table.num_rows, T, 12)).astype(np.float32)
-        values = pa.FixedSizeListArray.from_arrays(pa.array(stored["targets"].reshape(-1)), type=field.type)
-        table = table.drop_columns(["rest_targets"]).append_column(field, values)
-    return table, stored
+    """A trial_schema table as format `version` stored it, and the arrays a reader must give
+    back: format 1's targets are not the gait's, so the test sees they are read from the
+    file; formats 2 and 3 must recompute the ones commanded and decode the recording."""
+    expected = {name: column_array(table, name) for name in ("targets", "joint_positions", "base_orientation")}
+    if version == 2:
+        return as_format_2(table), expected
+    if version == 3:
+        return as_format_3(table), expected
+    expected["targets"] = rng.uniform(-1, 1, (table.num_rows, T, 12)).astype(np.float32)
+    field = table.schema.field("targets")
+    values = pa.FixedSizeListArray.from_arrays(pa.array(expected["targets"].reshape(-1)), type=field.type)
+    table = table.drop_columns(["rest_targets", "targets"]).append_column(field, values)
+    return table, expected
 
 
-@pytest.mark.parametrize("version", [1, 2])
+@pytest.mark.parametrize("version", [1, 2, 3])
 def test_a_dataset_of_an_older_format_still_reads(tmp_path: Path, ray_local, version: int) -> None:
-    """Format 1 shards held the targets and format 2 the plain recordings; a reader takes
-    what a file holds from the file."""
-    codes, shards, stored, start = make_codes(), [], [], 0
+    """Format 1 shards held the targets but no rest posture, format 2 the plain recordings
+    without the targets, format 3 the joints and w coded; a reader gives every one the
+    recording and the targets, bit for bit, taking what a file holds from the file."""
+    codes, shards, expected, start = make_codes(), [], [], 0
     rng = np.random.default_rng(version)
     for index, count in enumerate(ROBOTS_PER_SHARD):
         table = records_table([make_trial(codes[r], r, t) for r in range(start, start + count) for t in range(TRIALS)])
         old, arrays = _old_format(table, version, rng)
         shards.append(_write_as_stored(old, tmp_path, shard_name(index)))
-        stored.append(arrays)
+        expected.append(arrays)
         start += count
-    info = make_info(codes).model_copy(update={"format_version": version})
+    info = DatasetInfo.model_validate(make_info(codes).model_dump() | {"format_version": version, "features": {}})
     commit_dataset(tmp_path, info, robots_table(codes), shards)
 
     dataset = Dataset.open(tmp_path, verify=True)
-    assert dataset.info.format_version == version
-    trials = dataset.trials(list(stored[0]))
-    for name in stored[0]:
-        np.testing.assert_array_equal(column_array(trials, name), np.concatenate([s[name] for s in stored]))
+    assert dataset.info.format_version == version and dataset.info.features == {}  # listed from format 4 on
+    names = list(expected[0])
+    trials = dataset.trials(names)
+    for name in names:
+        recorded = np.concatenate([e[name] for e in expected])
+        np.testing.assert_array_equal(column_array(trials, name).view(np.uint32), recorded.view(np.uint32))
     assert dataset.arrays()["features"].shape == (sum(ROBOTS_PER_SHARD) * TRIALS, T, NUM_INPUTS)
-    batch = dataset.ray_dataset(columns=["robot_index", "trial", *stored[0]]).take_batch(100, batch_format="pyarrow")
-    assert batch.column_names == ["robot_index", "trial", *stored[0]]
+    batch = dataset.ray_dataset(columns=["robot_index", "trial", *names]).take_batch(100, batch_format="pyarrow")
+    assert batch.column_names == ["robot_index", "trial", *names]
     order = np.lexsort((column_array(batch, "trial"), column_array(batch, "robot_index")))  # Ray may reorder shards
-    np.testing.assert_array_equal(
-        column_array(batch, "joint_positions")[order], column_array(trials, "joint_positions")
-    )
+    for name in names:
+        np.testing.assert_array_equal(column_array(batch, name)[order], column_array(trials, name))
 
 
 def test_a_format_version_this_morphid_cannot_read_is_refused(committed) -> None:
     info = json.loads((committed.root / INFO_PATH).read_text())
-    (committed.root / INFO_PATH).write_text(json.dumps(info | {"format_version": 4}))
-    with pytest.raises(ValueError, match="format_version 4"):
+    (committed.root / INFO_PATH).write_text(json.dumps(info | {"format_version": 5}))
+    with pytest.raises(ValueError, match="format_version 5"):
         Dataset.open(committed.root)
 
 

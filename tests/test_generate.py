@@ -4,9 +4,11 @@ import collections
 
 import duckdb
 import numpy as np
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from morphid.schemas.dataset_format import field_shape
+import ray.data
+from morphid.schemas.dataset_format import column_array, field_shape
 from morphid.schemas.dataset_layout import DATA_DIR
 from morphid.schemas.features import NUM_INPUTS, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
@@ -33,11 +35,53 @@ def test_dataset_reads_without_morphid(two_workers):
     assert table.num_rows == 4 * 2
     assert field_shape(table.schema.field("base_position")) == (2 * 16 + 1, 3)
     assert table.schema.field("rest_targets").type.value_type == "float"
-    assert "targets" not in table.schema.names  # recomputed by readers from rest_targets and gait_parameters
     count = duckdb.sql(f"select count(distinct robot_index) from '{root}/{DATA_DIR}/*.parquet'").fetchall()[0][0]
     assert count == 4
+    # the joint angles are numbers to DuckDB: leg 1's joint 1 (dimension 0 of 12) at sub-steps 0 and 1, in rad
+    angles = duckdb.sql(
+        f"select joint_positions[1], joint_positions[1 + 12] from '{root}/{DATA_DIR}/*.parquet'"
+    ).fetchall()
+    assert len(angles) == 8 and all(isinstance(a, float) for row in angles for a in row)
     robots = pq.read_table(f"{root}/meta/robots.parquet").to_pandas()
     assert sorted(robots.robot_index) == [0, 1, 2, 3]
+
+
+RECORDING = ("joint_positions", "base_position", "base_orientation", "targets")
+
+
+def _pyarrow(root: str) -> dict[str, np.ndarray]:
+    table = pq.read_table(f"{root}/{DATA_DIR}", columns=["robot_index", "trial", *RECORDING])
+    return {name: np.stack(table.column(name).to_numpy(zero_copy_only=False)) for name in table.column_names}
+
+
+def _duckdb(root: str) -> dict[str, np.ndarray]:
+    rows = duckdb.sql(f"select robot_index, trial, {', '.join(RECORDING)} from '{root}/{DATA_DIR}/*.parquet'")
+    return {name: np.stack(values) for name, values in rows.fetchnumpy().items()}
+
+
+def _pandas(root: str) -> dict[str, np.ndarray]:
+    frame = pd.read_parquet(f"{root}/{DATA_DIR}", columns=["robot_index", "trial", *RECORDING])
+    return {name: np.stack(frame[name].to_numpy()) for name in frame.columns}
+
+
+def _ray_data(root: str) -> dict[str, np.ndarray]:
+    dataset = ray.data.read_parquet(f"{root}/{DATA_DIR}").select_columns(["robot_index", "trial", *RECORDING])
+    return {name: np.stack(values) for name, values in dataset.take_batch(100, batch_format="numpy").items()}
+
+
+@pytest.mark.parametrize("read", [_pyarrow, _duckdb, _pandas, _ray_data], ids=lambda read: read.__name__.strip("_"))
+def test_tools_without_morphid_read_the_recording_and_targets_bit_for_bit(two_workers, read):
+    """What a user's own tool reads, reshaped with info.json's features, is what
+    Dataset.trials gives, to the bit: float32 numbers, nothing to decode."""
+    columns = read(two_workers.root)
+    trials = two_workers.trials(["robot_index", "trial", *RECORDING])
+    order = np.lexsort((columns["trial"], columns["robot_index"]))  # a tool may read the shards in any order
+    expected = np.lexsort((column_array(trials, "trial"), column_array(trials, "robot_index")))
+    for name in RECORDING:
+        shape = two_workers.info.features[name].shape
+        assert columns[name].dtype == np.float32, name
+        values = columns[name][order].reshape(-1, *shape)
+        np.testing.assert_array_equal(values.view(np.uint32), column_array(trials, name)[expected].view(np.uint32))
 
 
 def test_shapes_dtypes_and_features(two_workers):

@@ -173,7 +173,7 @@ def test_nan_in_the_body_is_a_422(server, robots):
 def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path, capsys):
     code, trials, babbled = robots[2]
     arrays = _arrays(trials)
-    rows = write_shard(babbled.records, tmp_path, "shard-00000.parquet")  # a shard: targets recomputed on read
+    rows = write_shard(babbled.records, tmp_path, "shard-00000.parquet")  # a shard, as a dataset stores it
     assert main(["identify", str(tmp_path / "data" / rows.name)]) == 0
     line = json.loads(capsys.readouterr().out.strip())
     assert line["code"] == line["true_code"] == str(code) and line["certified"]

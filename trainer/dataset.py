@@ -105,7 +105,7 @@ class Dataset:
 
     def ray_dataset(self, columns: list[str] | None = None) -> ray.data.Dataset:
         """The trial rows as a Ray Dataset over exactly the listed shards (all columns or
-        just `columns`), derived columns (the targets) computed in the read tasks."""
+        just `columns`); an older format's derived columns computed in the read tasks."""
         import ray.data
 
         with self._layout.open_shard(self._info.shards[0].name) as parquet:  # one job writes every shard alike

@@ -42,8 +42,8 @@ def babble_trial(
     that is not finite, which a shard cannot store): both are rerun from the rest posture.
 
     The gait parameters and the rest posture are rounded to float32, what the shard
-    stores, before the targets are computed from them, so the targets commanded are the
-    ones a reader recomputes (schemas.gait) and need not be stored.
+    stores, before the targets are computed from them (schemas.gait), so the targets a
+    shard stores are the ones commanded and follow from the two bit for bit.
     """
     T = settings.substeps
     positions, orientations = np.empty((T + 1, 3), np.float32), np.empty((T + 1, 4), np.float32)

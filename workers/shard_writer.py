@@ -47,7 +47,7 @@ def write_shard(
     """Write shard `name` (such as shard-00000.parquet) of the dataset at `root` (a local
     path or URI, or a path inside `filesystem`) atomically, and return what info.json
     records about it. Records are laid out with the trial schema their own shapes imply, a
-    table is one of trial_schema; either is stored coded (stored_trials).
+    table is one of trial_schema; either is stored as it is, once stored_trials checked it.
     """
     table = data if isinstance(data, pa.Table) else records_table(list(data))
     if table.num_rows == 0:

@@ -25,7 +25,7 @@ def recording_requests(path: Path) -> list[tuple[str | None, dict]]:
         from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
         from morphid.services.recordings import recording_json
 
-        table = with_derived_columns(pq.read_table(path))  # a shard stores three columns coded
+        table = with_derived_columns(pq.read_table(path))  # a format 2 or 3 shard derives some columns
         missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names]
         if missing:
             raise UsageError(f"{path}: Parquet rows need the columns {missing}")
