@@ -33,7 +33,8 @@ from morphid.schemas.dataset_format import (
 from morphid.schemas.recording_codec import encode_joint_positions, encode_orientation
 from morphid.workers.gait import rest_from_targets
 
-ZSTD_LEVELS = (1, 3, 9, 19)  # pyarrow's default for zstd is 1
+ZSTD_LEVELS = (1, 3, 9, 19, 22)
+FORMAT_2_ZSTD_LEVEL = 1  # pyarrow's default, which format 2 was written with
 READ_REPEATS = 5  # the fastest of these reads is the figure: the machine is shared
 TRIALS_PER_ROBOT_QUOTED = 10  # the paper's protocol, which the MB figures are given at
 ROBOTS_QUOTED = 1000
@@ -97,6 +98,11 @@ def as_format_3(table: pa.Table) -> pa.Table:
     return table
 
 
+def format_2_options(schema: pa.Schema) -> dict[str, Any]:
+    """Format 2's writer options: today's, at pyarrow's default zstd level."""
+    return parquet_write_options(schema) | {"compression_level": FORMAT_2_ZSTD_LEVEL}
+
+
 def format_3_options(schema: pa.Schema) -> dict[str, Any]:
     """Format 3's writer options: the residuals byte-stream-split like the floats."""
     options = parquet_write_options(schema)
@@ -119,7 +125,7 @@ def time_major(table: pa.Table) -> pa.Table:
 
 
 FORMATS: dict[str, tuple[Callable[[pa.Table], pa.Table], Callable[[pa.Schema], dict[str, Any]]]] = {
-    "format 2 (targets recomputed)": (as_format_2, parquet_write_options),
+    "format 2 (targets recomputed)": (as_format_2, format_2_options),
     "format 3 (also joints and w predicted)": (as_format_3, format_3_options),
     "format 4 (all plain, what is written)": (lambda t: t, parquet_write_options),
 }
