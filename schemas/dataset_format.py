@@ -141,7 +141,7 @@ def trial_features_listing(steps: int = DEFAULT_STEPS) -> dict[str, Feature]:
 
 
 def _dtype_name(value_type: pa.DataType) -> str:
-    return "string" if pa.types.is_string(value_type) else str(value_type.to_pandas_dtype().__name__)
+    return "string" if pa.types.is_string(value_type) else value_type.to_pandas_dtype().__name__
 
 
 @dataclass(frozen=True)
