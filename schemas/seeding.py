@@ -17,6 +17,8 @@ class Purpose(enum.IntEnum):
     BABBLING = 2  # keys: stream, draw (where the robot was drawn), trial attempt
     SPLIT = 3  # keys: none
     TRAINING = 4  # keys: epoch, worker rank (the epoch's batch shuffle and torch seed)
+    WORLD = 5  # keys: stream, draw (a robot's randomised dynamics)
+    SENSORS = 6  # keys: stream, draw, trial (the artefacts a sensor model adds to a recording)
 
 
 def rng_for(seed: int, purpose: Purpose, *keys: int) -> np.random.Generator:

@@ -17,9 +17,10 @@ from morphid.schemas.dataset_format import TrialRecord
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
+from morphid.schemas.world import NOMINAL, Dynamics, Observation, SensorModel
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
 from morphid.workers.posture import RestPosture
-from morphid.workers.sim import SimRobot
+from morphid.workers.sim import PhysicsSession, SimRobot
 
 
 @dataclass(frozen=True)
@@ -95,3 +96,34 @@ def babble_robot(
         if aborted >= settings.max_aborted_trials:
             return RobotRecording([], aborted)
     return RobotRecording(trials, aborted)
+
+
+@dataclass(frozen=True)
+class WorldRecording:
+    """A robot babbled in a changed world: the physics' truth and what the sensors saw."""
+
+    truth: RobotRecording
+    observed: list[Observation]  # one per recorded trial
+
+
+def babble_in_world(
+    session: PhysicsSession,
+    code: RobotCode,
+    posture: RestPosture,
+    settings: BabblingSettings,
+    seed: int,
+    address: tuple[int, ...],
+    dynamics: Dynamics = NOMINAL,
+    sensors: SensorModel = SensorModel(),
+) -> WorldRecording:
+    """babble_robot with the robot's friction, masses and motors from `dynamics`, its
+    trials then seen through `sensors` (drawn from rng_for(seed, SENSORS, *address, trial)):
+    what a user's robot that is not the simulator would record."""
+    truth = babble_robot(session.load(code, dynamics), posture, settings, seed, address, code=code, robot_index=0)
+    observed = [
+        sensors.observe(
+            t.base_position, t.base_orientation, t.joint_positions, rng_for(seed, Purpose.SENSORS, *address, i)
+        )
+        for i, t in enumerate(truth.trials)
+    ]
+    return WorldRecording(truth, observed)

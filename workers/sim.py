@@ -23,8 +23,17 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.features import JOINT_NAMES
 from morphid.schemas.morphology import RobotCode
+from morphid.schemas.world import NOMINAL, Dynamics
 from morphid.workers.bullet import BulletClient, pybullet, pybullet_data, quiet_stdout
-from morphid.workers.urdf import BASE_LINK, contact_links, foot_links, urdf_sha256, urdf_xml, write_urdf
+from morphid.workers.urdf import (
+    BASE_LINK,
+    contact_links,
+    foot_links,
+    mass_links,
+    urdf_sha256,
+    urdf_xml,
+    write_urdf,
+)
 
 ROBOTS_PER_CLIENT = 300
 UPRIGHT_QUATERNION = (0.0, 0.0, 0.0, 1.0)
@@ -45,9 +54,13 @@ class BasePose:
 class SimRobot:
     """A loaded robot: position-controlled joints, base pose, contacts."""
 
-    def __init__(self, client: BulletClient, body: int, plane: int, urdf_sha256: str) -> None:
+    def __init__(
+        self, client: BulletClient, body: int, plane: int, urdf_sha256: str, dynamics: Dynamics = NOMINAL
+    ) -> None:
         self.client = self._p = client
         self.body, self.plane = body, plane
+        self.motor_force_nm = MOTOR_FORCE_NM * dynamics.motor_force
+        self.motor_max_velocity_rad_s = MOTOR_MAX_VELOCITY_RAD_S * dynamics.motor_speed
         self.urdf_sha256 = urdf_sha256  # of the URDF it was loaded from, for the dataset's robot table
         links = {client.getJointInfo(body, j)[12].decode(): j for j in range(client.getNumJoints(body))}
         joints = {client.getJointInfo(body, j)[1].decode(): j for j in range(client.getNumJoints(body))}
@@ -57,6 +70,7 @@ class SimRobot:
         self.foot_indices = [links[n] for n in foot_links()]
         self.contact_indices = {links[n] for n in contact_links()}
         self.contact_names = set(contact_links())
+        self.mass_indices = [links[n] for n in mass_links()]
 
     def reset(self, angles: np.ndarray, position=START_POSITION_M, orientation=UPRIGHT_QUATERNION) -> None:
         """Teleport: base pose, joint angles (rad), zero velocities, motors holding the angles."""
@@ -74,8 +88,8 @@ class SimRobot:
                 j,
                 pybullet.POSITION_CONTROL,
                 targetPosition=float(a),
-                force=MOTOR_FORCE_NM,
-                maxVelocity=MOTOR_MAX_VELOCITY_RAD_S,
+                force=self.motor_force_nm,
+                maxVelocity=self.motor_max_velocity_rad_s,
             )
 
     def command(self, normalised: np.ndarray) -> None:
@@ -111,6 +125,13 @@ class SimRobot:
         return {self.link_names[c[3]] for c in self._p.getContactPoints(self.body, self.plane)}
 
 
+def _scale_masses(p: BulletClient, body: int, links: list[int], scales: tuple[float, ...]) -> None:
+    """Each link's mass and inertia times its factor: the same shape, denser or lighter."""
+    for link, scale in zip(links, scales):
+        mass, _, inertia = p.getDynamicsInfo(body, link)[:3]
+        p.changeDynamics(body, link, mass=mass * scale, localInertiaDiagonal=[i * scale for i in inertia])
+
+
 class PhysicsSession:
     """Owns this process's PyBullet client and the folder the URDFs are written to.
 
@@ -130,22 +151,25 @@ class PhysicsSession:
     def urdf_dir(self) -> Path:
         return self._urdf_dir
 
-    def load(self, code: RobotCode) -> SimRobot:
-        """A fresh world (ground plane, gravity) holding only this robot at the start pose."""
+    def load(self, code: RobotCode, dynamics: Dynamics = NOMINAL) -> SimRobot:
+        """A fresh world (ground plane, gravity) holding only this robot at the start pose,
+        its friction, masses and motors those of `dynamics` (default: the spec's)."""
         p = self._fresh_client()
         p.resetSimulation()
         p.setGravity(*GRAVITY_M_S2)
         p.setPhysicsEngineParameter(fixedTimeStep=TIME_STEP_S, numSolverIterations=SOLVER_ITERATIONS)
         plane = p.loadURDF(str(Path(pybullet_data.getDataPath()) / "plane.urdf"))
-        p.changeDynamics(plane, -1, lateralFriction=LATERAL_FRICTION)
+        p.changeDynamics(plane, -1, lateralFriction=LATERAL_FRICTION * dynamics.ground_friction)
         xml = urdf_xml(code)
         path = write_urdf(code, self._urdf_dir, xml)
         body = p.loadURDF(str(path), START_POSITION_M, UPRIGHT_QUATERNION, flags=_LOAD_FLAGS)
         if self._private is not None:
             path.unlink()
-        robot = SimRobot(p, body, plane, urdf_sha256(xml))
+        robot = SimRobot(p, body, plane, urdf_sha256(xml), dynamics)
         for link in robot.contact_indices:
-            p.changeDynamics(body, link, lateralFriction=LATERAL_FRICTION)
+            p.changeDynamics(body, link, lateralFriction=LATERAL_FRICTION * dynamics.foot_friction)
+        if dynamics.mass_scales != NOMINAL.mass_scales:
+            _scale_masses(p, body, robot.mass_indices, dynamics.mass_scales)
         self._loaded += 1
         return robot
 

@@ -33,6 +33,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.files import write_atomic
 from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.schemas.world import LEG_MASS_LINKS
 from morphid.workers.body_mesh import BODY_MESH_NAME, body_mesh_obj
 from morphid.workers.kinematics import foot_origin, leg_origins, translation
 from morphid.workers.leg_shapes import LEG_SHAPES, Box, Shape
@@ -47,6 +48,11 @@ _LEG_MATERIALS = tuple(ud.Material(f"leg{k + 1}", ud.Color(np.array(c))) for k, 
 
 def foot_links() -> list[str]:
     return [f"leg{k}_foot" for k in range(1, NUM_LEGS + 1)]
+
+
+def mass_links() -> list[str]:
+    """The links with mass, in schemas.world's mass_scales order: the body, then each leg's chain."""
+    return [BASE_LINK] + [f"leg{k}_{link}" for k in range(1, NUM_LEGS + 1) for link in LEG_MASS_LINKS]
 
 
 def contact_links() -> list[str]:
