@@ -3,6 +3,13 @@
     .venv/bin/python bench/identify.py --dataset DIR [--robots 100] [--seed S]
         [--levels 0,0.5,1,2,4] [--unknown-ground-levels 0,1] [--model NAME --home DIR]
         [--skip-shards 0] [--shards N] [--plot docs/img/identify.png] [--json out.json] [--reuse out.json]
+    .venv/bin/python bench/identify.py --world all [--robots 100] [--seed S] [--workers 2] [--json out.json]
+
+--world (a comma-separated list of bench/identify_worlds.py's classes, or "all") needs no
+dataset: it draws robots with morphid's sampling and babbles each in every class's world
+(friction, masses, motors, encoder offsets, latency, drift, all at once, and a departure
+the world model does not cover), then identifies them as a user with a real robot would:
+camera noise, 1 deg encoder offsets and 1 cm of drift declared, the time offset estimated.
 
 Draws --robots robots at random (seed drawn and printed unless given) from the dataset's
 shards (a committed dataset or a folder of shards still being written), takes each one's
@@ -19,19 +26,22 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
 from morphid.schemas.features import trial_inputs
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.identification import features_prior
-from morphid.workers.identify import certify, kinematic_candidates, ranked_codes
+from morphid.workers.identify import certify, kinematic_search, ranked_codes
 from morphid.workers.replay import Trial, replay_error
 from morphid.workers.sim import PhysicsSession
 
@@ -80,8 +90,8 @@ def observed(robot: Robot, noise: NoiseModel, rng: np.random.Generator) -> Trial
 def nearest_wrong_error(
     session: PhysicsSession, trial: Trial, true_code: str, legs, settings: IdentifySettings
 ) -> float:
-    """Replay error of the best-ranked code that is not the truth: what certification
-    must refuse."""
+    """Replay error of the best-ranked code that is not the truth: what the replay
+    evidence must refuse."""
     for code, ground in ranked_codes(*legs, None):
         if str(code) != true_code:
             return replay_error(session, code, trial.lowered(ground), settings.replay_substeps, settings.noise)
@@ -124,14 +134,14 @@ def run_level(
 ) -> dict:
     """identify on every robot at this noise; with prior_model, its probabilities order the candidates."""
     noise = scaled(level)
-    settings = IdentifySettings(noise=noise, ground_height_m=ground)
+    settings = IdentifySettings(noise=noise, ground_height_m=ground, dynamics="simulator", max_time_offset_s=0.0)
     exact = certified = wrong_certified = 0
     seconds, kinematic, true_errors, wrong_errors = [], [], [], []
     for robot, trial in zip(robots, noisy_trials(robots, level, ground is not None, seed)):
         start = time.process_time()
-        legs = kinematic_candidates([trial], settings)
+        search = kinematic_search([trial], settings)
         prior = None if prior_model is None else features_prior(prior_model, _inputs(trial))
-        result = certify(session, [trial], *legs, settings, prior, time.process_time() - start)
+        result = certify(session, search, settings, prior, time.process_time() - start)
         right = str(result.code) == robot.code
         exact += right
         certified += result.certified
@@ -146,7 +156,7 @@ def run_level(
                 session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise
             )
         )
-        wrong_errors.append(nearest_wrong_error(session, trial, robot.code, legs, settings))
+        wrong_errors.append(nearest_wrong_error(session, trial, robot.code, search.legs, settings))
     n = len(robots)
     out = {
         "level": level,
@@ -223,7 +233,9 @@ def plot(rows: list[dict], path: Path, model: str | None) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--dataset", type=Path, required=True)
+    parser.add_argument("--dataset", type=Path, help="the robots of the noise levels (not with --world)")
+    parser.add_argument("--world", help="classes of bench/identify_worlds.py, comma-separated, or 'all'")
+    parser.add_argument("--workers", type=int, default=2, help="processes for --world")
     parser.add_argument("--robots", type=int, default=100)
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--levels", default="0,0.5,1,2,4")
@@ -236,7 +248,7 @@ def main() -> None:
     )
     parser.add_argument("--model", help="a registered classifier to run on the same trials")
     parser.add_argument("--home", type=Path, help="MORPHID_HOME holding models/")
-    parser.add_argument("--plot", type=Path, default=Path("docs/img/identify.png"))
+    parser.add_argument("--plot", type=Path, help="where to draw the figure (e.g. docs/img/identify.png)")
     parser.add_argument("--json", type=Path)
     parser.add_argument(
         "--prior-levels",
@@ -251,6 +263,13 @@ def main() -> None:
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
     print(f"seed {seed}", flush=True)
+    if args.world:
+        from bench.identify_worlds import main_worlds
+
+        main_worlds(args.world, args.robots, seed, args.workers, args.json)
+        return
+    if args.dataset is None:
+        parser.error("--dataset is needed without --world")
     shards = args.shards or len(list((args.dataset / "data").glob("shard-*.parquet")))
     print(f"robots drawn from shards {args.skip_shards}..{shards - 1}", flush=True)
     robots = draw_robots(args.dataset, args.robots, seed, args.skip_shards, shards)
@@ -296,10 +315,11 @@ def main() -> None:
                 f"Jnt-Acc {r['classifier_jnt_acc']:.3f}",
                 flush=True,
             )
-    plot(rows, args.plot, args.model)
+    if args.plot:
+        plot(rows, args.plot, args.model)
+        print(f"plot: {args.plot}")
     if args.json:
         args.json.write_text(json.dumps({"seed": seed, "shards": shards, "rows": rows}, indent=1))
-    print(f"plot: {args.plot}")
 
 
 if __name__ == "__main__":

@@ -7,8 +7,11 @@ whether the ground's height is known.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from morphid.schemas.noise import NoiseModel
 from morphid.schemas.predict import RecordingIn
+from morphid.schemas.world import MAX_ENCODER_OFFSET_STD_RAD, MAX_POSE_DELAY_S, MAX_POSE_DRIFT_M, SUBSTEP_S
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 MAX_REPLAYS = 64
@@ -16,6 +19,8 @@ MAX_REPLAY_SUBSTEPS = 160
 DEFAULT_MAX_REPLAYS = 3  # the answer and the two codes ranked next
 DEFAULT_REPLAY_SUBSTEPS = 4  # a quarter gait cycle: contact events make longer replays chaotic (bench/identify.py)
 GROUND_LIMIT_M = 100.0
+DEFAULT_MAX_TIME_OFFSET_S = 1.2 * SUBSTEP_S  # one sub-step either way, and a little more
+Evidence = Literal["geometry", "replay"]
 
 
 class IdentifySettings(BaseModel):
@@ -38,6 +43,33 @@ class IdentifySettings(BaseModel):
     )
     replay_substeps: int = Field(
         DEFAULT_REPLAY_SUBSTEPS, ge=1, le=MAX_REPLAY_SUBSTEPS, description="sub-steps of the first trial replayed"
+    )
+    time_offset_s: float | None = Field(
+        None,
+        ge=-MAX_POSE_DELAY_S,
+        le=MAX_POSE_DELAY_S,
+        description="how late the pose stream runs against the joint stream, s (negative: early); null: estimated "
+        "within +-max_time_offset_s",
+    )
+    max_time_offset_s: float = Field(
+        DEFAULT_MAX_TIME_OFFSET_S,
+        ge=0.0,
+        le=MAX_POSE_DELAY_S,
+        description="the largest offset between the two streams searched when time_offset_s is null, s",
+    )
+    encoder_offset_std_rad: float = Field(
+        0.0,
+        ge=0.0,
+        le=MAX_ENCODER_OFFSET_STD_RAD,
+        description="constant calibration offsets the joint encoders may carry, std per joint, rad",
+    )
+    pose_drift_m: float = Field(
+        0.0, ge=0.0, le=MAX_POSE_DRIFT_M, description="how far the pose stream may drift over a trial, m"
+    )
+    dynamics: Literal["differs", "simulator"] = Field(
+        "differs",
+        description="'differs': the robot's friction, masses and motors are not the simulator's, so only geometry "
+        "certifies; 'simulator': they are, so a physics replay may certify too",
     )
 
 
@@ -66,13 +98,36 @@ class LegCandidateOut(BaseModel):
 
 class IdentifyResponse(BaseModel):
     code: str
-    certified: bool = Field(description="the replay matches the recording within what its noise explains")
-    replay_error: float = Field(description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad)")
-    threshold: float = Field(description="certified at or below this replay error")
-    replays: int
-    stopped: str = Field(
-        description="'certified', 'over_threshold' (the answer's replay strays), 'not_unique' (a next-ranked code replays as well) or 'noise_too_high' (above ~2x camera noise nothing is certified)"
+    certified: bool = Field(
+        description="the answer fits the recording as the world model says the true code must, and the evidence "
+        "rules out every other code"
     )
+    evidence: list[Evidence] = Field(
+        description="what certified it: 'geometry' (its likelihood margin over every other code), 'replay' (a "
+        "physics replay in the simulator's world); empty when not certified"
+    )
+    stopped: str = Field(
+        description="'certified'; 'inconsistent' (the answer does not fit the recording as the model says it "
+        "must: the recording departs from the model in a way it does not cover); 'not_unique' (another code comes "
+        "too close); with dynamics 'simulator' also 'over_threshold' (the answer's replay strays) and "
+        "'noise_too_high'"
+    )
+    time_offset_s: float = Field(description="how late the pose stream ran against the joints, s: estimated or given")
+    encoder_offsets_rad: list[float] | None = Field(
+        None,
+        description="the 12 calibration offsets the answer fitted to the encoders (a reading is the angle plus its "
+        "offset; joint order leg1_joint1 .. leg4_joint3), rad; with encoder_offset_std_rad > 0",
+    )
+    margin_nats: float = Field(description="the next-best code's kinematic score less the answer's")
+    support_rms: float = Field(
+        description="RMS of the robot's lowest point from the ground over the frames, in height-noise stds"
+    )
+    below_fraction: float = Field(description="share of leg-frames deeper under the ground than the noise explains")
+    replay_error: float | None = Field(
+        None, description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad); with dynamics 'simulator'"
+    )
+    threshold: float | None = Field(None, description="the replay certifies at or below this replay error")
+    replays: int
     legs: list[list[LegCandidateOut]] = Field(
         description="the best 5 candidates of legs 1 and 2 (legs 4 and 3 mirror them)"
     )

@@ -44,10 +44,14 @@ RESULTS_SCHEMA = pa.schema(
         pa.field("identified_code", pa.string(), nullable=False),
         pa.field("correct", pa.bool_(), nullable=False),
         pa.field("certified", pa.bool_(), nullable=False),
-        pa.field("replay_error", pa.float64(), nullable=False),
-        pa.field("threshold", pa.float64(), nullable=False),
-        pa.field("replays", pa.int32(), nullable=False),
+        pa.field("evidence", pa.list_(pa.string()), nullable=False),  # what certified it
         pa.field("stopped", pa.string(), nullable=False),
+        pa.field("time_offset_s", pa.float64(), nullable=False),  # the pose stream's lateness, estimated or given
+        pa.field("margin_nats", pa.float64(), nullable=False),
+        pa.field("support_rms", pa.float64(), nullable=False),
+        pa.field("replay_error", pa.float64()),  # null unless the settings' dynamics are the simulator's
+        pa.field("threshold", pa.float64()),
+        pa.field("replays", pa.int32(), nullable=False),
         pa.field("trials", pa.int32(), nullable=False),
         pa.field("seconds", pa.float64(), nullable=False),  # CPU seconds, kinematic stage plus replays
         pa.field("kinematic_s", pa.float64(), nullable=False),
@@ -186,10 +190,14 @@ def identify_shard(
                 "identified_code": found,
                 "correct": found == true,
                 "certified": result.certified,
+                "evidence": list(result.evidence),
+                "stopped": result.stopped,
+                "time_offset_s": result.time_offset_s,
+                "margin_nats": result.margin_nats,
+                "support_rms": result.consistency.support_rms,
                 "replay_error": result.replay_error,
                 "threshold": result.threshold,
                 "replays": result.replays,
-                "stopped": result.stopped,
                 "trials": len(trials),
                 "seconds": result.seconds,
                 "kinematic_s": result.kinematic_s,

@@ -16,6 +16,7 @@ from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_robot
+from morphid.workers.contact_scoring import height_noise_m
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.identify import identify
 from morphid.workers.replay import Trial, certify_threshold, replay_error
@@ -64,9 +65,19 @@ def test_true_code_is_identified_and_certified(session, robots):
     for code, trials, _ in robots:
         result = identify(session, trials)
         assert str(result.code) == str(code)
-        assert result.certified and result.stopped == "certified" and result.replay_error <= result.threshold
+        assert result.certified and result.stopped == "certified" and result.evidence == ("geometry",)
+        assert result.consistency.consistent and result.replay_error is None  # no replay: the world may differ
+        assert abs(result.time_offset_s) < 0.01  # estimated: the simulator's streams are in step
         assert [str(c.leg) for c in result.legs[0][:1]] == [str(code.legs[0])]
         assert len(result.legs[0]) == len(result.legs[1]) == 5
+
+
+def test_in_the_simulators_world_a_replay_certifies_too(session, robots):
+    settings = IdentifySettings(dynamics="simulator", time_offset_s=0.0)
+    for code, trials, _ in robots:
+        result = identify(session, trials, settings)
+        assert str(result.code) == str(code) and result.time_offset_s == 0.0
+        assert result.evidence == ("geometry", "replay") and result.replay_error <= result.threshold
 
 
 def test_the_rest_posture_comes_back_from_the_targets(robots):
@@ -198,7 +209,7 @@ def test_a_mirrored_recording_is_the_same_robot(robots):
         mirrored = [
             Trial(*mirror_trial(t.targets, t.base_position, t.base_orientation, t.joint_positions)) for t in trials
         ]
-        scores = leg_scores(mirrored, NoiseModel(), 0.0)
+        scores = leg_scores(mirrored, height_noise_m(NoiseModel()), 0.0)
         for leg, s in zip(code.legs[:2], scores):
             f, c1, c2, c3 = np.unravel_index(int(s.nll.argmin()), s.nll.shape)
             assert (RIGHT_FACES[f], c1, c2, c3) == (leg.face, leg.c1, leg.c2, leg.c3)

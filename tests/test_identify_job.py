@@ -36,7 +36,7 @@ def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id)
     table = pq.read_table(server.home / result["results"]).to_pandas()
     assert len(table) == 2 and list(table.robot_index) == [0, 1]
     assert (table.identified_code == table.code).all() and table.certified.all() and table.correct.all()
-    assert (table.replay_error <= table.threshold).all() and (table.stopped == "certified").all()
+    assert (table.stopped == "certified").all() and all(list(e) == ["geometry"] for e in table.evidence)
     legs = json.loads(table.legs_top5[0])
     assert len(legs) == 2 and all(len(leg) == 5 for leg in legs)
     metrics = result["metrics"]

@@ -20,11 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import FACE_MIRROR, NUM_JOINT_CODES, RIGHT_FACES
+from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.schemas.noise import NoiseModel
-from morphid.workers.kinematics import joint1_origin, mount_transform, twist_origin
-from morphid.workers.leg_shapes import LEG_SHAPES, lowest_height
+from morphid.workers.kinematics import joint1_origin, leg_frames, mount_transform, twist_origin
+from morphid.workers.leg_shapes import LEG_LINKS, LEG_SHAPES, lowest_height
 from scipy import special
 
+CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)  # a right leg's candidates
 CANDIDATES_PER_LEG = len(RIGHT_FACES) * NUM_JOINT_CODES**3  # 10,368
 HEIGHT_FLOOR_M = 0.002  # contact penetration and float32 storage: the spread of a true stance
 ORIENTATION_LEVER_M = 0.3  # distance from the body centre at which a tilt error moves a foot
@@ -108,13 +110,14 @@ def leg_heights(z_rows: np.ndarray, angles: np.ndarray, faces: tuple[int, ...]) 
     return np.minimum(low[..., None], _lowest(link, "link"))
 
 
-def height_noise_m(noise: NoiseModel) -> float:
-    """Standard deviation of a leg point's recorded height, floor included."""
+def height_noise_m(noise: NoiseModel, encoder_offset_std_rad: float = 0.0) -> float:
+    """Standard deviation of a leg point's recorded height, floor included; constant
+    encoder offsets, counted as if they were per-frame noise of the same size, widen it."""
     return math.sqrt(
         HEIGHT_FLOOR_M**2
         + noise.position_std_m**2
         + (ORIENTATION_LEVER_M * noise.orientation_std_rad) ** 2
-        + 3 * (JOINT_LEVER_M * noise.joint_std_rad) ** 2
+        + 3 * JOINT_LEVER_M**2 * (noise.joint_std_rad**2 + encoder_offset_std_rad**2)
     )
 
 
@@ -159,3 +162,33 @@ def right_leg_heights(z_rows: np.ndarray, joints: np.ndarray, leg: int) -> np.nd
     other = leg_heights(z_rows, joints[:, 3 * mirror : 3 * mirror + 3], mirrored_faces())
     m = _MIRROR_CODE
     return np.stack([own, other[:, :, m][:, :, :, m][:, :, :, :, m]])
+
+
+def leg_height(z_rows: np.ndarray, angles: np.ndarray, leg: LegCode) -> np.ndarray:
+    """(T,) height of one leg's lowest point for one code: the per-code twin of
+    leg_heights' grid, for checking an answer and aligning clocks on it. angles (T, 3)."""
+    frames = leg_frames(leg, angles)[:, :3]  # module 1, module 2, link
+    mount = mount_transform(leg.face, leg.c1) @ joint1_origin()
+    link_frames = np.concatenate([np.broadcast_to(mount, (len(z_rows), 1, 4, 4)), frames], axis=1)
+    rows = np.einsum("ti,tlij->ltj", np.asarray(z_rows, np.float64), link_frames).astype(np.float32)
+    return np.min(
+        [lowest_height(tuple(rows[i].T), shape) for i, link in enumerate(LEG_LINKS) for shape in LEG_SHAPES[link]],
+        axis=0,
+    )
+
+
+def robot_heights(z_rows: np.ndarray, joints: np.ndarray, code: RobotCode) -> np.ndarray:
+    """(T, 4) height of each leg's lowest point, legs in code order."""
+    return np.stack([leg_height(z_rows, joints[:, 3 * k : 3 * k + 3], leg) for k, leg in enumerate(code.legs)], axis=1)
+
+
+def right_leg_height(z_rows: np.ndarray, joints: np.ndarray, leg: int, code: LegCode) -> np.ndarray:
+    """(2, T) heights of right leg `leg` (0 or 1) with `code` and of its mirror leg: the
+    per-code twin of right_leg_heights."""
+    mirror = 3 - leg
+    return np.stack(
+        [
+            leg_height(z_rows, joints[:, 3 * leg : 3 * leg + 3], code),
+            leg_height(z_rows, joints[:, 3 * mirror : 3 * mirror + 3], code.mirrored()),
+        ]
+    )

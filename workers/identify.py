@@ -1,13 +1,22 @@
 """identify: a robot's exact configuration from its recording, with no trained model.
 
-Two stages, each doing what it is good at. The kinematic stage (contact_scoring) ranks
-all 10,368 candidates of each right leg by how their geometry meets the ground over every
-frame, which finds the true leg first almost always but cannot prove it. The replay stage
-(replay) checks it: it simulates the best-ranked code and the next ones, and certifies the
-answer when its replay matches the recording within what the noise explains and theirs
-do not. Replay alone cannot search (the error landscape is rugged); kinematics alone
-cannot certify. An optional prior (a classifier's per-head log-probabilities) reorders
-the combinations before they are replayed.
+The kinematic stage (contact_scoring) ranks all 10,368 candidates of each right leg by
+how their geometry meets the ground over every frame, after moving the pose stream onto
+the joints' clock (time_alignment). The answer is the best-ranked code. It is certified
+when two things hold:
+
+- it is **consistent** (consistency): it fits the recording as the world model says the
+  true code must in any world it covers (on the ground in every frame, never through it).
+  A recording that departs from the model in a way the model does not cover fails here,
+  and nothing is certified, however far ahead the answer is;
+- the evidence rules out every other code: its likelihood margin over the next-best code
+  (**geometry**, which needs no dynamics), or, when the settings say the world is the
+  simulator's, a physics replay (**replay**) that reproduces the recording within what
+  the noise explains while the next-ranked codes' replays stray.
+
+Geometry reads poses and angles only, so it holds when the friction, masses and motors are
+not the simulator's; a replay only holds in the simulator's world. An optional prior (a
+classifier's per-head log-probabilities) reorders the combinations.
 """
 
 from __future__ import annotations
@@ -17,16 +26,27 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from morphid.schemas.constants import NUM_JOINT_CODES, RIGHT_FACES
+from morphid.schemas.constants import NUM_JOINTS, RIGHT_FACES
 from morphid.schemas.identify import IdentifyResponse, IdentifySettings, LegCandidateOut
 from morphid.schemas.morphology import LEG_PAIRS, LegCode, RobotCode
-from morphid.schemas.noise import NoiseModel
-from morphid.workers.contact_scoring import LegScores, base_z_rows, height_noise_m, right_leg_heights, score_heights
+from morphid.workers.consistency import Consistency, check
+from morphid.workers.contact_scoring import (
+    CODE_SHAPE,
+    LegScores,
+    base_z_rows,
+    height_noise_m,
+    right_leg_heights,
+    score_heights,
+)
+from morphid.workers.encoder_offsets import REFIT_PER_LEG, refit
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sim import PhysicsSession
+from morphid.workers.time_alignment import coarse_offset, refine_offset
 
 REPORTED_PER_LEG = 5
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
+MARGIN_NATS = 30.0  # the next code's kinematic score over the answer's, for geometry to certify (bench/identify.py)
+RESCORE_S = 0.015  # the fine time offset this far from the coarse one: the kinematic stage is run again there
 CERTIFY_MARGIN = 1.5  # the next codes' replay error over the answer's, at least ...
 CERTIFY_GAP = (
     1.0  # ... and this much more, in noise units: under heavy noise every code replays at ~1 (bench/identify.py)
@@ -34,7 +54,6 @@ CERTIFY_GAP = (
 MAX_CERTIFIED_HEIGHT_NOISE_M = (
     0.008  # certificates were measured sound up to 2x camera noise (7 mm); at 4x (13.5 mm) they were not
 )
-_CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)
 
 
 @dataclass(frozen=True)
@@ -50,16 +69,49 @@ class LegCandidate:
     leg: LegCode
     score: float  # negative log-likelihood of the kinematic stage, lower is better
     ground_m: float  # the ground height it was scored at
+    offsets_rad: np.ndarray | None = None  # (2, 3) its fitted encoder offsets: the leg's, then its mirror leg's
+
+
+@dataclass(frozen=True)
+class KinematicSearch:
+    """What the kinematic stage found: the trials on the joints' clock and each right
+    leg's best candidates (COMBINED_PER_LEG, or REFIT_PER_LEG with encoder offsets fitted)."""
+
+    trials: list[Trial]  # aligned: the pose moved by time_offset_s
+    legs: tuple[list[LegCandidate], list[LegCandidate]]
+    time_offset_s: float
+
+    def corrected(self, leg1: LegCandidate, leg2: LegCandidate) -> list[Trial]:
+        """The trials with the encoder offsets that legs 1 and 2's candidates fitted
+        taken out of the joint angles (as they are, where none were fitted)."""
+        if leg1.offsets_rad is None or leg2.offsets_rad is None:
+            return self.trials
+        return [_without_offsets(t, encoder_offsets(leg1, leg2)) for t in self.trials]
+
+
+def encoder_offsets(leg1: LegCandidate, leg2: LegCandidate) -> np.ndarray:
+    """(12,) corrections to the joint angles, JOINT_NAMES order (legs 1, 2, 3, 4), from the
+    right legs' candidates (legs 3 and 4 are their mirrors)."""
+    return np.concatenate([leg1.offsets_rad[0], leg2.offsets_rad[0], leg2.offsets_rad[1], leg1.offsets_rad[1]])
+
+
+def _without_offsets(trial: Trial, corrections: np.ndarray) -> Trial:
+    return Trial(trial.targets, trial.base_position, trial.base_orientation, trial.joint_positions + corrections)
 
 
 @dataclass(frozen=True)
 class Identification:
     code: RobotCode
     certified: bool
-    replay_error: float  # normalised; certified when <= threshold
-    threshold: float
+    evidence: tuple[str, ...]  # "geometry", "replay": what certified it
+    stopped: str  # "certified", "inconsistent", "not_unique"; with replays also "over_threshold", "noise_too_high"
+    time_offset_s: float
+    encoder_offsets_rad: tuple[float, ...] | None  # (12,) fitted, JOINT_NAMES order, where offsets were declared
+    margin_nats: float
+    consistency: Consistency
+    replay_error: float | None  # normalised; None when no replay ran
+    threshold: float | None
     replays: int
-    stopped: str  # "certified", "over_threshold" (the answer's replay), "not_unique" (a runner-up's), "noise_too_high"
     legs: tuple[list[LegCandidate], list[LegCandidate]]  # the best REPORTED_PER_LEG of legs 1 and 2
     kinematic_s: float
     replay_s: float
@@ -76,10 +128,16 @@ class Identification:
         return IdentifyResponse(
             code=str(self.code),
             certified=self.certified,
+            evidence=list(self.evidence),
+            stopped=self.stopped,
+            time_offset_s=self.time_offset_s,
+            encoder_offsets_rad=None if self.encoder_offsets_rad is None else list(self.encoder_offsets_rad),
+            margin_nats=self.margin_nats,
+            support_rms=self.consistency.support_rms,
+            below_fraction=self.consistency.below_fraction,
             replay_error=self.replay_error,
             threshold=self.threshold,
             replays=self.replays,
-            stopped=self.stopped,
             legs=legs,
             trials=trials,
             seconds=self.seconds,
@@ -89,16 +147,15 @@ class Identification:
         )
 
 
-def leg_scores(trials: list[Trial], noise: NoiseModel, ground_m: float | None) -> tuple[LegScores, LegScores]:
+def leg_scores(trials: list[Trial], sigma_m: float, ground_m: float | None) -> tuple[LegScores, LegScores]:
     """The kinematic stage for legs 1 and 2, each pooled with its mirror and every trial."""
     z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
-    sigma = height_noise_m(noise)
     scores = []
     for leg in (0, 1):
         heights = np.concatenate(
-            [right_leg_heights(z, t.joint_positions, leg).reshape(-1, *_CODE_SHAPE) for z, t in zip(z_rows, trials)]
+            [right_leg_heights(z, t.joint_positions, leg).reshape(-1, *CODE_SHAPE) for z, t in zip(z_rows, trials)]
         )
-        scores.append(score_heights(heights, sigma, ground_m))
+        scores.append(score_heights(heights, sigma_m, ground_m))
     return scores[0], scores[1]
 
 
@@ -108,7 +165,7 @@ def best_candidates(scores: LegScores, count: int) -> list[LegCandidate]:
     order = np.argsort(flat, kind="stable")[:count]
     out = []
     for index in order:
-        f, c1, c2, c3 = np.unravel_index(index, _CODE_SHAPE)
+        f, c1, c2, c3 = np.unravel_index(index, CODE_SHAPE)
         out.append(
             LegCandidate(
                 LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3)),
@@ -128,29 +185,105 @@ def _prior_cost(prior: Prior | None, leg1: LegCode, leg2: LegCode) -> float:
     )
 
 
-def ranked_codes(
+def _pairs(
     leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prior | None
-) -> Iterator[tuple[RobotCode, float]]:
-    """Valid codes (legs on distinct faces) from the two legs' candidates, best total first,
-    each with the ground height its legs were scored at."""
+) -> list[tuple[float, LegCandidate, LegCandidate]]:
+    """Valid combinations (legs on distinct faces), best total first."""
     pairs = [
         (a.score + b.score + _prior_cost(prior, a.leg, b.leg), a, b)
         for a in leg1
         for b in leg2
         if a.leg.face != b.leg.face
     ]
-    for _, a, b in sorted(pairs, key=lambda p: p[0]):
+    return sorted(pairs, key=lambda p: p[0])
+
+
+def ranked_codes(
+    leg1: list[LegCandidate], leg2: list[LegCandidate], prior: Prior | None
+) -> Iterator[tuple[RobotCode, float]]:
+    """Valid codes from the two legs' candidates, best total first, each with the ground
+    height its legs were scored at."""
+    for _, a, b in _pairs(leg1, leg2, prior):
         yield RobotCode.from_right_legs(a.leg, b.leg), (a.ground_m + b.ground_m) / 2
+
+
+def _answer(legs: tuple[list[LegCandidate], list[LegCandidate]], prior: Prior | None) -> tuple[LegCandidate, ...]:
+    _, a, b = _pairs(*legs, prior)[0]
+    return a, b
+
+
+def margin_nats(legs: tuple[list[LegCandidate], list[LegCandidate]], answer: RobotCode) -> float:
+    """How much worse the best other code scores than the answer, kinematics alone."""
+    costs = {str(RobotCode.from_right_legs(a.leg, b.leg)): a.score + b.score for _, a, b in _pairs(*legs, prior=None)}
+    own = costs.pop(str(answer))
+    return min(costs.values()) - own
+
+
+def ranking_noise_m(settings: IdentifySettings) -> float:
+    """The height noise the candidate grid is ranked with: declared encoder offsets widen
+    it, so that the true leg stays among the few that are refitted with offsets (all 112
+    legs in the top 5 at 1 deg, against 20 ranked 12th to 21st at the per-frame noise)."""
+    return height_noise_m(settings.noise, settings.encoder_offset_std_rad)
+
+
+def _candidates(trials: list[Trial], settings: IdentifySettings) -> tuple[list[LegCandidate], list[LegCandidate]]:
+    """Each right leg's best candidates; with encoder offsets declared, the grid's best
+    REFIT_PER_LEG refitted with offsets of their own and ranked by that."""
+    ground, spread = settings.ground_height_m, settings.encoder_offset_std_rad
+    scores = leg_scores(trials, ranking_noise_m(settings), ground)
+    if spread == 0.0:
+        return best_candidates(scores[0], COMBINED_PER_LEG), best_candidates(scores[1], COMBINED_PER_LEG)
+    sigma = height_noise_m(settings.noise)
+    z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
+    joints = [t.joint_positions for t in trials]
+    legs = []
+    for leg, leg_scores_ in enumerate(scores):
+        fitted = [
+            (c.leg, refit(z_rows, joints, leg, c.leg, sigma, ground, spread, settings.pose_drift_m))
+            for c in best_candidates(leg_scores_, REFIT_PER_LEG)
+        ]
+        legs.append(
+            sorted((LegCandidate(code, r.nll, r.ground_m, r.offsets_rad) for code, r in fitted), key=lambda c: c.score)
+        )
+    return legs[0], legs[1]
+
+
+def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> KinematicSearch:
+    """The kinematic stage on the joints' clock: the time offset given, or estimated
+    coarse over the whole grid, refined on the answer, and the stage run again when the
+    refinement moved it further than RESCORE_S."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    sigma, ground = ranking_noise_m(settings), settings.ground_height_m
+    offset, limit = settings.time_offset_s, settings.max_time_offset_s
+    estimate = offset is None and limit > 0.0
+    if offset is None:
+        offset = coarse_offset(trials, sigma, ground, limit) if estimate else 0.0
+    aligned = [t.aligned(offset) for t in trials]
+    search = KinematicSearch(aligned, _candidates(aligned, settings), offset)
+    if not estimate:
+        return search
+    leg1, leg2 = _answer(search.legs, None)
+    corrections = np.zeros(NUM_JOINTS) if leg1.offsets_rad is None else encoder_offsets(leg1, leg2)
+    answer = RobotCode.from_right_legs(leg1.leg, leg2.leg)
+    fine = refine_offset(
+        [_without_offsets(t, corrections) for t in trials],
+        answer,
+        height_noise_m(settings.noise),
+        ground,
+        offset,
+        limit,
+    )
+    aligned = [t.aligned(fine) for t in trials]
+    legs = _candidates(aligned, settings) if abs(fine - offset) > RESCORE_S else search.legs
+    return KinematicSearch(aligned, legs, fine)
 
 
 def kinematic_candidates(
     trials: list[Trial], settings: IdentifySettings
 ) -> tuple[list[LegCandidate], list[LegCandidate]]:
     """The kinematic stage: each right leg's COMBINED_PER_LEG best candidates."""
-    if not trials:
-        raise ValueError("identify needs at least one trial")
-    scores1, scores2 = leg_scores(trials, settings.noise, settings.ground_height_m)
-    return best_candidates(scores1, COMBINED_PER_LEG), best_candidates(scores2, COMBINED_PER_LEG)
+    return kinematic_search(trials, settings).legs
 
 
 def identify(
@@ -159,42 +292,87 @@ def identify(
     settings: IdentifySettings = IdentifySettings(),
     prior: Prior | None = None,
 ) -> Identification:
-    """The configuration that best explains `trials` (one robot), certified where replay
-    confirms it; stops at the first certified code or after settings.max_replays."""
+    """The configuration that best explains `trials` (one robot), and whether it is certified."""
     start = time.process_time()
-    leg1, leg2 = kinematic_candidates(trials, settings)
-    return certify(session, trials, leg1, leg2, settings, prior, time.process_time() - start)
+    search = kinematic_search(trials, settings)
+    return certify(session, search, settings, prior, time.process_time() - start)
+
+
+@dataclass(frozen=True)
+class _Replays:
+    certified: bool
+    stopped: str
+    error: float
+    threshold: float
+    count: int
 
 
 def certify(
     session: PhysicsSession,
-    trials: list[Trial],
-    leg1: list[LegCandidate],
-    leg2: list[LegCandidate],
+    search: KinematicSearch,
     settings: IdentifySettings,
     prior: Prior | None,
     kinematic_s: float,
 ) -> Identification:
-    """The answer is the best-ranked code; the replay stage decides whether it is certified.
-
-    It is certified when its replay is within the threshold and unique: the next-ranked
-    codes, replayed too (settings.max_replays in all), stray CERTIFY_MARGIN times as far
-    and CERTIFY_GAP further or more. Under noise a wrong code can replay within the
-    threshold, and a chaotic replay can push the true one out of it; two stages that must
-    agree (the geometry ranks it first, physics reproduces it and nothing near it) keep a
-    certificate from resting on either alone. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height noise the
-    replay cannot tell codes apart and nothing is certified.
-    """
+    """The answer is the best-ranked code; it is certified when it is consistent and
+    either its margin (geometry) or, in the simulator's world, its replay rules out the rest."""
     start = time.process_time()
+    leg1, leg2 = _answer(search.legs, prior)
+    answer, ground_m = RobotCode.from_right_legs(leg1.leg, leg2.leg), (leg1.ground_m + leg2.ground_m) / 2
+    margin = margin_nats(search.legs, answer)
+    offsets = None if leg1.offsets_rad is None else encoder_offsets(leg1, leg2)
+    chi2 = 0.0 if offsets is None else _offsets_chi2(offsets, settings)
+    consistency = check(
+        search.corrected(leg1, leg2), answer, height_noise_m(settings.noise), ground_m, settings.pose_drift_m, chi2
+    )
+    replays = _replay(session, search, settings, prior) if settings.dynamics == "simulator" else None
+    evidence = tuple(
+        name
+        for name, holds in (("geometry", margin >= MARGIN_NATS), ("replay", replays is not None and replays.certified))
+        if holds and consistency.consistent
+    )
+    stopped = (
+        "inconsistent"
+        if not consistency.consistent
+        else "certified"
+        if evidence
+        else replays.stopped
+        if replays is not None and replays.stopped != "certified"
+        else "not_unique"
+    )
+    return Identification(
+        answer,
+        bool(evidence),
+        evidence,
+        stopped,
+        search.time_offset_s,
+        None if offsets is None else tuple(-float(o) for o in offsets),  # a reading is the angle plus its offset
+        margin,
+        consistency,
+        None if replays is None else replays.error,
+        None if replays is None else replays.threshold,
+        0 if replays is None else replays.count,
+        (search.legs[0][:REPORTED_PER_LEG], search.legs[1][:REPORTED_PER_LEG]),
+        kinematic_s,
+        time.process_time() - start,
+    )
+
+
+def _replay(
+    session: PhysicsSession, search: KinematicSearch, settings: IdentifySettings, prior: Prior | None
+) -> _Replays:
+    """The replay evidence: the best-ranked code replays within the threshold and is
+    unique, the next-ranked codes (settings.max_replays in all) straying CERTIFY_MARGIN
+    times as far and CERTIFY_GAP further or more. Under noise a wrong code can replay
+    within the threshold, and a chaotic replay can push the true one out of it, so the
+    geometry must rank the code first too. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height
+    noise the replay cannot tell codes apart and certifies nothing."""
     threshold = certify_threshold(settings.noise)
     certifiable = height_noise_m(settings.noise) <= MAX_CERTIFIED_HEIGHT_NOISE_M
+    trial = search.trials[0]
     errors: list[float] = []
-    answer: RobotCode | None = None
-    for code, ground_m in ranked_codes(leg1, leg2, prior):
-        errors.append(
-            replay_error(session, code, trials[0].lowered(ground_m), settings.replay_substeps, settings.noise)
-        )
-        answer = answer or code
+    for code, ground_m in ranked_codes(*search.legs, prior):
+        errors.append(replay_error(session, code, trial.lowered(ground_m), settings.replay_substeps, settings.noise))
         if (
             not certifiable
             or errors[0] > threshold
@@ -202,7 +380,6 @@ def certify(
             or (len(errors) > 1 and not _far(errors[-1], errors[0]))
         ):
             break
-    assert answer is not None  # 24 x 24 candidates always hold a pair on distinct faces
     certified = (
         certifiable
         and len(errors) == settings.max_replays
@@ -218,17 +395,11 @@ def certify(
         if errors[0] > threshold
         else "not_unique"
     )
-    return Identification(
-        answer,
-        certified,
-        errors[0],
-        threshold,
-        len(errors),
-        stopped,
-        (leg1[:REPORTED_PER_LEG], leg2[:REPORTED_PER_LEG]),
-        kinematic_s,
-        time.process_time() - start,
-    )
+    return _Replays(certified, stopped, errors[0], threshold, len(errors))
+
+
+def _offsets_chi2(offsets: np.ndarray, settings: IdentifySettings) -> float:
+    return float(np.sum((offsets / settings.encoder_offset_std_rad) ** 2))
 
 
 def _far(other: float, answer: float) -> bool:

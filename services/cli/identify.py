@@ -11,7 +11,7 @@ import json
 import math
 from pathlib import Path
 
-from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_REPLAY_SUBSTEPS
+from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_MAX_TIME_OFFSET_S, DEFAULT_REPLAY_SUBSTEPS
 from morphid.services.cli.errors import UsageError, validation_message
 from morphid.services.cli.predict import recording_requests
 
@@ -38,6 +38,11 @@ def _request(body: dict, args: argparse.Namespace):
         "ground_height_m": args.ground,
         "max_replays": args.max_replays,
         "replay_substeps": args.replay_substeps,
+        "time_offset_s": args.time_offset_s,
+        "max_time_offset_s": args.max_time_offset_s,
+        "encoder_offset_std_rad": math.radians(args.encoder_offset_deg),
+        "pose_drift_m": args.pose_drift_m,
+        "dynamics": args.dynamics,
         "model": args.model,
     }
     return IdentifyRequest(**{**body, **options})
@@ -102,6 +107,33 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=_ground,
         default=0.0,
         help="ground height in the recording's frame, m, or 'unknown' (default 0)",
+    )
+    p.add_argument(
+        "--time-offset-s",
+        type=float,
+        help="how late the pose stream runs against the joints, s, when known (default: estimated)",
+    )
+    p.add_argument(
+        "--max-time-offset-s",
+        type=float,
+        default=DEFAULT_MAX_TIME_OFFSET_S,
+        help=f"the largest offset searched, s (default {DEFAULT_MAX_TIME_OFFSET_S:.3f}; 0: the streams are in step)",
+    )
+    p.add_argument(
+        "--encoder-offset-deg",
+        type=float,
+        default=0.0,
+        help="std of constant calibration offsets the joint encoders may carry, deg (default 0)",
+    )
+    p.add_argument(
+        "--pose-drift-m", type=float, default=0.0, help="how far the pose may drift over a trial, m (default 0)"
+    )
+    p.add_argument(
+        "--dynamics",
+        choices=("differs", "simulator"),
+        default="differs",
+        help="'simulator': the recording comes from morphid's own physics, so a replay may certify too "
+        "(default: differs, geometry alone certifies)",
     )
     p.add_argument(
         "--max-replays",

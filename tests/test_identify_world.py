@@ -1,0 +1,117 @@
+"""identify on recordings from a world that is not the simulator (schemas.world): changed
+friction and motors with the camera late, encoder offsets, and departures the world
+model does not cover, which must be refused rather than certified."""
+
+import math
+
+import numpy as np
+import pytest
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.noise import NoiseModel
+from morphid.schemas.world import SUBSTEP_S, Dynamics, SensorModel
+from morphid.workers.babbling import babble_in_world
+from morphid.workers.consistency import OFFSETS_CHI2_LIMIT, Consistency
+from morphid.workers.identify import identify
+from morphid.workers.replay import Trial
+from morphid.workers.sampling import take_accepted
+from morphid.workers.sim import PhysicsSession
+from scipy.spatial.transform import Rotation
+
+SEED = 23
+CAMERA = NoiseModel.camera_and_encoders()
+CHANGED = Dynamics(ground_friction=0.6, foot_friction=0.6, motor_force=0.7, motor_speed=0.8)
+
+
+@pytest.fixture(scope="module")
+def session():
+    with PhysicsSession() as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def robot(session):
+    (draw, result), *_ = take_accepted(session, 1, SEED)[0]
+    return draw, result
+
+
+def _recorded(session, robot, dynamics=Dynamics(), sensors=SensorModel(), steps=4):
+    draw, result = robot
+    recording = babble_in_world(
+        session,
+        result.code,
+        result.posture,
+        BabblingSettings(trials=1, steps=steps),
+        SEED,
+        (0, draw),
+        dynamics,
+        sensors,
+    )
+    assert not recording.truth.dropped
+    seen = recording.observed[0]
+    truth = recording.truth.trials[0]
+    return Trial(truth.targets, seen.base_position, seen.base_orientation, seen.joint_positions), seen
+
+
+def test_a_changed_world_with_a_late_camera_is_identified_and_certified_by_geometry(session, robot):
+    delay = 0.09  # s, most of a sub-step
+    trial, _ = _recorded(session, robot, CHANGED, SensorModel(noise=CAMERA, pose_delay_s=delay), steps=10)
+    result = identify(session, [trial], IdentifySettings(noise=CAMERA))
+    assert str(result.code) == str(robot[1].code)
+    assert abs(result.time_offset_s - delay) < 0.01
+    assert result.certified and result.evidence == ("geometry",) and result.consistency.consistent
+
+
+def test_without_the_time_offset_the_late_camera_loses_the_robot(session, robot):
+    """The failing case the estimate fixes: the same recording paired frame by frame."""
+    trial, _ = _recorded(session, robot, CHANGED, SensorModel(noise=CAMERA, pose_delay_s=SUBSTEP_S), steps=10)
+    blind = identify(session, [trial], IdentifySettings(noise=CAMERA, max_time_offset_s=0.0))
+    aligned = identify(session, [trial], IdentifySettings(noise=CAMERA))
+    assert not blind.certified and str(blind.code) != str(robot[1].code)
+    assert str(aligned.code) == str(robot[1].code) and abs(aligned.time_offset_s - SUBSTEP_S) < 0.015
+
+
+def test_encoder_offsets_are_fitted_and_reported(session, robot):
+    sensors = SensorModel(noise=CAMERA, encoder_offset_std_rad=math.radians(1.0))
+    trial, seen = _recorded(session, robot, sensors=sensors, steps=10)
+    result = identify(session, [trial], IdentifySettings(noise=CAMERA, encoder_offset_std_rad=math.radians(1.0)))
+    assert str(result.code) == str(robot[1].code) and result.consistency.consistent
+    fitted = np.array(result.encoder_offsets_rad)
+    assert fitted.shape == (12,)
+    assert np.corrcoef(fitted, seen.encoder_offsets_rad)[0, 1] > 0.5  # the offsets drawn, seen through the noise
+
+
+def _tilted(trial: Trial, degrees: float) -> Trial:
+    turn = Rotation.from_rotvec(math.radians(degrees) * np.array([1.0, 0.0, 0.0]))
+    orientation = (turn * Rotation.from_quat(trial.base_orientation)).as_quat()
+    return Trial(trial.targets, turn.apply(trial.base_position), orientation, trial.joint_positions)
+
+
+def test_a_tilted_camera_frame_is_refused_not_certified(session, robot):
+    """Not in the world model: the camera's frame turned 6 deg, so the ground is a slope.
+    The least-bad code is answered, and refused as inconsistent."""
+    trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
+    level = identify(session, [trial], IdentifySettings(noise=CAMERA))
+    result = identify(session, [_tilted(trial, 6.0)], IdentifySettings(noise=CAMERA))
+    assert level.certified and level.consistency.support_rms < 1.5
+    assert not result.certified and result.stopped == "inconsistent"
+    assert result.consistency.support_rms > 2.0
+
+
+def test_a_camera_that_jumps_is_refused_even_when_the_answer_is_right(session, robot):
+    """A relocalising camera: the pose jumps 1 cm mid-trial. The geometry still names the
+    robot, but the recording is not what the model says, so nothing is certified."""
+    trial, _ = _recorded(session, robot)
+    position = trial.base_position.copy()
+    position[len(position) // 2 :, 2] += 0.01
+    jumped = Trial(trial.targets, position, trial.base_orientation, trial.joint_positions)
+    assert identify(session, [trial]).certified
+    result = identify(session, [jumped])
+    assert str(result.code) == str(robot[1].code)
+    assert not result.certified and result.stopped == "inconsistent"
+
+
+def test_offsets_beyond_their_declared_spread_are_inconsistent():
+    fitting = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1)
+    bending = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT + 1)
+    assert fitting.consistent and not bending.consistent
