@@ -22,9 +22,10 @@ from fastapi.responses import JSONResponse
 from fastapi_offline import FastAPIOffline
 from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.version import __version__
-from morphid.services.api import datasets, health, identify, jobs, models, robots
+from morphid.services.api import datasets, health, identify, jobs, models, page, reports, robots
 from morphid.services.batching import ForwardBatcher
 from morphid.services.dispatcher import Dispatcher
+from morphid.services.limits import Busy, WorkLimit
 from morphid.services.metrics import LATENCY, REQUESTS
 from morphid.services.prediction import ModelCache
 from morphid.services.renders import Renders
@@ -34,6 +35,7 @@ from morphid.trainer.registry import ModelRegistry
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger("morphid.app")
+IDENTIFY_RETRY_AFTER_S = 5  # about one identification of a one-trial recording on a free core
 
 
 class BodyLimit:
@@ -97,6 +99,11 @@ async def _validation_error(request: Request, error: RequestValidationError) -> 
     return JSONResponse({"detail": _finite(jsonable_encoder(error.errors()))}, status_code=422)
 
 
+async def _busy(request: Request, error: Busy) -> JSONResponse:
+    """Every endpoint bounded by a WorkLimit answers a full one the same way."""
+    return JSONResponse({"detail": str(error)}, status_code=503, headers={"Retry-After": str(error.retry_after_s)})
+
+
 class RequestMetrics:
     """Counts and times requests by route template (plain ASGI: no per-request task)."""
 
@@ -152,6 +159,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         started_ray = not ray.is_initialized()
         with _signal_handlers_kept():
             connect_ray(settings.ray_address, settings.ray_num_cpus)
+        app.state.identify_limit = WorkLimit(
+            "identifications",
+            settings.identify_concurrency or int(ray.cluster_resources().get("CPU", 1)),
+            settings.identify_waiting,
+            IDENTIFY_RETRY_AFTER_S,
+        )
         app.state.forward_batcher = ForwardBatcher(settings.predict_batch_windows)
         torch.set_num_threads(settings.predict_threads)
         app.state.dispatcher = Dispatcher(app.state.store, settings)
@@ -174,10 +187,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Dataset generation, training and prediction for the reconfigurable quadruped family.",
     )
     app.state.settings = settings
-    for router in (jobs.router, datasets.router, models.router, identify.router, robots.router, health.router):
-        app.include_router(router)
+    routers = (jobs, datasets, models, reports, identify, robots, health, page)
+    for module in routers:
+        app.include_router(module.router)
+    app.mount("/web", page.files, name="web")
 
     app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(Busy, _busy)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(RequestMetrics)
     return app

@@ -1,7 +1,8 @@
 """Robot pictures for the API: each a posture search (seconds of CPU), so it runs as a Ray
 task, out of the API process whose event loop and GIL must keep answering /healthz and
 polls. At most `concurrency` renders run; a request beyond that is refused at once
-(RendersBusy, a 503 with Retry-After) rather than queued without bound. Finished pictures
+(limits.Busy, a 503 with Retry-After) rather than queued: a WorkLimit with no waiting
+places. Finished pictures
 are kept in memory, least recently used dropped first, within a byte budget."""
 
 from __future__ import annotations
@@ -10,19 +11,16 @@ import asyncio
 
 from cachetools import LRUCache
 from morphid.schemas.morphology import RobotCode
+from morphid.services.limits import Place, WorkLimit
 from morphid.workers.tasks import render_task
 
 ENTRY_OVERHEAD_BYTES = 1024  # what an entry costs besides its PNG (key, objects): bounds the count too
 RETRY_AFTER_S = 10  # about one posture search
 
 
-class RendersBusy(Exception):
-    """Every render slot is taken."""
-
-
 class Renders:
     def __init__(self, concurrency: int, cache_bytes: int) -> None:
-        self.concurrency = concurrency
+        self.limit = WorkLimit("renders", concurrency, 0, RETRY_AFTER_S)
         self._cache: LRUCache[str, bytes | None] = LRUCache(
             cache_bytes, getsizeof=lambda png: len(png or b"") + ENTRY_OVERHEAD_BYTES
         )
@@ -35,14 +33,13 @@ class Renders:
         if key in self._cache:
             return self._cache[key]
         if key not in self._running:
-            if len(self._running) >= self.concurrency:
-                raise RendersBusy(f"{self.concurrency} renders are running; retry in {RETRY_AFTER_S} s")
-            self._running[key] = asyncio.ensure_future(self._render(key, code))
+            self._running[key] = asyncio.ensure_future(self._render(key, code, self.limit.place()))
         return await asyncio.shield(self._running[key])
 
-    async def _render(self, key: str, code: RobotCode) -> bytes | None:
+    async def _render(self, key: str, code: RobotCode, place: Place) -> bytes | None:
         try:
-            png = await asyncio.wrap_future(render_task.remote(code).future())
+            async with place, place.turn():
+                png = await asyncio.wrap_future(render_task.remote(code).future())
         finally:
             del self._running[key]
         if self._cache.getsizeof(png) <= self._cache.maxsize:  # a picture over the whole budget is not kept

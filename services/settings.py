@@ -37,6 +37,12 @@ class Settings(BaseSettings):
     render_cache_bytes: int = Field(
         64 * 2**20, ge=0, description="memory for rendered pictures, least recently used dropped first"
     )
+    identify_concurrency: int | None = Field(
+        None, ge=1, description="identify requests run at once (a Ray worker each); default: the CPUs Ray has"
+    )
+    identify_waiting: int = Field(
+        8, ge=0, description="identify requests waiting for a turn, first come first served; more get 503"
+    )
     api_threads: int = Field(
         4, ge=1, description="threads serving blocking endpoints (database reads, predict); more only convoy on the GIL"
     )

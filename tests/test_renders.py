@@ -5,7 +5,8 @@ import asyncio
 
 import pytest
 from morphid.schemas.morphology import RobotCode
-from morphid.services.renders import Renders, RendersBusy
+from morphid.services.limits import Busy
+from morphid.services.renders import Renders
 
 STANDING = [
     RobotCode.parse(c)
@@ -26,7 +27,7 @@ def test_renders_are_bounded_shared_and_cached(ray_local):
         assert first == again and first[:8] == b"\x89PNG\r\n\x1a\n"
         rendering = asyncio.ensure_future(renders.png(b))
         await asyncio.sleep(0)  # it takes the only slot
-        with pytest.raises(RendersBusy, match="1 renders are running"):
+        with pytest.raises(Busy, match="1 renders are running"):
             await renders.png(c)
         assert await renders.png(a) == first  # kept: served while the slot is busy
         await rendering

@@ -37,6 +37,7 @@ _MEANINGS = {
     404: "no such job, dataset or model",
     409: "conflicts with the server's state (named in the detail)",
     413: "the body, or the job it asks for, is over this server's limits",
+    415: "the body is in a media type this endpoint does not read (named in the detail)",
     422: "a field is invalid (named in the detail)",
     503: "busy: retry after the Retry-After seconds",
 }

@@ -5,10 +5,10 @@ from __future__ import annotations
 import re
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, status
+from fastapi import APIRouter, Depends, Path, Request, Response
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
 from morphid.services.api.deps import errors, field_error
-from morphid.services.renders import RETRY_AFTER_S, Renders, RendersBusy
+from morphid.services.renders import Renders
 from pydantic import AfterValidator
 
 router = APIRouter(prefix="/v1/robots", tags=["robots"])
@@ -55,13 +55,9 @@ def renders(request: Request) -> Renders:
     "/{code}/image.png", response_class=Response, responses={200: {"content": {"image/png": {}}}, **errors(422, 503)}
 )
 async def robot_image(code: Code, pictures: Renders = Depends(renders)) -> Response:
-    """The robot standing in its rest posture (a posture search, seconds; then cached)."""
-    try:
-        png = await pictures.png(code)
-    except RendersBusy as e:
-        raise HTTPException(
-            status.HTTP_503_SERVICE_UNAVAILABLE, str(e), headers={"Retry-After": str(RETRY_AFTER_S)}
-        ) from None
+    """The robot standing in its rest posture (a posture search, seconds; then cached).
+    503 with Retry-After while every render slot is taken (the app's handler of Busy)."""
+    png = await pictures.png(code)
     if png is None:
         raise field_error("code", f"{code} does not stand (the validity filter rejects it)", where="path")
     return Response(png, media_type="image/png")
