@@ -53,9 +53,12 @@ def trials_to_arrow(trials: Mapping[str, np.ndarray]) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
-def trials_from_arrow(body: bytes, window: int, max_trials: int = MAX_TRIALS_PER_REQUEST) -> dict[str, np.ndarray]:
+def trials_from_arrow(
+    body: bytes, window: int | None, max_trials: int = MAX_TRIALS_PER_REQUEST
+) -> dict[str, np.ndarray]:
     """(K, rows, width) float32 arrays by column name of a body meant for a model that reads
-    `window` sub-steps; ArrowBodyError naming the problem otherwise."""
+    `window` sub-steps (None: trials of any one length, as identify takes them);
+    ArrowBodyError naming the problem otherwise."""
     if not body:
         raise ArrowBodyError("the body is empty")
     if body.startswith(_FILE_MAGIC):
@@ -65,7 +68,7 @@ def trials_from_arrow(body: bytes, window: int, max_trials: int = MAX_TRIALS_PER
         schema = pa.ipc.read_schema(reader.read_next_message())
     except (pa.ArrowException, OSError, StopIteration) as e:
         raise ArrowBodyError(f"the body is not an Arrow IPC stream ({_reason(e)})") from None
-    _check_schema(schema, window)
+    window = _check_schema(schema, window)
     batches, rows = [], 0
     while (message := _next_message(reader)) is not None:
         if message.type != "record batch":
@@ -83,7 +86,8 @@ def trials_from_arrow(body: bytes, window: int, max_trials: int = MAX_TRIALS_PER
     return {name: _column(table, name, window) for name in schema.names}
 
 
-def _check_schema(schema: pa.Schema, window: int) -> None:
+def _check_schema(schema: pa.Schema, window: int | None) -> int:
+    """The trials' sub-steps, once every column is a recording's."""
     names = set(schema.names)
     unknown = sorted(names - set(WIDTHS))
     if unknown:
@@ -95,6 +99,9 @@ def _check_schema(schema: pa.Schema, window: int) -> None:
         raise ArrowBodyError("give exactly one of base_orientation (quaternion) or base_euler")
     if len(names) != len(schema.names):
         raise ArrowBodyError(f"a column appears twice: {schema.names}")
+    if window is None:
+        targets = schema.field("targets").type
+        window = targets.list_size // NUM_JOINTS if pa.types.is_fixed_size_list(targets) else 0
     for field in schema:
         rows = window if field.name == "targets" else window + 1
         expected = pa.list_(pa.float32(), rows * WIDTHS[field.name])
@@ -108,6 +115,7 @@ def _check_schema(schema: pa.Schema, window: int) -> None:
                 f"column {field.name} holds {field.type.list_size} numbers per trial; this model reads "
                 f"({rows}, {WIDTHS[field.name]}) = {rows * WIDTHS[field.name]}"
             )
+    return window
 
 
 def _column(table: pa.Table, name: str, window: int) -> np.ndarray:

@@ -5,18 +5,38 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
-from morphid.schemas.dataset_format import RAW_COLUMNS, column_array
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
 from morphid.trainer.dataset import Dataset
 
 
 def robot_trials(dataset: Dataset, code: str) -> dict[str, np.ndarray]:
-    """(K, ...) arrays of every recorded trial of `code`, by raw column name."""
-    table = dataset.trials(["code", *RAW_COLUMNS])
-    table = table.filter(pc.equal(table.column("code"), code))
-    if table.num_rows == 0:
+    """(K, ...) arrays of every recorded trial of `code`, by raw column name. Shard by shard,
+    the recording read only from shards that hold the robot: one robot of a large dataset
+    costs a pass over its codes, not over its recordings."""
+    parts = []
+    for shard in dataset.info.shards:
+        codes = dataset.layout.read_shard(shard.name, ["code"]).column("code")
+        if pc.any(pc.equal(codes, code)).as_py():
+            table = dataset.layout.read_shard(shard.name, ["code", *RAW_COLUMNS])
+            parts.append(table.filter(pc.equal(table.column("code"), code)))
+    if not parts:
         raise KeyError(f"robot {code} is not in dataset {dataset.info.dataset_id}")
+    table = pa.concat_tables(parts)
     return {name: column_array(table, name) for name in RAW_COLUMNS}
+
+
+def robots_of_rows(table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
+    """Each robot's trials, by code in the rows' order, of Parquet trial rows (a shard, or
+    any table with its columns); ValueError naming the columns it lacks."""
+    table = with_derived_columns(table)  # a shard stores three columns coded
+    missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names]
+    if missing:
+        raise ValueError(f"Parquet rows need the columns {missing}")
+    codes = np.asarray(table.column("code").to_pylist(), dtype=object)
+    arrays = {name: column_array(table, name) for name in RAW_COLUMNS}
+    return {code: {n: a[codes == code] for n, a in arrays.items()} for code in dict.fromkeys(codes)}
 
 
 def recording_json(trials: dict[str, np.ndarray]) -> dict[str, Any]:

@@ -1,46 +1,102 @@
-"""/v1/identify: a robot's exact configuration from its recording, no trained model needed."""
+"""/v1/identify: a robot's exact configuration from its recording, no trained model needed.
+
+Each identification is seconds of physics in a Ray worker of its own (~325 MB), so the
+endpoint hands out at most the identify WorkLimit's running slots at once and keeps a
+bounded queue; past it a request gets 503 with Retry-After before its body is parsed.
+"""
 
 from __future__ import annotations
 
 import asyncio
+from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Request, status
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from morphid.schemas.identify import IdentifyRequest, IdentifyResponse
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow
 from morphid.services.api.deps import errors, field_error, require_token
+from morphid.services.api.recording_body import JSON, PARQUET, json_body, media_type, openapi_body, parquet_table
 from morphid.services.identification import model_prior, recording_trials
+from morphid.services.limits import WorkLimit
 from morphid.services.metrics import PREDICT_SECONDS, PREDICTIONS
 from morphid.services.prediction import ModelCache, RecordingError
+from morphid.services.recordings import robots_of_rows
 from morphid.trainer.registry import ModelNotFoundError
 from morphid.workers.tasks import identify_task
+from pydantic import BaseModel, ConfigDict, Field
 
 router = APIRouter(prefix="/v1", tags=["identify"])
+
+
+class IdentifyOptions(BaseModel):
+    """The query of an Arrow or Parquet body (a JSON body carries every option as a field)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
+    version: int | None = Field(None, ge=1, description="of `model`; default: its latest")
 
 
 def cache(request: Request) -> ModelCache:
     return request.app.state.model_cache
 
 
+def limit(request: Request) -> WorkLimit:
+    return request.app.state.identify_limit
+
+
+def _request(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> IdentifyRequest:
+    """The body as an IdentifyRequest, whichever of the three encodings it comes in."""
+    if kind == JSON:
+        if query:
+            raise field_error("", "a JSON body carries its options as fields, not query parameters", where="query")
+        return json_body(body, IdentifyRequest)
+    if kind == ARROW_STREAM:
+        arrays = trials_from_arrow(body, None)
+    else:
+        robots = robots_of_rows(parquet_table(body))
+        if len(robots) != 1:
+            raise ValueError(f"the Parquet rows hold {len(robots)} robots ({', '.join(list(robots)[:3])}...); send one")
+        arrays = next(iter(robots.values()))
+    count = len(next(iter(arrays.values())))
+    trials = [{name: array[k].tolist() for name, array in arrays.items()} for k in range(count)]
+    return IdentifyRequest(trials=trials, **options.model_dump())
+
+
 @router.post(
     "/identify",
     response_model=IdentifyResponse,
     dependencies=[Depends(require_token)],
-    responses=errors(400, 401, 404, 413, 422),
+    responses=errors(400, 401, 404, 413, 415, 422, 503),
+    openapi_extra=openapi_body(
+        IdentifyRequest, "The trials of one robot; the model, if any, goes in the query. Parquet trial rows too."
+    ),
 )
-async def identify_robot(body: IdentifyRequest, models: ModelCache = Depends(cache)) -> IdentifyResponse:
+async def identify_robot(
+    request: Request,
+    options: Annotated[IdentifyOptions, Query()],
+    models: ModelCache = Depends(cache),
+    identifications: WorkLimit = Depends(limit),
+) -> IdentifyResponse:
     """The kinematic stage ranks every leg candidate, physics replays certify the best code.
-    Runs as a Ray task, so the API stays responsive while it simulates."""
-    try:
-        trials = await run_in_threadpool(recording_trials, body)
-        prior = None
-        if body.model is not None:
-            _, predictor = await run_in_threadpool(models.get, body.model, body.version)
-            prior = await run_in_threadpool(model_prior, predictor, body)
-    except ModelNotFoundError as e:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None
-    except (RecordingError, ValueError) as e:
-        raise field_error("", str(e)) from None
-    result = await asyncio.wrap_future(identify_task.remote(trials, body.settings(), prior).future())
+    Runs as a Ray task, so the API stays responsive while it simulates. The body is JSON,
+    an Arrow stream (application/vnd.apache.arrow.stream) or Parquet trial rows of one
+    robot (application/vnd.apache.parquet, e.g. a one-robot dataset's shard)."""
+    kind = media_type(request, (JSON, ARROW_STREAM, PARQUET))
+    async with identifications.place() as place:
+        try:
+            body = await run_in_threadpool(_request, kind, await request.body(), options, bool(request.query_params))
+            trials = await run_in_threadpool(recording_trials, body)
+            prior = None
+            if body.model is not None:
+                _, predictor = await run_in_threadpool(models.get, body.model, body.version)
+                prior = await run_in_threadpool(model_prior, predictor, body)
+        except ModelNotFoundError as e:
+            raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None
+        except (RecordingError, ValueError) as e:  # ArrowBodyError too; a JSON body's 422 passes as it is
+            raise field_error("", str(e)) from None
+        async with place.turn():
+            result = await asyncio.wrap_future(identify_task.remote(trials, body.settings(), prior).future())
     PREDICTIONS.labels("identify", body.model or "").inc()
     PREDICT_SECONDS.labels("identify").observe(result.seconds)
     return result.response(len(trials), body.model)

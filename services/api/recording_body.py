@@ -11,26 +11,49 @@ from __future__ import annotations
 from typing import Any, TypeVar
 
 import orjson
+import pyarrow as pa
+import pyarrow.parquet as pq
 from fastapi import HTTPException, Request, status
 from fastapi.exceptions import RequestValidationError
 from morphid.schemas.recording_arrow import ARROW_STREAM, WIDTHS
 from pydantic import BaseModel, ValidationError
 
 JSON = "application/json"
+PARQUET = "application/vnd.apache.parquet"
+PARQUET_EXPANSION = 64  # how much larger than its body a Parquet body may read: floats compress ~2x
 _NOT_JSON_NUMBERS = (b"NaN", b"Infinity", b"-Infinity")
 Body = TypeVar("Body", bound=BaseModel)
 
 
 def is_arrow(request: Request, arrow_too: bool = True) -> bool:
     """Whether the body is an Arrow stream (else JSON); 415 for any other content type."""
-    accepted = (JSON, ARROW_STREAM) if arrow_too else (JSON,)
-    media_type = request.headers.get("content-type", "").partition(";")[0].strip().lower()
-    if media_type not in accepted:
+    return media_type(request, (JSON, ARROW_STREAM) if arrow_too else (JSON,)) == ARROW_STREAM
+
+
+def media_type(request: Request, accepted: tuple[str, ...]) -> str:
+    """The body's media type, one of `accepted`; 415 for any other."""
+    found = request.headers.get("content-type", "").partition(";")[0].strip().lower()
+    if found not in accepted:
         raise HTTPException(
-            status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-            f"Content-Type {media_type or '(none)'!r}: send {' or '.join(accepted)}",
+            status.HTTP_415_UNSUPPORTED_MEDIA_TYPE, f"Content-Type {found or '(none)'!r}: send {' or '.join(accepted)}"
         )
-    return media_type == ARROW_STREAM
+    return found
+
+
+def parquet_table(body: bytes) -> pa.Table:
+    """A Parquet body's rows; ValueError when it is not Parquet or would read into more than
+    PARQUET_EXPANSION times its size (the footer says, before anything is decompressed)."""
+    try:
+        file = pq.ParquetFile(pa.BufferReader(body))
+    except (pa.ArrowException, OSError) as e:
+        raise ValueError(f"the body is not a Parquet file ({e})") from None
+    expanded = sum(file.metadata.row_group(i).total_byte_size for i in range(file.metadata.num_row_groups))
+    if expanded > PARQUET_EXPANSION * max(len(body), 1):
+        raise ValueError(f"the Parquet body reads into {expanded} bytes, over {PARQUET_EXPANSION} times its size")
+    try:
+        return file.read()
+    except (pa.ArrowException, OSError) as e:
+        raise ValueError(f"the Parquet body does not read ({e})") from None
 
 
 def json_body(body: bytes, model: type[Body]) -> Body:

@@ -22,19 +22,13 @@ def recording_requests(path: Path) -> list[tuple[str | None, dict]]:
     """(true code if known, request body) per robot in the file."""
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
-        from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
-        from morphid.services.recordings import recording_json
+        from morphid.services.recordings import recording_json, robots_of_rows
 
-        table = with_derived_columns(pq.read_table(path))  # a shard stores three columns coded
-        missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names]
-        if missing:
-            raise UsageError(f"{path}: Parquet rows need the columns {missing}")
-        codes = table.column("code").to_pylist()
-        arrays = {name: column_array(table, name) for name in RAW_COLUMNS}
-        return [
-            (code, recording_json({n: a[[i for i, c in enumerate(codes) if c == code]] for n, a in arrays.items()}))
-            for code in dict.fromkeys(codes)
-        ]
+        try:
+            robots = robots_of_rows(pq.read_table(path))
+        except ValueError as e:
+            raise UsageError(f"{path}: {e}") from None
+        return [(code, recording_json(arrays)) for code, arrays in robots.items()]
     try:
         return [(None, json.loads(path.read_text()))]
     except (OSError, json.JSONDecodeError) as e:
