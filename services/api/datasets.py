@@ -5,10 +5,13 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Path, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, status
 from morphid.schemas.dataset_format import DatasetId, DatasetInfo
 from morphid.schemas.dataset_layout import NotADatasetError
+from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST, RecordingIn
 from morphid.services.api.deps import errors, settings
+from morphid.services.api.robots import Code
+from morphid.services.recordings import recording_json, robot_trials
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 from pydantic import BaseModel
@@ -55,10 +58,53 @@ def list_datasets(config: Settings = Depends(settings)) -> list[DatasetSummary]:
     return found
 
 
-@router.get("/{dataset_id}", response_model=DatasetView, responses=errors(404, 422))
-def show_dataset(dataset_id: Annotated[DatasetId, Path()], config: Settings = Depends(settings)) -> DatasetView:
+def _open(dataset_id: str, config: Settings) -> Dataset:
     try:
-        dataset = Dataset.open(config.datasets_dir / dataset_id)
+        return Dataset.open(config.datasets_dir / dataset_id)
     except NotADatasetError:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no dataset {dataset_id!r}") from None
+
+
+@router.get("/{dataset_id}", response_model=DatasetView, responses=errors(404, 422))
+def show_dataset(dataset_id: Annotated[DatasetId, Path()], config: Settings = Depends(settings)) -> DatasetView:
+    dataset = _open(dataset_id, config)
     return DatasetView(**_summary(dataset).model_dump(), info=dataset.info)
+
+
+class RobotSummary(BaseModel):
+    robot_index: int
+    code: str
+    posture_candidates_simulated: int
+    aborted_trials: int
+
+
+class RobotPage(BaseModel):
+    robots: list[RobotSummary]
+    total: int
+
+
+@router.get("/{dataset_id}/robots", response_model=RobotPage, responses=errors(404, 422))
+def list_robots(
+    dataset_id: Annotated[DatasetId, Path()],
+    offset: int = Query(0, ge=0),
+    limit: int = Query(50, ge=1, le=500),
+    config: Settings = Depends(settings),
+) -> RobotPage:
+    """A page of meta/robots.parquet, by robot index."""
+    table = _open(dataset_id, config).robots().select(list(RobotSummary.model_fields)).sort_by("robot_index")
+    return RobotPage(robots=table.slice(offset, limit).to_pylist(), total=table.num_rows)
+
+
+@router.get("/{dataset_id}/robots/{code}/recording", response_model=RecordingIn, responses=errors(404, 422))
+def robot_recording(
+    dataset_id: Annotated[DatasetId, Path()],
+    code: Code,
+    trials: int = Query(MAX_TRIALS_PER_REQUEST, ge=1, le=MAX_TRIALS_PER_REQUEST, description="the first this many"),
+    config: Settings = Depends(settings),
+) -> dict:
+    """The robot's recorded trials as predict and identify take them (a JSON body)."""
+    try:
+        recorded = robot_trials(_open(dataset_id, config), str(code))
+        return recording_json({name: array[:trials] for name, array in recorded.items()})
+    except KeyError as e:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None

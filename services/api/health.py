@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, Response, status
+from fastapi import APIRouter, Depends, Request, Response, status
+from morphid.schemas.version import __version__
 from morphid.services.api.deps import store
 from morphid.services.metrics import REGISTRY
 from morphid.services.store import JobStore
@@ -45,3 +46,23 @@ def readyz(response: Response, jobs: JobStore = Depends(store)) -> Readiness:
 )
 def metrics() -> Response:
     return Response(generate_latest(REGISTRY), media_type=CONTENT_TYPE_LATEST)
+
+
+class ServerInfo(BaseModel):
+    version: str
+    token_required: bool
+    identify_running: int
+    identify_waiting: int
+
+
+@router.get("/v1/server", response_model=ServerInfo)
+async def server_info(request: Request) -> ServerInfo:
+    """What a client asks before acting: whether POSTs need the token, and how many
+    identifications may run and wait at once."""
+    limit = request.app.state.identify_limit
+    return ServerInfo(
+        version=__version__,
+        token_required=request.app.state.settings.api_token is not None,
+        identify_running=limit.running,
+        identify_waiting=limit.waiting,
+    )

@@ -83,7 +83,7 @@ async def cache(request: Request) -> ModelCache:
     return request.app.state.model_cache
 
 
-def _not_found(error: ModelNotFoundError) -> HTTPException:
+def not_found(error: ModelNotFoundError) -> HTTPException:
     return HTTPException(status.HTTP_404_NOT_FOUND, str(error).strip("'\""))
 
 
@@ -109,7 +109,7 @@ def show_model(name: ModelName, models: ModelRegistry = Depends(registry)) -> Mo
     try:
         window = models.get(name).card.architecture.window
     except ModelNotFoundError as e:
-        raise _not_found(e) from None
+        raise not_found(e) from None
     versions = [models.get(name, v) for v in models.versions(name)]
     return ModelView(
         name=name,
@@ -146,7 +146,7 @@ def _model_errors() -> Iterator[None]:
     try:
         yield
     except ModelNotFoundError as e:
-        raise _not_found(e) from None
+        raise not_found(e) from None
     except ValueError as e:  # a model name that cannot exist
         raise field_error("name", str(e), where="path") from None
 
