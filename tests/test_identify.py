@@ -230,3 +230,43 @@ def test_a_robot_with_one_joint_turned_is_found_as_the_new_robot(session, robots
     trials = [Trial(t.targets, t.base_position, t.base_orientation, t.joint_positions) for t in recording.trials]
     result = identify(session, trials)
     assert str(result.code) == str(changed) != str(code) and result.certified
+
+
+def _post_bytes(server, content, media_type, params=None):
+    headers = {"Authorization": f"Bearer {TOKEN}", "Content-Type": media_type}
+    return httpx.post(f"{server.url}/v1/identify", content=content, params=params, headers=headers, timeout=120)
+
+
+def test_arrow_and_parquet_bodies_identify_and_a_bad_one_is_a_4xx(server, robots, tmp_path):
+    from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow
+
+    code, trials, babbled = robots[2]
+    answer = _post_bytes(server, trials_to_arrow(_arrays(trials)), ARROW_STREAM)
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["code"] == str(code)
+    shard = write_shard(babbled.records, tmp_path, "shard-00000.parquet")  # format 3: targets coded
+    answer = _post_bytes(server, (tmp_path / "data" / shard.name).read_bytes(), "application/vnd.apache.parquet")
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["code"] == str(code)
+    both = write_shard([*robots[0][2].records, *babbled.records], tmp_path, "shard-00001.parquet")
+    refused = _post_bytes(server, (tmp_path / "data" / both.name).read_bytes(), "application/vnd.apache.parquet")
+    assert refused.status_code == 422 and "2 robots" in refused.text
+    assert _post_bytes(server, b"not parquet", "application/vnd.apache.parquet").status_code == 422
+    assert _post_bytes(server, b"{}", "text/csv").status_code == 415
+    json_with_query = _post_bytes(
+        server, json.dumps(recording_json(_arrays(trials))), "application/json", {"model": "m"}
+    )
+    assert json_with_query.status_code == 422 and "query" in json_with_query.text
+
+
+def test_a_burst_past_the_identify_queue_gets_503_with_retry_after_and_no_request_is_lost(server, robots):
+    """The server's bound is its Ray's 2 CPUs running and 8 waiting: 16 at once overflow it."""
+    import concurrent.futures
+
+    body = recording_json(_arrays(robots[0][1]))
+    with concurrent.futures.ThreadPoolExecutor(16) as pool:
+        answers = list(pool.map(lambda _: _post(server, body), range(16)))
+    statuses = sorted(a.status_code for a in answers)
+    assert set(statuses) == {200, 503} and statuses.count(200) >= 10, statuses
+    assert all(a.headers["retry-after"].isdigit() for a in answers if a.status_code == 503)
+    assert httpx.get(f"{server.url}/v1/server").json()["identify_running"] == 2
