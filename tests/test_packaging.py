@@ -12,7 +12,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = ("schemas", "services", "trainer", "workers")
-SHIPPED_SUFFIXES = {".py", ".mako"}
+SHIPPED_SUFFIXES = {".py", ".mako", ".html", ".js", ".css"}  # code, templates, the web page
 
 
 def tree_modules() -> set[str]:
