@@ -134,7 +134,8 @@ def test_an_identify_drop_shows_the_right_code_and_the_classifier_beside_it(page
     if os.environ.get(SCREENSHOT_ENV):
         page.click("#model-list tr[data-model='tiny-om']")
         page.click("#dataset-list tr[data-dataset='tiny']")
-        page.wait_for_function("document.querySelectorAll('#dataset-detail img.render').length === 4", timeout=180_000)
+        page.wait_for_selector("#dataset-detail .render-box")
+        page.wait_for_selector("#dataset-detail .pending", state="detached", timeout=240_000)  # every render in
         page.screenshot(path=os.environ[SCREENSHOT_ENV], full_page=True)
 
 

@@ -187,13 +187,13 @@ function render(code, attempt = 0) {
       box.replaceChildren(el("img", { class: "render", alt: code, src: URL.createObjectURL(await response.blob()) }));
     } else if (response.status === 503 && attempt < 20) {
       const wait = Number(response.headers.get("Retry-After") || 5) * 1000;
-      box.replaceChildren(el("div", { class: "render muted" }, "rendering..."));
+      box.replaceChildren(el("div", { class: "render muted pending" }, "rendering..."));
       setTimeout(() => box.replaceWith(render(code, attempt + 1)), wait);
     } else {
       box.replaceChildren(el("div", { class: "render muted" }, detailText(await response.json()) || "no picture"));
     }
   });
-  box.append(el("div", { class: "render muted" }, "rendering..."));
+  box.append(el("div", { class: "render muted pending" }, "rendering..."));
   return box;
 }
 
