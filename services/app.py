@@ -36,6 +36,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger("morphid.app")
 IDENTIFY_RETRY_AFTER_S = 5  # about one identification of a one-trial recording on a free core
+PREDICT_RETRY_AFTER_S = 1  # predictions in flight end within tens of ms
 
 
 class BodyLimit:
@@ -165,6 +166,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             settings.identify_waiting,
             IDENTIFY_RETRY_AFTER_S,
         )
+        app.state.predict_limit = WorkLimit("predictions", settings.predict_in_flight, 0, PREDICT_RETRY_AFTER_S)
         app.state.forward_batcher = ForwardBatcher(settings.predict_batch_windows)
         torch.set_num_threads(settings.predict_threads)
         app.state.dispatcher = Dispatcher(app.state.store, settings)

@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     identify_waiting: int = Field(
         8, ge=0, description="identify requests waiting for a turn, first come first served; more get 503"
     )
+    predict_in_flight: int = Field(
+        256, ge=1, description="predict and verify requests in flight at once (each holds its body); more get 503"
+    )
     api_threads: int = Field(
         4, ge=1, description="threads serving blocking endpoints (database reads, predict); more only convoy on the GIL"
     )

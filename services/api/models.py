@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from datetime import datetime
 from typing import Annotated, Any
 
@@ -141,6 +141,13 @@ async def batcher(request: Request) -> ForwardBatcher:
     return request.app.state.forward_batcher
 
 
+async def predict_place(request: Request) -> AsyncIterator[None]:
+    """A place among the predict and verify requests in flight: each holds its body and
+    inputs until its forward pass, so their number bounds the memory a burst takes."""
+    async with request.app.state.predict_limit.place():
+        yield
+
+
 @contextlib.contextmanager
 def _model_errors() -> Iterator[None]:
     try:
@@ -208,8 +215,8 @@ async def _answer(kind: str, name: str, started: float, respond, *args, heavy: b
 @router.post(
     "/{name}/predict",
     response_model=PredictResponse,
-    dependencies=[Depends(require_token)],
-    responses=errors(400, 401, 404, 413, 422),
+    dependencies=[Depends(require_token), Depends(predict_place)],
+    responses=errors(400, 401, 404, 413, 415, 422, 503),
     openapi_extra=openapi_body(PredictRequest, "The trials; the options go in the query."),
 )
 async def predict_robot(
@@ -250,8 +257,8 @@ async def predict_robot(
 @router.post(
     "/{name}/verify",
     response_model=VerifyResponse,
-    dependencies=[Depends(require_token)],
-    responses=errors(400, 401, 404, 413, 422),
+    dependencies=[Depends(require_token), Depends(predict_place)],
+    responses=errors(400, 401, 404, 413, 415, 422, 503),
     openapi_extra=openapi_body(VerifyRequest),
 )
 async def verify_robot(
