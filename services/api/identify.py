@@ -56,7 +56,8 @@ def _request(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> I
     else:
         robots = robots_of_rows(parquet_table(body))
         if len(robots) != 1:
-            raise ValueError(f"the Parquet rows hold {len(robots)} robots ({', '.join(list(robots)[:3])}...); send one")
+            shown = ", ".join(list(robots)[:3]) + (", ..." if len(robots) > 3 else "")
+            raise ValueError(f"the Parquet rows hold {len(robots)} robots ({shown}); send one robot's rows")
         arrays = next(iter(robots.values()))
     count = len(next(iter(arrays.values())))
     trials = [{name: array[k].tolist() for name, array in arrays.items()} for k in range(count)]
