@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from datetime import datetime
 from typing import Annotated, Any
 
@@ -83,7 +83,7 @@ async def cache(request: Request) -> ModelCache:
     return request.app.state.model_cache
 
 
-def _not_found(error: ModelNotFoundError) -> HTTPException:
+def not_found(error: ModelNotFoundError) -> HTTPException:
     return HTTPException(status.HTTP_404_NOT_FOUND, str(error).strip("'\""))
 
 
@@ -109,7 +109,7 @@ def show_model(name: ModelName, models: ModelRegistry = Depends(registry)) -> Mo
     try:
         window = models.get(name).card.architecture.window
     except ModelNotFoundError as e:
-        raise _not_found(e) from None
+        raise not_found(e) from None
     versions = [models.get(name, v) for v in models.versions(name)]
     return ModelView(
         name=name,
@@ -141,12 +141,19 @@ async def batcher(request: Request) -> ForwardBatcher:
     return request.app.state.forward_batcher
 
 
+async def predict_place(request: Request) -> AsyncIterator[None]:
+    """A place among the predict and verify requests in flight: each holds its body and
+    inputs until its forward pass, so their number bounds the memory a burst takes."""
+    async with request.app.state.predict_limit.place():
+        yield
+
+
 @contextlib.contextmanager
 def _model_errors() -> Iterator[None]:
     try:
         yield
     except ModelNotFoundError as e:
-        raise _not_found(e) from None
+        raise not_found(e) from None
     except ValueError as e:  # a model name that cannot exist
         raise field_error("name", str(e), where="path") from None
 
@@ -208,8 +215,8 @@ async def _answer(kind: str, name: str, started: float, respond, *args, heavy: b
 @router.post(
     "/{name}/predict",
     response_model=PredictResponse,
-    dependencies=[Depends(require_token)],
-    responses=errors(400, 401, 404, 413, 422),
+    dependencies=[Depends(require_token), Depends(predict_place)],
+    responses=errors(400, 401, 404, 413, 415, 422, 503),
     openapi_extra=openapi_body(PredictRequest, "The trials; the options go in the query."),
 )
 async def predict_robot(
@@ -250,8 +257,8 @@ async def predict_robot(
 @router.post(
     "/{name}/verify",
     response_model=VerifyResponse,
-    dependencies=[Depends(require_token)],
-    responses=errors(400, 401, 404, 413, 422),
+    dependencies=[Depends(require_token), Depends(predict_place)],
+    responses=errors(400, 401, 404, 413, 415, 422, 503),
     openapi_extra=openapi_body(VerifyRequest),
 )
 async def verify_robot(
