@@ -11,9 +11,16 @@ from __future__ import annotations
 from typing import Any
 
 from morphid.schemas.babbling import NUM_GAIT_PARAMETERS
-from morphid.schemas.constants import TARGET_SCALE_RAD
+from morphid.schemas.constants import (
+    LATERAL_FRICTION,
+    MOTOR_FORCE_NM,
+    MOTOR_MAX_VELOCITY_RAD_S,
+    NUM_LEGS,
+    TARGET_SCALE_RAD,
+)
 from morphid.schemas.features import JOINT_NAMES
 from morphid.schemas.morphology import HEAD_NAMES
+from morphid.schemas.world import LEG_MASS_LINKS
 from pydantic import BaseModel, ConfigDict
 
 NORMALISED_TARGET_UNIT = f"pi/3 rad (1.0 = {TARGET_SCALE_RAD:.6f} rad)"
@@ -53,6 +60,21 @@ _DESCRIPTIONS: dict[str, dict[str, Any]] = {
     "joint_positions": {"unit": "rad", "names": _over_time("joint", JOINT_NAMES)},
     "targets": {"unit": NORMALISED_TARGET_UNIT, "names": _over_time("joint", JOINT_NAMES)},
 }
+
+
+_MASS_LINKS = ["base"] + [f"leg{k}_{link}" for k in range(1, NUM_LEGS + 1) for link in LEG_MASS_LINKS]
+_WORLD_DESCRIPTIONS: dict[str, dict[str, Any]] = {  # meta/robots.parquet of a randomised dataset
+    "ground_friction": {"unit": f"factor on the ground's lateral friction {LATERAL_FRICTION}", "names": None},
+    "foot_friction": {"unit": f"factor on the leg links' lateral friction {LATERAL_FRICTION}", "names": None},
+    "mass_scales": {"unit": "factor on the link's mass and inertia", "names": {"link": _MASS_LINKS}},
+    "motor_force": {"unit": f"factor on the motors' {MOTOR_FORCE_NM} N m", "names": None},
+    "motor_speed": {"unit": f"factor on the motors' {MOTOR_MAX_VELOCITY_RAD_S} rad/s", "names": None},
+}
+
+
+def world_column_description(name: str) -> dict[str, Any]:
+    """The unit and names of a world column of meta/robots.parquet (a robot's drawn dynamics)."""
+    return _WORLD_DESCRIPTIONS[name]
 
 
 def column_description(name: str) -> dict[str, Any]:

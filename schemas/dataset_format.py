@@ -31,12 +31,13 @@ from morphid.schemas.constants import (
     NUM_JOINTS,
     SUBSTEPS_PER_STEP,
 )
-from morphid.schemas.dataset_features import Feature, column_description
+from morphid.schemas.dataset_features import Feature, column_description, world_column_description
 from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, as_finite, trial_features, trial_inputs
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.schemas.recording_codec import decode_joint_positions, decode_orientation
+from morphid.schemas.world import NUM_MASS_LINKS, Dynamics
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 
 # 2: targets recomputed; 3: also joints and orientation's w predicted (DERIVED_COLUMNS);
@@ -186,9 +187,42 @@ class RobotRow:
     aborted_trials: Annotated[int, Column(pa.int16())]
 
 
-def robots_schema() -> pa.Schema:
-    """meta/robots.parquet: one row per robot (RobotRow)."""
-    return record_schema(RobotRow)
+@dataclass(frozen=True)
+class WorldRobotRow(RobotRow):
+    """A robot of a randomised dataset: its row and the world it was drawn, the fields of
+    schemas.world.Dynamics, in float64 so the stored factors are the ones simulated."""
+
+    ground_friction: Annotated[float, Column(pa.float64())]
+    foot_friction: Annotated[float, Column(pa.float64())]
+    mass_scales: Annotated[tuple[float, ...], Column(pa.float64(), (NUM_MASS_LINKS,))]
+    motor_force: Annotated[float, Column(pa.float64())]
+    motor_speed: Annotated[float, Column(pa.float64())]
+
+    @classmethod
+    def of(cls, row: RobotRow, dynamics: Dynamics) -> WorldRobotRow:
+        return cls(**{f.name: getattr(row, f.name) for f in dataclasses.fields(RobotRow)}, **dict(dynamics))
+
+    @property
+    def dynamics(self) -> Dynamics:
+        return Dynamics(**{name: getattr(self, name) for name in Dynamics.model_fields})
+
+
+WORLD_COLUMNS = tuple(Dynamics.model_fields)  # robots.parquet's columns of a randomised dataset
+
+
+def robots_schema(randomised: bool = False) -> pa.Schema:
+    """meta/robots.parquet: one row per robot (RobotRow), with its drawn world
+    (WorldRobotRow) when the job randomised the physics."""
+    return record_schema(WorldRobotRow if randomised else RobotRow)
+
+
+def robot_world_features() -> dict[str, Feature]:
+    """meta/info.json's `robot_features` of a randomised dataset: robots.parquet's world columns."""
+    schema = robots_schema(randomised=True)
+    return {
+        name: Feature(dtype="float64", shape=list(field_shape(schema.field(name))), **world_column_description(name))
+        for name in WORLD_COLUMNS
+    }
 
 
 def field_shape(field: pa.Field) -> tuple[int, ...]:
@@ -460,6 +494,7 @@ class DatasetInfo(_Model):
     shards: list[ShardInfo] = Field(default_factory=list)
     splits: dict[str, list[int]] = Field(default_factory=dict)  # name -> robot_index; trainer's
     features: dict[str, Feature] = Field(default_factory=dict)  # column -> what it holds; from format 4
+    robot_features: dict[str, Feature] = Field(default_factory=dict)  # robots.parquet's world columns, if randomised
 
     @field_validator("dataset_id")
     @classmethod
@@ -479,6 +514,8 @@ class DatasetInfo(_Model):
         from the babbling settings; an older info.json has none and keeps none."""
         if self.format_version == FORMAT_VERSION and not self.features:
             self.features = trial_features_listing(self.generation.babbling.steps)
+        if self.generation.randomised and not self.robot_features:
+            self.robot_features = robot_world_features()
         return self
 
     @model_validator(mode="after")

@@ -1,8 +1,9 @@
 """What a dataset-generation job asks for, and how it is cut into shards.
 
 The specs are built from parts, each declaring its fields once: `SamplingSpec` (how many
-robots, the seed, robots per shard) and `BabblingPart` (how each robot is babbled). A
-job kind's spec (schemas/jobs.py) is these parts plus its `kind`.
+robots, the seed, robots per shard), `BabblingPart` (how each robot is babbled) and
+`WorldPart` (the world each robot is babbled in). A job kind's spec (schemas/jobs.py) is
+these parts plus its `kind`.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.world import DynamicsRanges
 from pydantic import BaseModel, ConfigDict, Field
 
 MAX_ROBOTS_PER_JOB = 1_000_000
@@ -37,7 +39,21 @@ class BabblingPart(Spec):
     babbling: BabblingSettings = Field(default_factory=BabblingSettings)
 
 
-class GenerateSpec(BabblingPart, SamplingSpec):
+class WorldPart(Spec):
+    world: DynamicsRanges | None = Field(
+        None,
+        description="randomised physics: each robot draws its friction, link masses and motors from these ranges "
+        "(factors on the spec's values), from the job seed and where it was drawn; none (JSON null): the spec's "
+        "fixed world for every robot",
+    )
+
+    @property
+    def randomised(self) -> bool:
+        """Whether each robot has a world of its own (stored in meta/robots.parquet)."""
+        return self.world is not None
+
+
+class GenerateSpec(WorldPart, BabblingPart, SamplingSpec):
     """N robots that stand, babbled and written as shards: what a dataset records it was made with."""
 
 

@@ -12,7 +12,14 @@ from datetime import datetime
 from typing import Any, Literal
 
 from morphid.schemas.dataset_format import DatasetId
-from morphid.schemas.generation import MAX_ROBOTS_PER_JOB, BabblingPart, GenerateSpec, SamplingSpec, Spec
+from morphid.schemas.generation import (
+    MAX_ROBOTS_PER_JOB,
+    BabblingPart,
+    GenerateSpec,
+    SamplingSpec,
+    Spec,
+    WorldPart,
+)
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import InvalidCodeError, RobotCode
 from morphid.schemas.training import TrainingOptions
@@ -35,8 +42,9 @@ class SampleJob(SamplingSpec):
     kind: Literal["sample"]
 
 
-class RolloutJob(BabblingPart, WritesDataset):
-    """Babble the robots a finished sample job drew, into a dataset."""
+class RolloutJob(WorldPart, BabblingPart, WritesDataset):
+    """Babble the robots a finished sample job drew, into a dataset (in randomised worlds
+    when `world` is given; the sample job stood them in the spec's)."""
 
     kind: Literal["rollout"]
     sample_job: str = Field(pattern=JOB_ID_REGEX, description="id of a succeeded sample job")

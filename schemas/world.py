@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from morphid.schemas.constants import NUM_JOINTS, NUM_LEGS, PHYSICS_STEPS_PER_SUBSTEP, TIME_STEP_S
 from morphid.schemas.noise import NoiseModel, add_noise
+from morphid.schemas.seeding import Purpose, rng_for
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -120,6 +121,15 @@ class DynamicsRanges(BaseModel):
             motor_force=float(uniform(self.motor_force)),
             motor_speed=float(uniform(self.motor_speed)),
         )
+
+
+def robot_dynamics(ranges: DynamicsRanges | None, seed: int, stream: int, draw: int) -> Dynamics:
+    """The world of the robot drawn at (stream, draw) of a job: from its own generator
+    rng_for(seed, WORLD, stream, draw), so the filter, the babbling and a retried task all
+    meet the same world wherever they run. No ranges: the spec's fixed world."""
+    if ranges is None:
+        return NOMINAL
+    return ranges.draw(rng_for(seed, Purpose.WORLD, stream, draw))
 
 
 class SensorModel(BaseModel):

@@ -57,8 +57,8 @@ def submit_shard(
     progress: ray.actor.ActorHandle | None = None,
 ) -> ray.ObjectRef:
     """One shard's sample -> rollout chain; Ray passes the sample result straight on."""
-    sampled = sample_task.remote(plan, spec.seed)
-    return rollout_task.remote(sampled, spec.babbling, root, progress)
+    sampled = sample_task.remote(plan, spec.seed, spec.world)
+    return rollout_task.remote(sampled, spec.babbling, root, progress, spec.world)
 
 
 def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardResult]) -> DatasetInfo:
@@ -82,7 +82,8 @@ def commit(spec: GenerateSpec, root: str, dataset_id: str, results: list[ShardRe
         ),
     )
     shards = [r.shard for r in results]
-    return commit_dataset(root, info, rows_to_table(rows, robots_schema()), shards, hashed_by_writers=True)
+    robots = rows_to_table(rows, robots_schema(spec.randomised))
+    return commit_dataset(root, info, robots, shards, hashed_by_writers=True)
 
 
 def refuse_existing(root: str) -> None:

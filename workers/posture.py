@@ -26,6 +26,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.gait import cycle_targets
 from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.schemas.world import NOMINAL, Dynamics
 from morphid.workers.body_mesh import body_radius
 from morphid.workers.gait import draw_gait_parameters, has_fallen, walk_cycle
 from morphid.workers.kinematics import leg_frames, mount_transform
@@ -165,13 +166,18 @@ def find_rest_posture(
     rng: np.random.Generator,
     candidates: int = CANDIDATES,
     simulated: int = SIMULATED,
+    *,
+    dynamics: Dynamics = NOMINAL,
 ) -> FilterResult:
+    """The robot judged in the world of `dynamics`: one that cannot stand or keep standing
+    in the world it will be babbled in is rejected there, as the paper's filter rejects
+    it in the nominal one."""
     start = time.perf_counter()
     right = np.vstack([np.zeros(6), rng.uniform(-TARGET_SCALE_RAD, TARGET_SCALE_RAD, size=(candidates - 1, 6))])
     ranked = rank_candidates(code, right)[:simulated]
     if len(ranked) == 0:
         return FilterResult(code, None, "no_support", 0, time.perf_counter() - start, {"no_support": 1})
-    robot = session.load(code)
+    robot = session.load(code, dynamics)
     reasons: dict[str, int] = {}
     first_reason = None
     for tried, index in enumerate(ranked, start=1):

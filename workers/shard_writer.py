@@ -90,7 +90,7 @@ def commit_dataset(
         raise ValueError(f"dataset {final.dataset_id}: nothing to commit, no shards given")
     for shard in final.shards:
         layout.verify_shard(shard, content=not hashed_by_writers)
-    robots = robots_table.cast(robots_schema())
+    robots = robots_table.cast(robots_schema(final.generation.randomised))
     _check_counts(final, robots, sum(s.rows for s in final.shards))
     _check_shards_robots(layout, final, robots)
     layout.write_meta(final, robots)

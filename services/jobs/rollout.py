@@ -29,12 +29,13 @@ class RolloutHandler(DatasetHandler[RolloutJob]):
         sample = run.store.get(run.spec.sample_job)
         shards = [ShardPlan(s.index, s.first_robot, s.robots) for s in run.store.shards(sample.id)]
         sampling = SampleJob.model_validate(sample.spec).model_dump(exclude={"kind"})
-        return Plan(shards, sample.robots_total, detail=GenerateSpec(**sampling, babbling=run.spec.babbling))
+        generation = GenerateSpec(**sampling, babbling=run.spec.babbling, world=run.spec.world)
+        return Plan(shards, sample.robots_total, detail=generation)
 
     def task(self, run: JobRun[RolloutJob], shard: ShardPlan) -> ray.ObjectRef:
         sampled = run.store.shard(run.spec.sample_job, shard.index)
         return rollout_task.remote(
-            sampled_from_json(sampled.result), run.spec.babbling, str(run.dataset_root), run.board()
+            sampled_from_json(sampled.result), run.spec.babbling, str(run.dataset_root), run.board(), run.spec.world
         )
 
     def generation(self, run: JobRun[RolloutJob]) -> GenerateSpec:
