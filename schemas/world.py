@@ -83,8 +83,14 @@ class FactorRange(BaseModel):
     @classmethod
     def parse(cls, text: str) -> FactorRange:
         """'0.6:1.5' or one number ('0.8': fixed), the CLI's form."""
+        return cls(**cls.parse_fields(text))
+
+    @staticmethod
+    def parse_fields(text: str) -> dict[str, float]:
+        """The CLI's form as the fields, unchecked (ValueError when not numbers), for a spec
+        that validates them where it can name the field they set."""
         low, _, high = text.partition(":")
-        return cls(low=float(low), high=float(high or low))
+        return {"low": float(low), "high": float(high or low)}
 
     @property
     def is_fixed_nominal(self) -> bool:

@@ -3,11 +3,46 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from morphid.schemas.constants import DEFAULT_STEPS, DEFAULT_TRIALS
 from morphid.schemas.generation import DEFAULT_SHARD_SIZE
 from morphid.services.cli.errors import UsageError, validation_message
+
+# --friction sets both frictions; each flag names DynamicsRanges fields, which it fixes
+WORLD_FLAGS = {
+    "friction": ("ground_friction", "foot_friction"),
+    "mass_scale": ("mass_scale",),
+    "motor_force": ("motor_force",),
+    "motor_speed": ("motor_speed",),
+}
+
+
+def _factor_range(flag: str, text: str) -> dict[str, float]:
+    from morphid.schemas.world import FactorRange
+
+    try:
+        return FactorRange.parse_fields(text)
+    except ValueError:
+        raise UsageError(f"--{flag.replace('_', '-')}: {text!r} is not a factor or a range low:high") from None
+
+
+def _world(args: argparse.Namespace) -> dict | None:
+    """The world ranges of --world FILE and the range flags (which override the file's)."""
+    world = None
+    if args.world is not None:
+        try:
+            world = json.loads(args.world.read_text())
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--world: {args.world} is not a readable JSON file: {e}") from None
+        if not isinstance(world, dict):
+            raise UsageError(f"--world: {args.world} must hold a JSON object of DynamicsRanges fields")
+    for flag, fields in WORLD_FLAGS.items():
+        text = getattr(args, flag)
+        if text is not None:
+            world = (world or {}) | {name: _factor_range(flag, text) for name in fields}
+    return world
 
 
 def _generate_spec(args: argparse.Namespace):
@@ -20,6 +55,7 @@ def _generate_spec(args: argparse.Namespace):
             seed=args.seed,
             shard_size=args.shard_size,
             babbling={"trials": args.trials, "steps": args.steps},
+            world=_world(args),
         )
     except ValidationError as e:
         raise UsageError(validation_message(e)) from None
@@ -67,6 +103,16 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--seed", type=int, default=0, help="seed of the robots and their babbling (the same seed gives the same bytes)"
     )
     p.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE, help="robots per shard")
+    for flag, fields in WORLD_FLAGS.items():
+        p.add_argument(
+            f"--{flag.replace('_', '-')}",
+            metavar="LOW:HIGH",
+            help=f"randomise the world: each robot draws its {' and '.join(fields)} factor(s) uniformly "
+            "from this range (one number fixes it; default: the spec's fixed world)",
+        )
+    p.add_argument(
+        "--world", type=Path, help="randomise the world from a JSON file of DynamicsRanges (flags override it)"
+    )
     p.add_argument("--out", type=Path, required=True, help="dataset folder (must not hold a dataset yet)")
     p.add_argument("--id", help="dataset id (default: the folder name)")
     p.add_argument("--workers", type=int, help="CPUs of the local Ray (default: all)")
