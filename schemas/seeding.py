@@ -18,7 +18,8 @@ class Purpose(enum.IntEnum):
     SPLIT = 3  # keys: none
     TRAINING = 4  # keys: epoch, worker rank (the epoch's batch shuffle and torch seed)
     WORLD = 5  # keys: stream, draw (a robot's randomised dynamics)
-    SENSORS = 6  # keys: stream, draw, trial (the artefacts a sensor model adds to a recording)
+    SENSORS = 6  # the artefacts a sensor model adds to a recording. keys: stream, draw, trial (a robot
+    # babbled in a changed world), or robot_index, trial (a dataset's trial as it is read)
 
 
 def rng_for(seed: int, purpose: Purpose, *keys: int) -> np.random.Generator:

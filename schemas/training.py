@@ -22,6 +22,7 @@ from morphid.schemas.constants import (
     WEIGHT_DECAY,
 )
 from morphid.schemas.dataset_format import validate_folder_name
+from morphid.schemas.world import SensorModel
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
@@ -61,6 +62,12 @@ class TrainingOptions(BaseModel):
     )
     noise_std: float = Field(
         0.0, ge=0.0, le=10.0, description="training-time Gaussian observation noise, in feature stds"
+    )
+    sensors: SensorModel | None = Field(
+        None,
+        description="train and evaluate on the recordings as these sensors would have made them (noise, a late "
+        "pose stream, encoder offsets, drift; drawn per trial from the dataset's seed, the shards unchanged); "
+        "none (JSON null): the physics' truth",
     )
     mirror: bool = Field(
         False, description="training-time mirror augmentation: legs 1<->4 and 2<->3 swapped, x, pitch and yaw negated"

@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.features import NUM_INPUTS
+from morphid.schemas.world import SensorModel
 from morphid.trainer.dataset import MODEL_COLUMNS, Dataset, model_arrays
 from morphid.trainer.registry import NormalisationCard
 from morphid.trainer.splits import RobotSplit
@@ -39,24 +40,35 @@ def window_length(dataset: Dataset) -> int:
 
 
 class _SplitWindows:
-    """map_batches function: keep the trials of one split's codes, as model rows."""
+    """map_batches function: keep the trials of one split's codes, as model rows (seen
+    through `sensors` when given, their draws from the dataset's `seed`)."""
 
-    def __init__(self, codes: frozenset[str]) -> None:
+    def __init__(self, codes: frozenset[str], sensors: SensorModel | None = None, seed: int = 0) -> None:
         self._codes = pa.array(sorted(codes), type=pa.string())
+        self._sensors, self._seed = sensors, seed
 
     def __call__(self, table: pa.Table) -> dict[str, np.ndarray]:
-        arrays = model_arrays(table.filter(pc.is_in(table["code"], value_set=self._codes)))
+        kept = table.filter(pc.is_in(table["code"], value_set=self._codes))
+        arrays = model_arrays(kept, self._sensors, self._seed)
         return {FEATURES: arrays["features"], LABELS: arrays["labels"]}
 
 
 def split_datasets(
-    dataset: Dataset, split: RobotSplit, names: tuple[str, ...] = ("train", "val"), *, stream: bool = False
+    dataset: Dataset,
+    split: RobotSplit,
+    names: tuple[str, ...] = ("train", "val"),
+    *,
+    stream: bool = False,
+    sensors: SensorModel | None = None,
 ) -> dict[str, ray.data.Dataset]:
     """One Ray Dataset of windows per named split (columns features, labels): materialised,
-    or with `stream` computed again from the shards on every pass."""
+    or with `stream` computed again from the shards on every pass; with `sensors`, of the
+    recordings as those sensors would have made them."""
     base = dataset.ray_dataset(columns=MODEL_COLUMNS)
+    seed = dataset.info.generation.seed
     windows = {
-        name: base.map_batches(_SplitWindows(split.of(name)), batch_format="pyarrow", batch_size=None) for name in names
+        name: base.map_batches(_SplitWindows(split.of(name), sensors, seed), batch_format="pyarrow", batch_size=None)
+        for name in names
     }
     return windows if stream else {name: w.materialize() for name, w in windows.items()}
 

@@ -21,6 +21,8 @@ from morphid.schemas.dataset_format import (
     with_derived_columns,
 )
 from morphid.schemas.dataset_layout import DatasetLayout
+from morphid.schemas.sensed_trials import sensed_trials
+from morphid.schemas.world import SensorModel
 
 if TYPE_CHECKING:
     import ray.data
@@ -28,6 +30,7 @@ if TYPE_CHECKING:
 MODEL_COLUMNS = [  # the trial columns the model's view (`model_arrays`) is computed from
     "robot_index",
     "code",
+    "trial",
     "leg_class",
     "joint_codes",
     "targets",
@@ -87,21 +90,22 @@ class Dataset:
         """All shards as one table, one row per trial (array columns stay FixedSizeList)."""
         return pa.concat_tables(list(self._shard_tables(columns)))
 
-    def arrays(self) -> dict[str, Any]:
+    def arrays(self, sensors: SensorModel | None = None) -> dict[str, Any]:
         """The model's view, shard by shard: features (N, T, 33) float32 model inputs, labels (N, 7)
-        int64 (leg class, then the six joint codes), robot_index (N,) int64, code (list)."""
-        parts = list(self.shard_arrays())
+        int64 (leg class, then the six joint codes), robot_index (N,) int64, code (list);
+        with `sensors`, of the recordings as those sensors would have made them."""
+        parts = list(self.shard_arrays(sensors))
         merged: dict[str, Any] = {
             key: np.concatenate([p[key] for p in parts]) for key in ("features", "labels", "robot_index")
         }
         merged["code"] = [code for p in parts for code in p["code"]]
         return merged
 
-    def shard_arrays(self) -> Iterator[dict[str, Any]]:
+    def shard_arrays(self, sensors: SensorModel | None = None) -> Iterator[dict[str, Any]]:
         """`arrays()` one shard at a time, so a pass over a large dataset (evaluation)
         never holds more than one shard's features."""
         for table in self._shard_tables(MODEL_COLUMNS):
-            yield model_arrays(table)
+            yield model_arrays(table, sensors, self._info.generation.seed)
 
     def ray_dataset(self, columns: list[str] | None = None) -> ray.data.Dataset:
         """The trial rows as a Ray Dataset over exactly the listed shards (all columns or
@@ -122,8 +126,12 @@ class Dataset:
             yield self._layout.read_shard(shard.name, columns)
 
 
-def model_arrays(table: pa.Table) -> dict[str, Any]:
-    """The model's view of a table of trials (MODEL_COLUMNS at least), as in `arrays()`."""
+def model_arrays(table: pa.Table, sensors: SensorModel | None = None, seed: int = 0) -> dict[str, Any]:
+    """The model's view of a table of trials (MODEL_COLUMNS at least), as in `arrays()`;
+    with `sensors`, their artefacts are drawn from the dataset's `seed` before the
+    features are computed (schemas.sensed_trials)."""
+    if sensors is not None:
+        table = sensed_trials(table, sensors, seed)
     leg_class = column_array(table, "leg_class")[:, None]
     labels = np.concatenate([leg_class, column_array(table, "joint_codes")], axis=1)
     return {

@@ -10,6 +10,7 @@ from collections.abc import Set
 from dataclasses import dataclass
 
 import numpy as np
+from morphid.schemas.world import SensorModel
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.metrics import Metrics, combine_windows, leg_confusion, score
 from morphid.trainer.predict import Predictor
@@ -39,10 +40,11 @@ class Evaluation:
         }
 
 
-def evaluate(predictor: Predictor, dataset: Dataset, codes: Set[str]) -> Evaluation:
-    """Spec 6 metrics of the predictor on every trial of the robots with these codes."""
+def evaluate(predictor: Predictor, dataset: Dataset, codes: Set[str], sensors: SensorModel | None = None) -> Evaluation:
+    """Spec 6 metrics of the predictor on every trial of the robots with these codes, as
+    `sensors` would have recorded them when given (the shards hold the physics' truth)."""
     robot_index, labels, codes_of_rows, log_probs = [], [], [], []
-    for shard in dataset.shard_arrays():
+    for shard in dataset.shard_arrays(sensors):
         keep = np.fromiter((c in codes for c in shard["code"]), dtype=bool, count=len(shard["code"]))
         if not keep.any():
             continue
@@ -72,8 +74,8 @@ def evaluate(predictor: Predictor, dataset: Dataset, codes: Set[str]) -> Evaluat
     )
 
 
-def evaluate_model(registered: RegisteredModel, dataset: Dataset) -> Evaluation:
+def evaluate_model(registered: RegisteredModel, dataset: Dataset, sensors: SensorModel | None = None) -> Evaluation:
     """A registered model on the robots of `dataset` it never trained or validated on:
     its test split on its own dataset, every unseen robot on another one."""
     codes = dataset.robots().column("code").to_pylist()
-    return evaluate(Predictor.load(registered.path), dataset, held_out(codes, registered.split()))
+    return evaluate(Predictor.load(registered.path), dataset, held_out(codes, registered.split()), sensors)

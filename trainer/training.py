@@ -238,7 +238,7 @@ def run_training(
     codes = dataset.robots().column("code").to_pylist()
     split = split_robots(codes, config.split_seed, config.test_fraction, config.val_fraction)
     with ordered_data():
-        windows = split_datasets(dataset, split, stream=config.stream)
+        windows = split_datasets(dataset, split, stream=config.stream, sensors=config.sensors)
         normalisation = feature_normalisation(windows["train"])
     if not config.resume:
         shutil.rmtree(run_folder(config), ignore_errors=True)
@@ -253,8 +253,10 @@ def run_training(
     )
     model.load_state_dict(state.best_model if config.restore_best and state.best_model else state.model)
     predictor = Predictor(model, window)
-    evaluation = evaluate(predictor, dataset, held_out(codes, split))
-    training_robots = evaluate(predictor, dataset, split.train)  # the same metrics on the robots it trained on
+    evaluation = evaluate(predictor, dataset, held_out(codes, split), config.sensors)
+    training_robots = evaluate(
+        predictor, dataset, split.train, config.sensors
+    )  # the same metrics on the robots it trained on
 
     def write(folder: Path, version: int) -> ModelCard:
         card = _card(config, version, dataset, split, normalisation, window, state, evaluation, training_robots)

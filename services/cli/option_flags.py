@@ -9,6 +9,7 @@ own default applies and `set_options` returns only what the user gave.
 from __future__ import annotations
 
 import argparse
+import json
 import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal, Union, get_args, get_origin
@@ -51,7 +52,19 @@ def _parsing(field: FieldInfo) -> dict[str, Any]:
         return {"action": argparse.BooleanOptionalAction}
     if get_origin(kind) is Literal:
         return {"choices": get_args(kind)}
+    if isinstance(kind, type) and issubclass(kind, BaseModel):  # given as JSON, validated with the options
+        return {"type": _or_none(_json_object) if optional else _json_object, "metavar": "JSON"}
     return {"type": _or_none(kind) if optional else kind, "metavar": kind.__name__.upper()}
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    value = json.loads(text)
+    if not isinstance(value, dict):
+        raise ValueError("not a JSON object")
+    return value
+
+
+_json_object.__name__ = "JSON object"  # argparse names the type in its error message
 
 
 def _union_members(annotation: Any) -> tuple[Any, ...]:

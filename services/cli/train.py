@@ -126,6 +126,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sensors(text: str | None):
+    """--sensors as a SensorModel (None: the physics' truth); a bad model is one line naming the field."""
+    from morphid.schemas.world import SensorModel
+    from pydantic import ValidationError
+
+    if text is None:
+        return None
+    try:
+        return SensorModel.model_validate_json(text)
+    except ValidationError as e:
+        raise UsageError(f"--sensors: {validation_message(e)}") from None
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from morphid.services.gallery import gallery_hook
     from morphid.trainer.evaluation import evaluate_model
@@ -142,7 +155,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         args.out or _settings().home / "reports" / f"{registered.name}-v{registered.version}-{dataset.info.dataset_id}"
     )
     try:
-        evaluation = evaluate_model(registered, dataset)
+        evaluation = evaluate_model(registered, dataset, _sensors(args.sensors))
     except ValueError as e:
         raise UsageError(str(e)) from None
     extra = gallery_hook(dataset, args.gallery)(evaluation, out)
@@ -170,6 +183,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="NAME or NAME:VERSION")
     p.add_argument("--dataset", required=True, help="dataset folder or URI")
     p.add_argument("--out", type=Path, help=f"report folder (default ${HOME_ENV}/reports/NAME-vVERSION-DATASET)")
+    p.add_argument(
+        "--sensors",
+        metavar="JSON",
+        help="score the recordings as these sensors (a SensorModel) would have made them (default: the physics' truth)",
+    )
     p.add_argument("--gallery", type=int, help="robots in the render gallery (default: nine, as in the paper; 0: none)")
     p.add_argument("--registry", type=Path, help=f"model registry (default ${HOME_ENV}/models)")
     p.set_defaults(func=cmd_evaluate)
