@@ -30,6 +30,7 @@ from morphid.schemas.files import write_atomic
 from morphid.schemas.jobs import IdentifyJob
 from morphid.schemas.morphology import RobotCode
 from morphid.services.identification import features_prior
+from morphid.services.world_buckets import world_metrics
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.metrics import score
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
@@ -269,13 +270,18 @@ def identify_metrics(table: pa.Table) -> dict[str, Any]:
     }
 
 
-def finalize_identify(home: Path, folder: Path, spec: IdentifyJob, shard_results: list[dict]) -> dict[str, Any]:
+def finalize_identify(
+    home: Path, folder: Path, spec: IdentifyJob, shard_results: list[dict], robots: pa.Table | None = None
+) -> dict[str, Any]:
     """results.parquet (every robot, by index) and metrics.json; the job's result, with
-    paths relative to the home."""
+    paths relative to the home. Given the dataset's `robots` of a randomised world, the
+    metrics hold `by_world` too (services.world_buckets)."""
     table = pa.concat_tables([pq.read_table(folder / r["file"]) for r in shard_results])
     table = table.sort_by("robot_index")
     write_atomic(folder / RESULTS_FILE, parquet_bytes(table))
     metrics = identify_metrics(table)
+    if robots is not None and (by_world := world_metrics(robots, table)):
+        metrics["by_world"] = by_world
     versions = sorted({r["model_version"] for r in shard_results if r.get("model_version") is not None})
     summary = {
         "dataset_id": spec.dataset_id,

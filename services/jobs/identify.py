@@ -75,7 +75,8 @@ class IdentifyHandler(JobHandler[IdentifyJob]):
         return shard_file_intact(run.results_root, result)
 
     def finalize(self, run: JobRun[IdentifyJob], results: list[dict[str, Any]]) -> dict[str, Any]:
-        return finalize_identify(run.settings.home, run.results_root, run.spec, results)
+        robots = Dataset.open(_source(run)).robots()
+        return finalize_identify(run.settings.home, run.results_root, run.spec, results, robots)
 
     def discard(self, run: JobRun[IdentifyJob]) -> None:
         shutil.rmtree(run.results_root, ignore_errors=True)  # partial results
