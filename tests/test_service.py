@@ -59,6 +59,17 @@ def test_generate_job_runs_to_success_and_the_dataset_reads(server, client):
     assert job["id"] in [j["id"] for j in listed]
 
 
+def test_a_randomised_generate_job_stores_each_robots_world(server, client):
+    world = {"ground_friction": {"low": 0.6, "high": 1.5}, "motor_force": {"low": 0.7, "high": 1.0}}
+    final = client.wait(client.submit({**TINY, "seed": 11, "world": world})["id"], timeout_s=300, poll_s=0.5)
+    assert final["state"] == "succeeded", final
+    dataset = Dataset.open(server.home / "datasets" / final["result"]["dataset_id"], verify=True)
+    robots = dataset.robots().to_pandas()
+    assert robots.ground_friction.between(0.6, 1.5).all() and robots.motor_force.between(0.7, 1.0).all()
+    assert (robots.foot_friction == 1.0).all() and robots.ground_friction.is_unique
+    assert dataset.info.generation.world.ground_friction.low == 0.6
+
+
 def test_an_empty_idempotency_key_is_refused_and_times_keep_their_zone(server):
     headers = {"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": ""}
     assert httpx.post(f"{server.url}/v1/jobs", json=TINY, headers=headers).status_code == 422
@@ -109,6 +120,23 @@ def test_mutations_need_the_token(server):
         (b'{"kind": "generate", "robots": 2, "seed": 1e400}', 422, "seed"),
         (b'{"kind": "generate", "robots": 2, "babbling": {"gait_ranges": [[-Infinity, 1]]}}', 422, "gait_ranges"),
         ({"kind": "generate", "robots": 2, "babbling": {"gait_ranges": [[-1e308, 1.0]] * 10}}, 422, "gait_ranges"),
+        (
+            {"kind": "generate", "robots": 2, "world": {"ground_friction": {"low": 1.5, "high": 0.6}}},
+            422,
+            "ground_friction",
+        ),
+        (b'{"kind": "generate", "robots": 2, "world": {"motor_force": {"low": NaN}}}', 422, "motor_force"),
+        ({"kind": "generate", "robots": 2, "world": {"motor_speed": {"low": 0, "high": 1}}}, 422, "motor_speed"),
+        ({"kind": "generate", "robots": 2, "world": {"mass_scale": {"low": -1, "high": 1}}}, 422, "mass_scale"),
+        (
+            {
+                "kind": "rollout",
+                "sample_job": "0" * 8 + "-0000-0000-0000-" + "0" * 12,
+                "world": {"foot_friction": {"high": 0}},
+            },
+            422,
+            "foot_friction",
+        ),
     ],
 )
 def test_bad_bodies_get_4xx_naming_the_field(server, body, status, field):
