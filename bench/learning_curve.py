@@ -4,6 +4,7 @@
         [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
         [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
         [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
+        [--changed RANDOMISED_RUN [--sensors JSON]]
     (--sizes "" trains nothing and plots the --include rows)
 
 One generation run serves every size: its first --held-out-shards shards are the test set
@@ -13,12 +14,22 @@ prefixes of the larger, as a longer run grows them). Each block is published as 
 of its own whose shards are links to the run's, so the curve can start while the run is
 still writing its later shards. Accuracy is per robot, its trials combined. A model name
 takes "+mirror", "+rename" (legs 1 and 2 renamed) and "+noise" for the augmentations and "@W" for its own width H.
+
+With --changed, every model is also scored on a changed world: the first --held-out-shards
+shards of a run generated with randomised physics (`morphid generate --friction ...`),
+read through --sensors (a SensorModel as JSON; default: a tracking camera's and encoders'
+noise, a pose stream one sub-step late, 0.5 deg encoder offsets, 1 cm drift), beside the
+nominal held-out set; the rows gain changed_leg_acc, changed_jnt_acc_mean and
+changed_exact_rate. To compare a model trained on randomised data, pass the randomised
+run as --dataset and a fixed-world run as --nominal (its first shards then are the
+nominal held-out set) and --changed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 from datetime import UTC, datetime
@@ -50,7 +61,9 @@ from morphid.schemas.dataset_format import (
 from morphid.schemas.dataset_layout import DatasetLayout, file_sha256
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel
 from morphid.schemas.version import __version__
+from morphid.schemas.world import SensorModel
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import evaluate_model
@@ -63,6 +76,12 @@ from morphid.workers.urdf import urdf_sha256, urdf_xml
 RAW = ("targets", "base_position", "base_orientation")
 
 NOISE_STD = 0.1  # "+noise": training-time Gaussian noise, in input stds
+CHANGED_SENSORS = SensorModel(  # --changed's default: a real robot's sensors
+    noise=NoiseModel.camera_and_encoders(),
+    pose_delay_s=0.125,
+    encoder_offset_std_rad=math.radians(0.5),
+    pose_drift_m=0.01,
+)
 
 
 def robot_rows(shard: Path) -> list[RobotRow]:
@@ -163,6 +182,16 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
     )
 
 
+def changed_scores(registered, changed: Dataset, sensors: SensorModel) -> dict[str, float]:
+    """The model on the changed world's held-out robots, as `sensors` record them."""
+    metrics = evaluate_model(registered, changed, sensors).robots
+    return {
+        "changed_leg_acc": metrics.leg_acc,
+        "changed_jnt_acc_mean": metrics.jnt_acc_mean,
+        "changed_exact_rate": metrics.exact_rate,
+    }
+
+
 def plot(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -237,9 +266,15 @@ def main() -> None:
         default=[],
         help="an earlier run's --json whose rows the plot shows too (same held-out robots)",
     )
+    parser.add_argument("--nominal", type=Path, help="the nominal held-out set's run (default: --dataset)")
+    parser.add_argument("--changed", type=Path, help="a randomised run whose first shards are a changed test set")
+    parser.add_argument(
+        "--sensors", type=SensorModel.model_validate_json, default=CHANGED_SENSORS, help="the changed set's sensors"
+    )
     args = parser.parse_args()
     held_shards = args.held_out_shards
-    held = view(args.dataset, range(held_shards), args.out / "held-out", args.seed)
+    held = view(args.nominal or args.dataset, range(held_shards), args.out / "held-out", args.seed)
+    changed = args.changed and view(args.changed, range(held_shards), args.out / "held-out-changed", args.seed)
     per_shard = held.info.generation.shard_size
     rows, earlier = [], [row for path in args.include for row in json.loads(path.read_text())]
     print(f"held out: {held.info.counts.robots} robots ({held.info.counts.trials} trials)", flush=True)
@@ -271,6 +306,7 @@ def main() -> None:
                 "dropout": args.dropout,
                 "weight_decay": args.weight_decay,
                 "seconds": time.perf_counter() - start,
+                **(changed_scores(registered, changed, args.sensors) if changed else {}),
             }
             rows.append(row)
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
