@@ -9,10 +9,12 @@ from pathlib import Path
 
 import pytest
 from morphid.schemas.training import TrainingOptions
+from morphid.schemas.world import SensorModel
 from morphid.services import console
 from morphid.services.cli import build_parser, main
 from morphid.services.cli.demo import DEMO_MINUTES
 from morphid.services.cli.option_flags import NONE_WORD, flag_name, set_options
+from pydantic import BaseModel
 
 from tests.server import MORPHID
 
@@ -83,6 +85,7 @@ CHANGED = TrainingOptions(
     dropout=0.5,
     leg_loss_weight=0.5,
     noise_std=0.2,
+    sensors=SensorModel(pose_delay_s=0.125, noise={"joint_std_rad": 0.002}),
     mirror=True,
     rename_legs=True,
     split_seed=7,
@@ -110,6 +113,8 @@ def _flags(options: TrainingOptions) -> list[str]:
     for name, value in options:
         if isinstance(value, bool):
             flags.append(flag_name(name) if value else flag_name(name).replace("--", "--no-", 1))
+        elif isinstance(value, BaseModel):
+            flags += [flag_name(name), value.model_dump_json()]
         else:
             flags += [flag_name(name), NONE_WORD if value is None else str(value)]
     return flags
