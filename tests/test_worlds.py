@@ -14,7 +14,8 @@ from morphid.schemas.noise import NoiseModel
 from morphid.schemas.world import NOMINAL, DynamicsRanges, SensorModel, robot_dynamics
 from morphid.services.cli import main
 from morphid.services.world_buckets import world_metrics
-from morphid.trainer.dataset import Dataset
+from morphid.trainer.data import _SplitWindows
+from morphid.trainer.dataset import MODEL_COLUMNS, Dataset
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.generate import commit, run_generation
 from morphid.workers.sampling import take_accepted
@@ -111,6 +112,9 @@ def test_sensor_artefacts_are_drawn_per_trial_when_reading_and_leave_the_shards(
     assert not np.array_equal(seen["features"], truth["features"])
     assert seen["labels"].tolist() == truth["labels"].tolist()
     Dataset.open(randomised[1], verify=True)  # the shards are untouched
+    # training's windows see the same sensors: the split function draws what the reader draws
+    windows = _SplitWindows(frozenset(truth["code"]), SENSORS, dataset.info.generation.seed)
+    np.testing.assert_array_equal(windows(dataset.trials(MODEL_COLUMNS))["features"], seen["features"])
 
 
 def test_identify_metrics_per_world_bucket():
