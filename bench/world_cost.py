@@ -7,8 +7,10 @@ generation tasks themselves (sample -> rollout per shard, Parquet written), with
 so the process's CPU time is the work's. The randomised job draws each robot's friction,
 masses and motors (the issue's ranges below) and judges it in that world, so it keeps
 other robots than the fixed job: the figure compared is CPU seconds per kept robot, with
-the rejections and fallen trials that drive it. Rounds alternate the two jobs, because
-the same work drifts by ~10% over minutes on a shared machine.
+the rejections and fallen trials that drive it. To tell what randomising costs from
+which robots it keeps, the fixed job's sampled robots are also babbled (rollout only) in
+their drawn worlds and in the fixed one: the same robots, the same postures. Rounds
+alternate the jobs, because the same work drifts by ~10% over minutes on a shared machine.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 from morphid.schemas.generation import GenerateSpec, plan_shards
 from morphid.schemas.world import DynamicsRanges
-from morphid.workers.tasks import rollout_shard, sample_shard
+from morphid.workers.tasks import SampledShard, rollout_shard, sample_shard
 
 RANGES = DynamicsRanges(
     ground_friction={"low": 0.6, "high": 1.5},
@@ -31,13 +33,12 @@ RANGES = DynamicsRanges(
 )
 
 
-def run_job(spec: GenerateSpec, root: Path) -> dict[str, float]:
-    """CPU seconds, rejections and fallen trials of the whole job, written under `root`."""
+def run_job(spec: GenerateSpec, root: Path, sampled: list[SampledShard] | None = None) -> dict[str, float]:
+    """CPU seconds, rejections and fallen trials of the whole job, written under `root`;
+    with `sampled`, the rollouts of those robots only."""
     start = time.process_time()
-    results = [
-        rollout_shard(sample_shard(plan, spec.seed, spec.world), spec.babbling, str(root), None, spec.world)
-        for plan in plan_shards(spec)
-    ]
+    shards = sampled or [sample_shard(plan, spec.seed, spec.world) for plan in plan_shards(spec)]
+    results = [rollout_shard(shard, spec.babbling, str(root), None, spec.world) for shard in shards]
     return {
         "cpu_s": time.process_time() - start,
         "rejected": sum(sum(r.rejected.values()) for r in results),
@@ -61,12 +62,14 @@ def main() -> None:
         "babbling": {"trials": args.trials},
     }
     jobs = {"fixed": GenerateSpec(**base), "randomised": GenerateSpec(**base, world=RANGES)}
-    totals = {name: {"cpu_s": 0.0, "rejected": 0, "aborted_trials": 0, "dropped": 0} for name in jobs}
+    sampled = [sample_shard(plan, args.seed) for plan in plan_shards(jobs["fixed"])]  # also warms up
+    runs = {name: (spec, None) for name, spec in jobs.items()}
+    runs |= {f"{name}, fixed job's robots": (spec, sampled) for name, spec in jobs.items()}
+    totals = {name: {"cpu_s": 0.0, "rejected": 0, "aborted_trials": 0, "dropped": 0} for name in runs}
     with tempfile.TemporaryDirectory() as tmp:
-        run_job(jobs["fixed"], Path(tmp) / "warm")  # imports, the body mesh, PyBullet's first client
         for round_ in range(args.rounds):
-            for name, spec in jobs.items():
-                for key, value in run_job(spec, Path(tmp) / f"{name}-{round_}").items():
+            for k, (name, (spec, robots)) in enumerate(runs.items()):
+                for key, value in run_job(spec, Path(tmp) / f"{k}-{round_}", robots).items():
                     totals[name][key] += value
     kept = args.robots * args.rounds
     print(
@@ -74,12 +77,13 @@ def main() -> None:
     )
     for name, t in totals.items():
         print(
-            f"{name:>10}: {t['cpu_s'] / kept:.3f} CPU s per kept robot; per round: rejected "
+            f"{name:>32}: {t['cpu_s'] / kept:.3f} CPU s per kept robot; per round: rejected "
             f"{t['rejected'] / args.rounds:.1f}, fallen trials {t['aborted_trials'] / args.rounds:.1f}, "
             f"dropped {t['dropped'] / args.rounds:.1f}"
         )
-    ratio = totals["randomised"]["cpu_s"] / totals["fixed"]["cpu_s"]
-    print(f"randomised / fixed CPU per kept robot: {ratio:.3f}")
+    for suffix in ("", ", fixed job's robots"):
+        ratio = totals[f"randomised{suffix}"]["cpu_s"] / totals[f"fixed{suffix}"]["cpu_s"]
+        print(f"randomised / fixed CPU per kept robot{suffix}: {ratio:.3f}")
 
 
 if __name__ == "__main__":
