@@ -11,6 +11,8 @@ the rejections and fallen trials that drive it. To tell what randomising costs f
 which robots it keeps, the fixed job's sampled robots are also babbled (rollout only) in
 their drawn worlds and in the fixed one: the same robots, the same postures. Rounds
 alternate the jobs, because the same work drifts by ~10% over minutes on a shared machine.
+What randomising itself adds, drawing a world and changing a loaded robot's dynamics, is
+timed apart: CPU per PyBullet load of the kept robots, fixed against drawn.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ import time
 from pathlib import Path
 
 from morphid.schemas.generation import GenerateSpec, plan_shards
-from morphid.schemas.world import DynamicsRanges
-from morphid.workers.tasks import SampledShard, rollout_shard, sample_shard
+from morphid.schemas.world import DynamicsRanges, robot_dynamics
+from morphid.workers.sim import PhysicsSession
+from morphid.workers.tasks import SampledShard, rollout_shard, sample_shard, worker_session
 
 RANGES = DynamicsRanges(
     ground_friction={"low": 0.6, "high": 1.5},
@@ -45,6 +48,22 @@ def run_job(spec: GenerateSpec, root: Path, sampled: list[SampledShard] | None =
         "aborted_trials": sum(row.aborted_trials for r in results for row in r.robots),
         "dropped": sum(r.dropped_for_falls for r in results),
     }
+
+
+LOADS_PER_ROBOT = 20
+
+
+def load_cost(session: PhysicsSession, sampled: list[SampledShard], seed: int) -> dict[str, float]:
+    """CPU ms per load of the sampled robots, in the fixed world and in drawn ones."""
+    robots = [(shard.plan.index, draw, result.code) for shard in sampled for draw, result in shard.robots]
+    cost = {}
+    for name, ranges in (("fixed", None), ("randomised", RANGES)):
+        start = time.process_time()
+        for _ in range(LOADS_PER_ROBOT):
+            for stream, draw, code in robots:
+                session.load(code, robot_dynamics(ranges, seed, stream, draw))
+        cost[name] = (time.process_time() - start) / (LOADS_PER_ROBOT * len(robots)) * 1e3
+    return cost
 
 
 def main() -> None:
@@ -84,6 +103,8 @@ def main() -> None:
     for suffix in ("", ", fixed job's robots"):
         ratio = totals[f"randomised{suffix}"]["cpu_s"] / totals[f"fixed{suffix}"]["cpu_s"]
         print(f"randomised / fixed CPU per kept robot{suffix}: {ratio:.3f}")
+    loads = load_cost(worker_session(), sampled, args.seed)
+    print(f"CPU per robot load: fixed {loads['fixed']:.2f} ms, drawn world {loads['randomised']:.2f} ms")
 
 
 if __name__ == "__main__":
