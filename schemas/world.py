@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from morphid.schemas.constants import NUM_JOINTS, NUM_LEGS, PHYSICS_STEPS_PER_SUBSTEP, TIME_STEP_S
 from morphid.schemas.noise import NoiseModel, add_noise
+from morphid.schemas.seeding import Purpose, rng_for
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -82,8 +83,14 @@ class FactorRange(BaseModel):
     @classmethod
     def parse(cls, text: str) -> FactorRange:
         """'0.6:1.5' or one number ('0.8': fixed), the CLI's form."""
+        return cls(**cls.parse_fields(text))
+
+    @staticmethod
+    def parse_fields(text: str) -> dict[str, float]:
+        """The CLI's form as the fields, unchecked (ValueError when not numbers), for a spec
+        that validates them where it can name the field they set."""
         low, _, high = text.partition(":")
-        return cls(low=float(low), high=float(high or low))
+        return {"low": float(low), "high": float(high or low)}
 
     @property
     def is_fixed_nominal(self) -> bool:
@@ -120,6 +127,15 @@ class DynamicsRanges(BaseModel):
             motor_force=float(uniform(self.motor_force)),
             motor_speed=float(uniform(self.motor_speed)),
         )
+
+
+def robot_dynamics(ranges: DynamicsRanges | None, seed: int, stream: int, draw: int) -> Dynamics:
+    """The world of the robot drawn at (stream, draw) of a job: from its own generator
+    rng_for(seed, WORLD, stream, draw), so the filter, the babbling and a retried task all
+    meet the same world wherever they run. No ranges: the spec's fixed world."""
+    if ranges is None:
+        return NOMINAL
+    return ranges.draw(rng_for(seed, Purpose.WORLD, stream, draw))
 
 
 class SensorModel(BaseModel):
