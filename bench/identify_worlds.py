@@ -196,8 +196,13 @@ def jobs(robots: int, seed: int, classes: list[str], settings: IdentifySettings)
 
 def run(robots: int, seed: int, classes: list[str], settings: IdentifySettings, workers: int) -> list[dict]:
     """Rows of every robot in every class, robots spread over `workers` processes."""
+    out: list[dict] = []
     with Pool(workers) as pool:
-        return [row for rows in pool.imap(run_robot, jobs(robots, seed, classes, settings)) for row in rows]
+        for done, rows in enumerate(pool.imap(run_robot, jobs(robots, seed, classes, settings)), 1):
+            out += rows
+            wrong = sum(r["certified"] and not r["exact"] for r in out if not r["fell"])
+            print(f"  {done}/{robots} robots, {len(out)} answers, {wrong} certified and wrong", flush=True)
+    return out
 
 
 def summary(rows: list[dict], name: str) -> dict:

@@ -14,8 +14,12 @@ import time
 from pathlib import Path
 
 import uvicorn
+from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_layout import DatasetLayout
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel
 from morphid.schemas.training import TrainingOptions
+from morphid.schemas.world import Dynamics, SensorModel
 from morphid.services.app import create_app
 from morphid.services.client import Client
 from morphid.services.console import progress_bar, wait_with_bar
@@ -23,6 +27,9 @@ from morphid.services.recordings import recording_json, robot_trials
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.registry import ModelRegistry
+from morphid.workers.babbling import babble_in_world
+from morphid.workers.posture import RestPosture
+from morphid.workers.sim import PhysicsSession
 
 SHOWN_ROBOTS = 8
 DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
@@ -41,8 +48,19 @@ DEMO_TRAINING = TrainingOptions(
 TABLE_LEGEND = """  right: how many of the code's 16 integers (4 legs x face and 3 joint codes) match the true code's
   conf.: the classifier's confidence, its probability that the whole code is right (the product of its 7
          heads' probabilities: near 0 says it is guessing, even where some values are right)
-  certified: a physics replay of identify's answer reproduces the recording and the next-best codes' do not
+  certified: identify's answer fits the recording as the world model says the true code must, and its
+             geometry rules out every other code by a wide margin
   s: identify's seconds for the robot"""
+# The robot of a user: not the simulator's friction and motors, and a camera 90 ms late.
+CHANGED_WORLD = Dynamics(ground_friction=0.6, foot_friction=0.6, motor_force=0.7, motor_speed=0.8)
+CAMERA = NoiseModel.camera_and_encoders()
+WORLDS = {
+    "the simulator's world, camera noise": (Dynamics(), SensorModel(noise=CAMERA)),
+    "friction x0.6, motors 70% force / 80% speed, camera 90 ms late": (
+        CHANGED_WORLD,
+        SensorModel(noise=CAMERA, pose_delay_s=0.09),
+    ),
+}
 
 
 class EmbeddedServer:
@@ -135,9 +153,54 @@ def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[
         )
     print(
         f"  whole robot right: classifier {totals['classifier']}/{len(codes)}, identify {totals['identify']}/{len(codes)} "
-        f"({totals['certified']} certified by replay)"
+        f"({totals['certified']} certified)"
     )
     print(TABLE_LEGEND)
+
+
+def _rest_posture(dataset: Dataset, code: str) -> RestPosture:
+    robots = dataset.robots()
+    row = robots.slice(robots.column("code").to_pylist().index(code), 1).to_pylist()[0]
+    return RestPosture(
+        tuple(row["rest_posture"]), tuple(row["rest_base_position"]), tuple(row["rest_base_orientation"])
+    )
+
+
+def _changed_world(client: Client, dataset: Dataset, code: str, seed: int) -> None:
+    """One held-out robot babbled in the simulator's world and in a user's (WORLDS), each
+    identified as a user with a tracking camera would ask: its noise given, nothing else."""
+    print(f"\nheld-out robot {code} babbled one trial in two worlds, identified with the camera noise given")
+    print(f"  {'world':<64} {'identify':<40} {'right':>5} {'certified':>9} {'offset ms':>9} {'s':>5}")
+    with PhysicsSession() as session:
+        for name, (dynamics, sensors) in WORLDS.items():
+            recording = babble_in_world(
+                session,
+                RobotCode.parse(code),
+                _rest_posture(dataset, code),
+                BabblingSettings(trials=1),
+                seed,
+                (0, 0),
+                dynamics,
+                sensors,
+            )
+            if recording.truth.dropped:
+                print(f"  {name:<64} kept falling in this world")
+                continue
+            seen, truth = recording.observed[0], recording.truth.trials[0]
+            body = recording_json(
+                {
+                    "targets": truth.targets[None],
+                    "base_position": seen.base_position[None],
+                    "base_orientation": seen.base_orientation[None],
+                    "joint_positions": seen.joint_positions[None],
+                }
+            )
+            found = client.post("/v1/identify", {**body, "noise": CAMERA.model_dump()})
+            certified = "+".join(found["evidence"]) if found["certified"] else f"no ({found['stopped']})"
+            print(
+                f"  {name:<64} {found['code']:<40} {_values_right(code, found['code']):>2}/16 {certified:>9} "
+                f"{1000 * found['time_offset_s']:>9.0f} {found['seconds']:>5.1f}"
+            )
 
 
 def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
@@ -179,6 +242,7 @@ def run_demo(home: Path, robots: int, epochs: int, seed: int) -> None:
         dataset = Dataset.open(settings.datasets_dir / result["dataset_id"])
         held_out = sorted(model.split().test)
         _compare_held_out(client, dataset, model.name, held_out[:SHOWN_ROBOTS])
+        _changed_world(client, dataset, held_out[0], seed)
         render = home / "demo" / "robot.png"
         render.parent.mkdir(parents=True, exist_ok=True)
         render.write_bytes(client.download(f"/v1/robots/{held_out[0]}/image.png"))

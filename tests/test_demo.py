@@ -10,4 +10,7 @@ def test_demo_runs_every_stage_and_prints_both_identifiers(tmp_path, capsys):
     assert "training robots" in out and "held-out robots" in out
     assert "the classifier (stats-demo) beside identify (no model)" in out
     assert "whole robot right: classifier" in out and "identify 1/1" in out
+    assert "babbled one trial in two worlds" in out and "camera 90 ms late" in out
+    changed = next(line for line in out.splitlines() if "camera 90 ms late" in line)
+    assert "kept falling" in changed or "16/16" in changed  # identified exactly in the changed world
     assert (tmp_path / "home" / "demo" / "robot.png").stat().st_size > 1000

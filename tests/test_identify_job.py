@@ -27,7 +27,10 @@ def dataset_id(client):
 
 
 def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id):
-    final = client.wait(client.submit({"kind": "identify", "dataset_id": dataset_id})["id"], timeout_s=300, poll_s=0.5)
+    """One gait cycle a robot is little geometry to certify from; the dataset comes from the
+    simulator's own world, so the job says so and a replay may certify too."""
+    spec = {"kind": "identify", "dataset_id": dataset_id, "identify": {"dynamics": "simulator"}}
+    final = client.wait(client.submit(spec)["id"], timeout_s=300, poll_s=0.5)
     assert final["state"] == "succeeded", final
     assert final["progress"]["robots_done"] == final["progress"]["robots_total"] == 2
     assert final["progress"]["shards_done"] == final["progress"]["shards_total"] == 2  # one per dataset shard
@@ -36,7 +39,7 @@ def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id)
     table = pq.read_table(server.home / result["results"]).to_pandas()
     assert len(table) == 2 and list(table.robot_index) == [0, 1]
     assert (table.identified_code == table.code).all() and table.certified.all() and table.correct.all()
-    assert (table.stopped == "certified").all() and all(list(e) == ["geometry"] for e in table.evidence)
+    assert (table.stopped == "certified").all() and all("replay" in e for e in table.evidence)
     legs = json.loads(table.legs_top5[0])
     assert len(legs) == 2 and all(len(leg) == 5 for leg in legs)
     metrics = result["metrics"]

@@ -26,7 +26,7 @@ from morphid.workers.contact_scoring import base_z_rows, robot_heights
 from morphid.workers.replay import Trial
 from scipy import stats
 
-SUPPORT_RMS_LIMIT = 2.0  # noise stds; the true code's two lowest legs, measured (bench/identify.py)
+SUPPORT_RMS_LIMIT = 1.6  # noise stds: above 99.6% of 1,002 true answers, below a wrong one (bench/identify.py)
 BELOW_STDS = 4.0  # a leg deeper than this under the ground goes through it
 BELOW_FRACTION_LIMIT = 0.02  # of leg-frames
 SUPPORT_LEGS = 2  # the legs a standing robot has on the ground in every frame, at least

@@ -16,10 +16,12 @@ then the offsets that put the stance frames at the ground, linearised in the joi
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from morphid.schemas.constants import NUM_JOINT_CODES
 from morphid.schemas.morphology import LegCode
 from morphid.workers.contact_scoring import (
     STANCE_WEIGHT,
@@ -40,6 +42,16 @@ class Refit:
     nll: float  # profile negative log-likelihood: the fitted heights' plus the offsets' prior
     ground_m: float
     offsets_rad: np.ndarray  # (2, 3): the right leg's three joints, then its mirror leg's
+
+
+def neighbours(leg: LegCode) -> list[LegCode]:
+    """The 26 codes on the same face whose three joints are each at most one step away."""
+    steps = itertools.product((-1, 0, 1), repeat=3)
+    return [
+        LegCode(leg.face, *((c + d) % NUM_JOINT_CODES for c, d in zip(leg.joints, step)))
+        for step in steps
+        if step != (0, 0, 0)
+    ]
 
 
 def _leg_block(z_rows: np.ndarray, angles: np.ndarray, leg: LegCode) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,7 @@ from morphid.workers.contact_scoring import (
     right_leg_heights,
     score_heights,
 )
-from morphid.workers.encoder_offsets import REFIT_PER_LEG, refit
+from morphid.workers.encoder_offsets import REFIT_PER_LEG, neighbours, refit
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sim import PhysicsSession
 from morphid.workers.time_alignment import coarse_offset, refine_offset
@@ -228,7 +228,10 @@ def ranking_noise_m(settings: IdentifySettings) -> float:
 
 def _candidates(trials: list[Trial], settings: IdentifySettings) -> tuple[list[LegCandidate], list[LegCandidate]]:
     """Each right leg's best candidates; with encoder offsets declared, the grid's best
-    REFIT_PER_LEG refitted with offsets of their own and ranked by that."""
+    REFIT_PER_LEG and every neighbour of the best of them refitted with offsets of their
+    own and ranked by that. The neighbours are where offsets make codes alike (a mount
+    turned one step and a twist turned back one step read the same within a degree or
+    two): a margin over a set that leaves them out certified such a wrong neighbour."""
     ground, spread = settings.ground_height_m, settings.encoder_offset_std_rad
     scores = leg_scores(trials, ranking_noise_m(settings), ground)
     if spread == 0.0:
@@ -238,13 +241,16 @@ def _candidates(trials: list[Trial], settings: IdentifySettings) -> tuple[list[L
     joints = [t.joint_positions for t in trials]
     legs = []
     for leg, leg_scores_ in enumerate(scores):
-        fitted = [
-            (c.leg, refit(z_rows, joints, leg, c.leg, sigma, ground, spread, settings.pose_drift_m))
-            for c in best_candidates(leg_scores_, REFIT_PER_LEG)
-        ]
-        legs.append(
-            sorted((LegCandidate(code, r.nll, r.ground_m, r.offsets_rad) for code, r in fitted), key=lambda c: c.score)
-        )
+
+        def fitted(code: LegCode, leg: int = leg) -> LegCandidate:
+            r = refit(z_rows, joints, leg, code, sigma, ground, spread, settings.pose_drift_m)
+            return LegCandidate(code, r.nll, r.ground_m, r.offsets_rad)
+
+        ranked = [fitted(c.leg) for c in best_candidates(leg_scores_, REFIT_PER_LEG)]
+        best = min(ranked, key=lambda c: c.score).leg
+        done = {c.leg for c in ranked}
+        ranked += [fitted(code) for code in neighbours(best) if code not in done]
+        legs.append(sorted(ranked, key=lambda c: c.score))
     return legs[0], legs[1]
 
 

@@ -274,15 +274,18 @@ function candidates(leg, k) {
 }
 
 function identifyAnswer(answer, trueCode) {
-  const verdict = answer.certified ? el("span", { class: "yes" }, "certified")
+  const verdict = answer.certified ? el("span", { class: "yes" }, `certified by ${answer.evidence.join(" and ")}`)
     : el("span", { class: "no" }, `not certified: ${answer.stopped.replaceAll("_", " ")}`);
+  const replay = answer.replay_error === null ? ""
+    : `; replay error ${answer.replay_error.toFixed(2)} (threshold ${answer.threshold.toFixed(2)}, ${answer.replays} replays)`;
   return el("div", { class: "answer", id: "identify-answer" },
     el("h3", {}, "identify (no model)"),
     el("div", { class: "code", id: "identified-code" }, answer.code),
     trueCode ? el("div", {}, trueCode === answer.code ? el("span", { class: "yes" }, "the dataset's code")
       : el("span", { class: "no" }, `the dataset says ${trueCode}`)) : null,
-    el("p", {}, verdict, ` (replay error ${answer.replay_error.toFixed(2)}, threshold ${answer.threshold.toFixed(2)};`,
-      ` ${answer.replays} replays, ${answer.trials} trials, ${answer.seconds.toFixed(1)} CPU s)`),
+    el("p", {}, verdict, ` (margin ${answer.margin_nats.toFixed(0)} nats, support ${answer.support_rms.toFixed(2)} noise stds,`,
+      ` camera ${(1000 * answer.time_offset_s).toFixed(0)} ms late${replay}; ${answer.trials} trials,`,
+      ` ${answer.seconds.toFixed(1)} CPU s)`),
     render(answer.code),
     answer.legs.map(candidates));
 }
