@@ -127,7 +127,13 @@ class LSTMEncoder(nn.Module):
         self.out_features = width
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        _, (hidden, _) = self.lstm(x)
+        """On a CPU the recurrence runs in fp32 even under bf16 autocast: oneDNN has no bf16
+        LSTM primitive on every CPU ("could not create a primitive descriptor" on some)."""
+        if x.device.type == "cpu":
+            with torch.autocast("cpu", enabled=False):
+                _, (hidden, _) = self.lstm(x.float())
+        else:
+            _, (hidden, _) = self.lstm(x)
         return hidden[-1]
 
 

@@ -6,8 +6,9 @@ candidate ahead of the true one now and then. The offsets belong to the robot, b
 candidate explains the recording with offsets of its own, so a fair comparison fits them
 per candidate: the profile likelihood, the stance/swing likelihood at the best offsets
 plus their Gaussian prior (the declared spread). Three parameters for each of 10,368
-candidates is too much for the grid, so the grid ranks with the offsets ignored and its
-best REFIT_PER_LEG candidates of each leg are refitted.
+candidates is too much for the grid, so the grid ranks with the offsets counted as noise
+and its best REFIT_PER_LEG candidates of each leg, with the neighbours of the best, are
+refitted.
 
 The fit is the mixture's EM: each frame's stance responsibility at the current offsets,
 then the offsets that put the stance frames at the ground, linearised in the joint angles
