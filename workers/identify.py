@@ -285,13 +285,6 @@ def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> Kinemat
     return KinematicSearch(aligned, legs, fine)
 
 
-def kinematic_candidates(
-    trials: list[Trial], settings: IdentifySettings
-) -> tuple[list[LegCandidate], list[LegCandidate]]:
-    """The kinematic stage: each right leg's COMBINED_PER_LEG best candidates."""
-    return kinematic_search(trials, settings).legs
-
-
 def identify(
     session: PhysicsSession,
     trials: list[Trial],
