@@ -24,6 +24,7 @@ from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.schemas.noise import NoiseModel
 from morphid.workers.kinematics import joint1_origin, leg_frames, mount_transform, twist_origin
 from morphid.workers.leg_shapes import LEG_LINKS, LEG_SHAPES, lowest_height
+from morphid.workers.replay import Trial
 from scipy import special
 
 CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)  # a right leg's candidates
@@ -192,3 +193,15 @@ def right_leg_height(z_rows: np.ndarray, joints: np.ndarray, leg: int, code: Leg
             leg_height(z_rows, joints[:, 3 * mirror : 3 * mirror + 3], code.mirrored()),
         ]
     )
+
+
+def leg_scores(trials: list[Trial], sigma_m: float, ground_m: float | None) -> tuple[LegScores, LegScores]:
+    """The kinematic stage for legs 1 and 2, each pooled with its mirror and every trial."""
+    z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
+    scores = []
+    for leg in (0, 1):
+        heights = np.concatenate(
+            [right_leg_heights(z, t.joint_positions, leg).reshape(-1, *CODE_SHAPE) for z, t in zip(z_rows, trials)]
+        )
+        scores.append(score_heights(heights, sigma_m, ground_m))
+    return scores[0], scores[1]

@@ -30,14 +30,7 @@ from morphid.schemas.constants import NUM_JOINTS, RIGHT_FACES
 from morphid.schemas.identify import IdentifyResponse, IdentifySettings, LegCandidateOut
 from morphid.schemas.morphology import LEG_PAIRS, LegCode, RobotCode
 from morphid.workers.consistency import Consistency, check
-from morphid.workers.contact_scoring import (
-    CODE_SHAPE,
-    LegScores,
-    base_z_rows,
-    height_noise_m,
-    right_leg_heights,
-    score_heights,
-)
+from morphid.workers.contact_scoring import CODE_SHAPE, LegScores, base_z_rows, height_noise_m, leg_scores
 from morphid.workers.encoder_offsets import REFIT_PER_LEG, neighbours, refit
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sim import PhysicsSession
@@ -145,18 +138,6 @@ class Identification:
             replay_s=self.replay_s,
             model=model,
         )
-
-
-def leg_scores(trials: list[Trial], sigma_m: float, ground_m: float | None) -> tuple[LegScores, LegScores]:
-    """The kinematic stage for legs 1 and 2, each pooled with its mirror and every trial."""
-    z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
-    scores = []
-    for leg in (0, 1):
-        heights = np.concatenate(
-            [right_leg_heights(z, t.joint_positions, leg).reshape(-1, *CODE_SHAPE) for z, t in zip(z_rows, trials)]
-        )
-        scores.append(score_heights(heights, sigma_m, ground_m))
-    return scores[0], scores[1]
 
 
 def best_candidates(scores: LegScores, count: int) -> list[LegCandidate]:

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import SUBSTEP_S
-from morphid.workers.contact_scoring import CODE_SHAPE, base_z_rows, right_leg_height, right_leg_heights, score_heights
+from morphid.workers.contact_scoring import base_z_rows, leg_scores, right_leg_height, score_heights
 from morphid.workers.replay import Trial
 
 COARSE_STEP_S = SUBSTEP_S / 2
@@ -50,25 +50,18 @@ def _frames(trials: list[Trial], limit_s: float) -> list[int]:
     return [len(t.base_position) - math.ceil(limit_s / SUBSTEP_S) for t in trials]
 
 
+def _rows(trial: Trial, rows: slice) -> Trial:
+    return Trial(trial.targets, trial.base_position[rows], trial.base_orientation[rows], trial.joint_positions[rows])
+
+
 def coarse_offset(trials: list[Trial], sigma: float, ground_m: float | None, limit_s: float) -> float:
     """The offset in [-limit_s, limit_s] whose aligned frames the best legs fit best."""
     offsets = _grid(0.0, limit_s, COARSE_STEP_S, limit_s)
     keep = _frames(trials, limit_s)
     costs = []
     for offset in offsets:
-        aligned = [t.aligned(offset) for t in trials]
-        rows = [slice(0, n, max(1, n // COARSE_FRAMES)) for n in keep]
-        z_rows = [base_z_rows(t.base_position[r], t.base_orientation[r]) for t, r in zip(aligned, rows)]
-        cost = 0.0
-        for leg in (0, 1):
-            heights = np.concatenate(
-                [
-                    right_leg_heights(z, t.joint_positions[r], leg).reshape(-1, *CODE_SHAPE)
-                    for z, t, r in zip(z_rows, aligned, rows)
-                ]
-            )
-            cost += float(score_heights(heights, sigma, ground_m).nll.min())
-        costs.append(cost)
+        strided = [_rows(t.aligned(offset), slice(0, n, max(1, n // COARSE_FRAMES))) for t, n in zip(trials, keep)]
+        costs.append(sum(float(s.nll.min()) for s in leg_scores(strided, sigma, ground_m)))
     return _vertex(offsets, np.array(costs))
 
 
