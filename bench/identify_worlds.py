@@ -176,6 +176,7 @@ def run_robot(job: Job) -> list[dict]:
                     "support_rms": result.consistency.support_rms,
                     "below_fraction": result.consistency.below_fraction,
                     "offsets_chi2": result.consistency.offsets_chi2,
+                    "tilt_nats": result.consistency.tilt_nats,
                     "delay_s": sensors.pose_delay_s,
                     "offset_s": result.time_offset_s,
                     "seconds": result.seconds,

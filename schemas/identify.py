@@ -123,6 +123,10 @@ class IdentifyResponse(BaseModel):
         description="RMS of the robot's lowest point from the ground over the frames, in height-noise stds"
     )
     below_fraction: float = Field(description="share of leg-frames deeper under the ground than the noise explains")
+    tilt_nats: float = Field(
+        description="how much better the recording fits in a tilted frame (the camera's frame turned about a "
+        "horizontal axis, which the model does not cover), nats"
+    )
     replay_error: float | None = Field(
         None, description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad); with dynamics 'simulator'"
     )

@@ -50,6 +50,7 @@ RESULTS_SCHEMA = pa.schema(
         pa.field("time_offset_s", pa.float64(), nullable=False),  # the pose stream's lateness, estimated or given
         pa.field("margin_nats", pa.float64(), nullable=False),
         pa.field("support_rms", pa.float64(), nullable=False),
+        pa.field("tilt_nats", pa.float64(), nullable=False),  # a tilted camera frame's gain: inconsistent above 15
         pa.field("replay_error", pa.float64()),  # null unless the settings' dynamics are the simulator's
         pa.field("threshold", pa.float64()),
         pa.field("replays", pa.int32(), nullable=False),
@@ -196,6 +197,7 @@ def identify_shard(
                 "time_offset_s": result.time_offset_s,
                 "margin_nats": result.margin_nats,
                 "support_rms": result.consistency.support_rms,
+                "tilt_nats": result.consistency.tilt_nats,
                 "replay_error": result.replay_error,
                 "threshold": result.threshold,
                 "replays": result.replays,

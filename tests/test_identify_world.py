@@ -3,6 +3,7 @@ friction and motors with the camera late, encoder offsets, and departures the wo
 model does not cover, which must be refused rather than certified."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.noise import NoiseModel
 from morphid.schemas.world import SUBSTEP_S, Dynamics, SensorModel
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.consistency import OFFSETS_CHI2_LIMIT, Consistency
+from morphid.workers.consistency import OFFSETS_CHI2_LIMIT, SUPPORT_RMS_LIMIT, TILT_NATS_LIMIT, Consistency
 from morphid.workers.identify import identify
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
@@ -111,7 +112,27 @@ def test_a_camera_that_jumps_is_refused_even_when_the_answer_is_right(session, r
     assert not result.certified and result.stopped == "inconsistent"
 
 
-def test_offsets_beyond_their_declared_spread_are_inconsistent():
-    fitting = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1)
-    bending = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT + 1)
-    assert fitting.consistent and not bending.consistent
+def test_a_slope_the_offsets_can_follow_is_refused_by_the_tilt_test(session, robot):
+    """The failing case first: a frame tilted 1 deg with 1 deg encoder offsets declared.
+    The offsets bend the answer's legs to the slope within their spread and its support
+    looks fine, so those checks alone would let it through; the tilt test refuses it."""
+    trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
+    settings = IdentifySettings(noise=CAMERA, encoder_offset_std_rad=math.radians(1.0), pose_drift_m=0.01)
+    level = identify(session, [trial], settings)
+    result = identify(session, [_tilted(trial, 1.0)], settings)
+    assert level.certified and level.consistency.tilt_nats < TILT_NATS_LIMIT
+    fitted = result.consistency
+    assert fitted.offsets_chi2 <= OFFSETS_CHI2_LIMIT and fitted.support_rms <= SUPPORT_RMS_LIMIT
+    assert fitted.tilt_nats > TILT_NATS_LIMIT
+    assert not result.certified and result.stopped == "inconsistent"
+
+
+def test_each_statistic_beyond_its_limit_is_inconsistent():
+    fitting = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1, tilt_nats=1.0)
+    assert fitting.consistent
+    for departure in (
+        {"offsets_chi2": OFFSETS_CHI2_LIMIT + 1},
+        {"tilt_nats": TILT_NATS_LIMIT + 1},
+        {"support_rms": SUPPORT_RMS_LIMIT + 0.1},
+    ):
+        assert not replace(fitting, **departure).consistent, departure

@@ -31,6 +31,7 @@ BELOW_STDS = 4.0  # a leg deeper than this under the ground goes through it
 BELOW_FRACTION_LIMIT = 0.02  # of leg-frames
 SUPPORT_LEGS = 2  # the legs a standing robot has on the ground in every frame, at least
 OFFSETS_CHI2_LIMIT = float(stats.chi2.ppf(0.999, 12))  # the fitted encoder offsets over their declared spread
+TILT_NATS_LIMIT = 15.0  # a tilted frame's gain: true answers <= 6.4 (55 recordings), frames tilted 3 deg >= 21.5
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class Consistency:
     support_rms: float  # RMS over frames of the two lowest legs less the ground, noise stds
     below_fraction: float  # of leg-frames more than BELOW_STDS under the ground
     offsets_chi2: float  # sum of the squared fitted encoder offsets in units of their declared spread; 0: none
+    tilt_nats: float  # how much better a tilted frame fits (frame_tilt)
 
     @property
     def consistent(self) -> bool:
@@ -45,6 +47,7 @@ class Consistency:
             self.support_rms <= SUPPORT_RMS_LIMIT
             and self.below_fraction <= BELOW_FRACTION_LIMIT
             and self.offsets_chi2 <= OFFSETS_CHI2_LIMIT
+            and self.tilt_nats <= TILT_NATS_LIMIT
         )
 
 
@@ -61,12 +64,19 @@ def _ground_line(lowest: np.ndarray, ground_m: float, drift_m: float) -> np.ndar
 
 
 def check(
-    trials: list[Trial], code: RobotCode, sigma_m: float, ground_m: float, drift_m: float, offsets_chi2: float = 0.0
+    trials: list[Trial],
+    code: RobotCode,
+    sigma_m: float,
+    ground_m: float,
+    drift_m: float,
+    offsets_chi2: float = 0.0,
+    tilt_nats: float = 0.0,
 ) -> Consistency:
     """The answer's support and penetration statistics over every frame of every trial
-    (the trials with its fitted encoder offsets taken out, whose size is offsets_chi2).
-    Offsets far beyond the declared spread are the answer bending to a departure the
-    model does not cover (a tilted camera frame reads like 3 deg offsets), not encoders."""
+    (the trials with its fitted encoder offsets taken out, whose size is offsets_chi2),
+    beside its frame_tilt test. Offsets far beyond the declared spread are the answer
+    bending to a departure the model does not cover, not encoders; a slope the offsets
+    can follow within their spread shows in the tilt test."""
     support, below = [], []
     for trial in trials:
         heights = robot_heights(
@@ -81,4 +91,5 @@ def check(
         support_rms=float(math.sqrt(np.mean(residuals**2))),
         below_fraction=float(np.concatenate(below).mean()),
         offsets_chi2=offsets_chi2,
+        tilt_nats=tilt_nats,
     )

@@ -34,6 +34,8 @@ ORIENTATION_LEVER_M = 0.3  # distance from the body centre at which a tilt error
 JOINT_LEVER_M = 0.2  # distance from a joint at which its angle error moves the foot
 SWING_RANGE_M = 0.15  # heights a leg in the air spreads over
 STANCE_WEIGHT = 0.5  # prior share of frames a leg stands
+NLL_TABLE_SPAN_STDS = 40.0  # the mixture's table covers heights this many noise stds either side of the ground
+NLL_TABLE_STEP_STDS = 1 / 128
 GROUND_FRACTION = 0.2  # an unknown ground is the median of a candidate's lowest fifth of frames
 _MIRROR_CODE = (NUM_JOINT_CODES - np.arange(NUM_JOINT_CODES)) % NUM_JOINT_CODES
 
@@ -47,13 +49,23 @@ class LegScores:
     ground_m: np.ndarray  # (6, 12, 12, 12)
 
 
-def base_z_rows(base_position: np.ndarray, base_orientation: np.ndarray) -> np.ndarray:
-    """(T, 4) third rows of the base's world transform from positions (T, 3) and
+def base_rows(base_position: np.ndarray, base_orientation: np.ndarray) -> np.ndarray:
+    """(3, T, 4) the three rows of the base's world transform from positions (T, 3) and
     quaternions (T, 4) x y z w."""
     q = np.asarray(base_orientation, np.float64)
     x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
-    rows = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), np.asarray(base_position)[..., 2]]
-    return np.stack(rows, axis=-1).astype(np.float32)
+    p = np.asarray(base_position)
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), p[..., 0]],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), p[..., 1]],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), p[..., 2]],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows]).astype(np.float32)
+
+
+def base_z_rows(base_position: np.ndarray, base_orientation: np.ndarray) -> np.ndarray:
+    """(T, 4) third rows of the base's world transform: all a height needs."""
+    return base_rows(base_position, base_orientation)[2]
 
 
 @functools.cache
@@ -122,16 +134,46 @@ def height_noise_m(noise: NoiseModel, encoder_offset_std_rad: float = 0.0) -> fl
     )
 
 
+def _mixture_logs(u: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """log densities of a height u noise stds above the ground: stance, swing."""
+    log_stance = math.log(STANCE_WEIGHT / (sigma * math.sqrt(2 * math.pi))) - 0.5 * u * u
+    return log_stance, math.log((1 - STANCE_WEIGHT) / SWING_RANGE_M) + special.log_ndtr(u)
+
+
+def stance_responsibility(u: np.ndarray, sigma: float) -> np.ndarray:
+    """Each height's posterior probability of being a stance frame."""
+    log_stance, log_swing = _mixture_logs(u, sigma)
+    return np.exp(log_stance - np.logaddexp(log_stance, log_swing))
+
+
+@functools.cache
+def _mixture_table(sigma: float) -> np.ndarray:
+    """The mixture's -log less its Gaussian growth under the ground, 0.5 min(u, 0)^2, on a
+    grid of u: what is left is bounded and smooth, so linear interpolation holds it within
+    float32 rounding (3e-4 nats a frame), and it is constant past NLL_TABLE_SPAN_STDS
+    either side."""
+    u = np.arange(-NLL_TABLE_SPAN_STDS, NLL_TABLE_SPAN_STDS + NLL_TABLE_STEP_STDS, NLL_TABLE_STEP_STDS)
+    return (-np.logaddexp(*_mixture_logs(u, sigma)) - 0.5 * np.minimum(u, 0.0) ** 2).astype(np.float32)
+
+
 def height_nll(heights: np.ndarray, ground: np.ndarray | float, sigma: float) -> np.ndarray:
     """Summed over frames (axis 0): -log of the stance/swing mixture of each height.
 
     Stance: N(ground, sigma). Swing: uniform over SWING_RANGE_M above the ground, seen
-    through the same noise, so a frame below the ground costs its Gaussian tail.
+    through the same noise, so a frame below the ground costs its Gaussian tail. Read
+    from a table (_mixture_table): the log of the normal CDF, element by element, was
+    most of identify's CPU.
     """
+    table = _mixture_table(float(sigma))
     u = (heights - ground) * np.float32(1.0 / sigma)
-    log_stance = np.float32(math.log(STANCE_WEIGHT / (sigma * math.sqrt(2 * math.pi)))) - np.float32(0.5) * u * u
-    log_swing = np.float32(math.log((1 - STANCE_WEIGHT) / SWING_RANGE_M)) + special.log_ndtr(u)
-    return -np.logaddexp(log_stance, log_swing).sum(axis=0, dtype=np.float64)
+    position = (np.clip(u, -NLL_TABLE_SPAN_STDS, NLL_TABLE_SPAN_STDS) + np.float32(NLL_TABLE_SPAN_STDS)) * np.float32(
+        1.0 / NLL_TABLE_STEP_STDS
+    )
+    index = np.minimum(position.astype(np.int32), len(table) - 2)
+    low = table[index]
+    below = np.minimum(u, np.float32(0.0))
+    value = low + (position - index) * (table[index + 1] - low) + np.float32(0.5) * below * below
+    return value.sum(axis=0, dtype=np.float64)
 
 
 def fitted_ground(heights: np.ndarray) -> np.ndarray:

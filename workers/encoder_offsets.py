@@ -7,8 +7,8 @@ candidate explains the recording with offsets of its own, so a fair comparison f
 per candidate: the profile likelihood, the stance/swing likelihood at the best offsets
 plus their Gaussian prior (the declared spread). Three parameters for each of 10,368
 candidates is too much for the grid, so the grid ranks with the offsets counted as noise
-and its best REFIT_PER_LEG candidates of each leg, with the neighbours of the best, are
-refitted.
+and the candidates it ranks near the best of each leg, with the neighbours of the best,
+are refitted.
 
 The fit is the mixture's EM: each frame's stance responsibility at the current offsets,
 then the offsets that put the stance frames at the ground, linearised in the joint angles
@@ -18,31 +18,36 @@ then the offsets that put the stance frames at the ground, linearised in the joi
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import NUM_JOINT_CODES
 from morphid.schemas.morphology import LegCode
-from morphid.workers.contact_scoring import (
-    STANCE_WEIGHT,
-    SWING_RANGE_M,
-    fitted_ground,
-    height_nll,
-    leg_height,
-)
-from scipy import special
+from morphid.workers.contact_scoring import fitted_ground, height_nll, leg_height, stance_responsibility
 
-REFIT_PER_LEG = 12
+REFIT_MIN_PER_LEG = 12  # the grid's best this many of each leg are always refitted ...
+REFIT_GAP_NATS_PER_FRAME = 1.0  # ... and every one within this (times the frames) of the grid's best ...
+REFIT_MAX_PER_LEG = 96  # ... up to this many; true legs trailed by up to 105 nats in 161 frames (bench/identify.py)
 EM_ROUNDS = 3
 JACOBIAN_STEP_RAD = 1e-3
 
 
 @dataclass(frozen=True)
+class Side:
+    """One leg over every frame: its heights and their derivatives by its own three
+    encoder offsets and by the parameters every side of a fit shares (drift, a tilt)."""
+
+    heights: np.ndarray  # (F,) m
+    own: np.ndarray  # (F, 3) m/rad
+    shared: np.ndarray  # (F, k)
+
+
+@dataclass(frozen=True)
 class Refit:
-    nll: float  # profile negative log-likelihood: the fitted heights' plus the offsets' prior
+    nll: float  # profile negative log-likelihood: the fitted heights' plus the parameters' prior
     ground_m: float
-    offsets_rad: np.ndarray  # (2, 3): the right leg's three joints, then its mirror leg's
+    offsets_rad: np.ndarray  # (sides, 3): for a right leg's candidate, the leg's, then its mirror leg's
+    shared: np.ndarray  # (k,) the shared parameters
 
 
 def neighbours(leg: LegCode) -> list[LegCode]:
@@ -56,20 +61,52 @@ def neighbours(leg: LegCode) -> list[LegCode]:
 
 
 def _leg_block(z_rows: np.ndarray, angles: np.ndarray, leg: LegCode) -> tuple[np.ndarray, np.ndarray]:
-    """(T,) heights and (T, 3) their derivatives by the three joint angles."""
-    heights = leg_height(z_rows, angles, leg).astype(np.float64)
-    jacobian = np.empty((len(heights), 3))
-    for j in range(3):
-        moved = angles.copy()
-        moved[:, j] += JACOBIAN_STEP_RAD
-        jacobian[:, j] = (leg_height(z_rows, moved, leg) - heights) / JACOBIAN_STEP_RAD
-    return heights, jacobian
+    """(T,) heights and (T, 3) their derivatives by the three joint angles, the four
+    evaluations in one call (most of a call's cost is per call, not per frame)."""
+    moved = np.tile(angles, (4, 1, 1))
+    moved[1:, :, :] += JACOBIAN_STEP_RAD * np.eye(3)[:, None, :]
+    frames = len(angles)
+    stacked = leg_height(np.tile(z_rows, (4, 1)), moved.reshape(4 * frames, 3), leg).astype(np.float64)
+    heights, *steps = stacked.reshape(4, frames)
+    return heights, (np.stack(steps, axis=1) - heights[:, None]) / JACOBIAN_STEP_RAD
 
 
-def _stance_responsibility(u: np.ndarray, sigma_m: float) -> np.ndarray:
-    log_stance = math.log(STANCE_WEIGHT / (sigma_m * math.sqrt(2 * math.pi))) - 0.5 * u * u
-    log_swing = math.log((1 - STANCE_WEIGHT) / SWING_RANGE_M) + special.log_ndtr(u)
-    return np.exp(log_stance - np.logaddexp(log_stance, log_swing))
+def leg_side(z_rows: list[np.ndarray], joints: list[np.ndarray], leg: int, code: LegCode, shared: np.ndarray) -> Side:
+    """Leg `leg` (0..3, code order) as `code` over every trial's frames."""
+    blocks = [_leg_block(z, q[:, 3 * leg : 3 * leg + 3], code) for z, q in zip(z_rows, joints)]
+    return Side(np.concatenate([h for h, _ in blocks]), np.concatenate([j for _, j in blocks]), shared)
+
+
+def fit_sides(
+    sides: list[Side], shared_prior: np.ndarray, sigma_m: float, ground_m: float | None, spread_rad: float
+) -> Refit:
+    """Every side's encoder offsets (none when spread_rad is 0) and the shared parameters
+    at once, with Gaussian priors (the declared spread; shared_prior the shared ones'
+    precisions in their columns' units), by EM on the stance/swing mixture."""
+    own = 3 if spread_rad > 0.0 else 0
+    design = np.zeros((sum(len(s.heights) for s in sides), own * len(sides) + len(shared_prior)))
+    row = 0
+    for i, side in enumerate(sides):
+        rows = slice(row, row + len(side.heights))
+        design[rows, own * i : own * (i + 1)] = side.own[:, :own]
+        design[rows, own * len(sides) :] = side.shared
+        row = rows.stop
+    heights = np.concatenate([s.heights for s in sides])
+    prior = np.concatenate([np.full(own * len(sides), 1.0 / spread_rad**2 if own else 0.0), shared_prior])
+    params = np.zeros(design.shape[1])
+    ground = ground_m
+    for _ in range(EM_ROUNDS):
+        corrected = heights + design @ params
+        ground = ground_m if ground_m is not None else float(fitted_ground(corrected))
+        weight = np.sqrt(stance_responsibility((corrected - ground) / sigma_m, sigma_m))
+        a = design * weight[:, None]
+        params = np.linalg.solve(a.T @ a + sigma_m**2 * np.diag(prior), a.T @ ((ground - heights) * weight))
+    corrected = heights + design @ params
+    penalty = 0.5 * float(np.sum(params**2 * prior))
+    offsets = params[: own * len(sides)].reshape(len(sides), own) if own else np.zeros((len(sides), 3))
+    return Refit(
+        float(height_nll(corrected, ground, sigma_m)) + penalty, float(ground), offsets, params[own * len(sides) :]
+    )
 
 
 def refit(
@@ -86,31 +123,12 @@ def refit(
     With a drifting pose, each trial's ground also drifts (a line in time from its start,
     its change per trial fitted with the declared drift as its prior), so that the
     offsets do not absorb the drift."""
-    mirror = 3 - leg
-    blocks = [
-        [_leg_block(z, q[:, 3 * k : 3 * k + 3], c) for z, q in zip(z_rows, joints)]
-        for k, c in ((leg, code), (mirror, code.mirrored()))
-    ]
-    heights = [np.concatenate([h for h, _ in side]) for side in blocks]
-    ramps = _drift_columns([len(z) for z in z_rows], drift_m)
-    jacobians = [np.concatenate([np.concatenate([j for _, j in side]), ramps], axis=1) for side in blocks]
-    prior = np.concatenate([np.full(3, 1.0 / spread_rad**2), np.full(ramps.shape[1], 1.0)])
-    offsets = np.zeros((2, 3 + ramps.shape[1]))
-    ground = ground_m
-    for _ in range(EM_ROUNDS):
-        corrected = [h + j @ o for h, j, o in zip(heights, jacobians, offsets)]
-        ground = ground_m if ground_m is not None else float(fitted_ground(np.concatenate(corrected)))
-        for side in range(2):
-            weight = _stance_responsibility((corrected[side] - ground) / sigma_m, sigma_m)
-            a = jacobians[side] * np.sqrt(weight)[:, None]
-            b = (ground - heights[side]) * np.sqrt(weight)
-            offsets[side] = np.linalg.solve(a.T @ a + sigma_m**2 * np.diag(prior), a.T @ b)
-    corrected = np.concatenate([h + j @ o for h, j, o in zip(heights, jacobians, offsets)])
-    penalty = 0.5 * float(np.sum(offsets**2 * prior))
-    return Refit(float(height_nll(corrected, ground, sigma_m)) + penalty, float(ground), offsets[:, :3])
+    ramps = drift_columns([len(z) for z in z_rows], drift_m)
+    sides = [leg_side(z_rows, joints, k, c, ramps) for k, c in ((leg, code), (3 - leg, code.mirrored()))]
+    return fit_sides(sides, np.ones(ramps.shape[1]), sigma_m, ground_m, spread_rad)
 
 
-def _drift_columns(frames: list[int], drift_m: float) -> np.ndarray:
+def drift_columns(frames: list[int], drift_m: float) -> np.ndarray:
     """(sum frames, trials) per trial a ramp from 0 at its start to drift_m at its end
     (zero columns without drift): the ground's drift, one unit-prior factor per trial."""
     if drift_m == 0.0:

@@ -31,7 +31,14 @@ from morphid.schemas.identify import IdentifyResponse, IdentifySettings, LegCand
 from morphid.schemas.morphology import LEG_PAIRS, LegCode, RobotCode
 from morphid.workers.consistency import Consistency, check
 from morphid.workers.contact_scoring import CODE_SHAPE, LegScores, base_z_rows, height_noise_m, leg_scores
-from morphid.workers.encoder_offsets import REFIT_PER_LEG, neighbours, refit
+from morphid.workers.encoder_offsets import (
+    REFIT_GAP_NATS_PER_FRAME,
+    REFIT_MAX_PER_LEG,
+    REFIT_MIN_PER_LEG,
+    neighbours,
+    refit,
+)
+from morphid.workers.frame_tilt import tilt_test
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sim import PhysicsSession
 from morphid.workers.time_alignment import coarse_offset, refine_offset
@@ -68,10 +75,11 @@ class LegCandidate:
 @dataclass(frozen=True)
 class KinematicSearch:
     """What the kinematic stage found: the trials on the joints' clock and each right
-    leg's best candidates (COMBINED_PER_LEG, or REFIT_PER_LEG with encoder offsets fitted)."""
+    leg's best candidates (COMBINED_PER_LEG, or those refitted with encoder offsets)."""
 
     trials: list[Trial]  # aligned: the pose moved by time_offset_s
     legs: tuple[list[LegCandidate], list[LegCandidate]]
+    complete: bool  # every candidate the grid ranked near the best was scored as the answer was
     time_offset_s: float
 
     def corrected(self, leg1: LegCandidate, leg2: LegCandidate) -> list[Trial]:
@@ -128,6 +136,7 @@ class Identification:
             margin_nats=self.margin_nats,
             support_rms=self.consistency.support_rms,
             below_fraction=self.consistency.below_fraction,
+            tilt_nats=self.consistency.tilt_nats,
             replay_error=self.replay_error,
             threshold=self.threshold,
             replays=self.replays,
@@ -207,32 +216,44 @@ def ranking_noise_m(settings: IdentifySettings) -> float:
     return height_noise_m(settings.noise, settings.encoder_offset_std_rad)
 
 
-def _candidates(trials: list[Trial], settings: IdentifySettings) -> tuple[list[LegCandidate], list[LegCandidate]]:
-    """Each right leg's best candidates; with encoder offsets declared, the grid's best
-    REFIT_PER_LEG and every neighbour of the best of them refitted with offsets of their
-    own and ranked by that. The neighbours are where offsets make codes alike (a mount
-    turned one step and a twist turned back one step read the same within a degree or
-    two): a margin over a set that leaves them out certified such a wrong neighbour."""
+def _candidates(
+    trials: list[Trial], settings: IdentifySettings
+) -> tuple[tuple[list[LegCandidate], list[LegCandidate]], bool]:
+    """Each right leg's best candidates, and whether they are complete. Without encoder
+    offsets the grid scores every candidate as it scores the answer. With them declared,
+    the candidates the grid ranks within REFIT_GAP_NATS_PER_FRAME of its best (at least
+    REFIT_MIN_PER_LEG, at most REFIT_MAX_PER_LEG: past that the set is incomplete) are
+    refitted with offsets of their own and ranked by that, then the neighbours of the
+    best, and of the best among those, until the best stays. A fixed dozen missed true
+    legs the grid ranked 22nd to 109th among near ties, and a margin over a set that
+    leaves the truth out certified a wrong code; the neighbours are where offsets make
+    codes alike (a mount turned one step and a twist turned back one step read the same
+    within a degree or two)."""
     ground, spread = settings.ground_height_m, settings.encoder_offset_std_rad
     scores = leg_scores(trials, ranking_noise_m(settings), ground)
     if spread == 0.0:
-        return best_candidates(scores[0], COMBINED_PER_LEG), best_candidates(scores[1], COMBINED_PER_LEG)
+        return (best_candidates(scores[0], COMBINED_PER_LEG), best_candidates(scores[1], COMBINED_PER_LEG)), True
     sigma = height_noise_m(settings.noise)
     z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
     joints = [t.joint_positions for t in trials]
-    legs = []
+    reach = REFIT_GAP_NATS_PER_FRAME * sum(len(z) for z in z_rows)
+    legs, complete = [], True
     for leg, leg_scores_ in enumerate(scores):
 
         def fitted(code: LegCode, leg: int = leg) -> LegCandidate:
             r = refit(z_rows, joints, leg, code, sigma, ground, spread, settings.pose_drift_m)
             return LegCandidate(code, r.nll, r.ground_m, r.offsets_rad)
 
-        ranked = [fitted(c.leg) for c in best_candidates(leg_scores_, REFIT_PER_LEG)]
-        best = min(ranked, key=lambda c: c.score).leg
-        done = {c.leg for c in ranked}
-        ranked += [fitted(code) for code in neighbours(best) if code not in done]
-        legs.append(sorted(ranked, key=lambda c: c.score))
-    return legs[0], legs[1]
+        grid = best_candidates(leg_scores_, REFIT_MAX_PER_LEG + 1)
+        near = sum(c.score <= grid[0].score + reach for c in grid)
+        complete &= near <= REFIT_MAX_PER_LEG
+        ranked = {c.leg: fitted(c.leg) for c in grid[: min(max(near, REFIT_MIN_PER_LEG), REFIT_MAX_PER_LEG)]}
+        best = None
+        while (top := min(ranked.values(), key=lambda c: c.score).leg) != best:
+            best = top
+            ranked |= {code: fitted(code) for code in neighbours(best) if code not in ranked}
+        legs.append(sorted(ranked.values(), key=lambda c: c.score))
+    return (legs[0], legs[1]), complete
 
 
 def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> KinematicSearch:
@@ -247,7 +268,7 @@ def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> Kinemat
     if offset is None:
         offset = coarse_offset(trials, sigma, ground, limit) if estimate else 0.0
     aligned = [t.aligned(offset) for t in trials]
-    search = KinematicSearch(aligned, _candidates(aligned, settings), offset)
+    search = KinematicSearch(aligned, *_candidates(aligned, settings), offset)
     if not estimate:
         return search
     leg1, leg2 = _answer(search.legs, None)
@@ -262,8 +283,10 @@ def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> Kinemat
         limit,
     )
     aligned = [t.aligned(fine) for t in trials]
-    legs = _candidates(aligned, settings) if abs(fine - offset) > RESCORE_S else search.legs
-    return KinematicSearch(aligned, legs, fine)
+    legs, complete = (
+        _candidates(aligned, settings) if abs(fine - offset) > RESCORE_S else (search.legs, search.complete)
+    )
+    return KinematicSearch(aligned, legs, complete, fine)
 
 
 def identify(
@@ -302,13 +325,17 @@ def certify(
     margin = margin_nats(search.legs, answer)
     offsets = None if leg1.offsets_rad is None else encoder_offsets(leg1, leg2)
     chi2 = 0.0 if offsets is None else _offsets_chi2(offsets, settings)
-    consistency = check(
-        search.corrected(leg1, leg2), answer, height_noise_m(settings.noise), ground_m, settings.pose_drift_m, chi2
-    )
+    sigma = height_noise_m(settings.noise)
+    spread, drift = settings.encoder_offset_std_rad, settings.pose_drift_m
+    tilt = tilt_test(search.trials, answer, sigma, settings.ground_height_m, spread, drift)
+    consistency = check(search.corrected(leg1, leg2), answer, sigma, ground_m, drift, chi2, tilt.nats)
     replays = _replay(session, search, settings, prior) if settings.dynamics == "simulator" else None
     evidence = tuple(
         name
-        for name, holds in (("geometry", margin >= MARGIN_NATS), ("replay", replays is not None and replays.certified))
+        for name, holds in (
+            ("geometry", margin >= MARGIN_NATS and search.complete),
+            ("replay", replays is not None and replays.certified),
+        )
         if holds and consistency.consistent
     )
     stopped = (

@@ -283,7 +283,7 @@ function identifyAnswer(answer, trueCode) {
     el("div", { class: "code", id: "identified-code" }, answer.code),
     trueCode ? el("div", {}, trueCode === answer.code ? el("span", { class: "yes" }, "the dataset's code")
       : el("span", { class: "no" }, `the dataset says ${trueCode}`)) : null,
-    el("p", {}, verdict, ` (margin ${answer.margin_nats.toFixed(0)} nats, support ${answer.support_rms.toFixed(2)} noise stds,`,
+    el("p", {}, verdict, ` (margin ${answer.margin_nats.toFixed(0)} nats, support ${answer.support_rms.toFixed(2)} noise stds, tilt ${answer.tilt_nats.toFixed(1)} nats,`,
       ` camera ${(1000 * answer.time_offset_s).toFixed(0)} ms late${replay}; ${answer.trials} trials,`,
       ` ${answer.seconds.toFixed(1)} CPU s)`),
     render(answer.code),

@@ -1,0 +1,61 @@
+"""Is the recording's frame level? A test the consistency check asks of the answer.
+
+A tracking camera whose frame is turned about a horizontal axis puts the ground on a
+slope in the recording, which the world model does not cover. Fitted encoder offsets can
+bend a robot's legs to follow a slope of a few degrees (a 3 deg tilt read like 1.5 deg
+offsets on every joint, inside their declared spread), so the offsets' size alone lets
+it through, and a wrong code certified that way (bench/identify.py --world). The test
+fits the answer twice, its 12 offsets and the drift either way, once with the frame level
+and once with a tilt of its own: a level frame explains a true recording as well as a
+tilted one does, within what two more parameters buy by chance, while a tilted frame
+pays many nats for being levelled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from morphid.schemas.morphology import RobotCode
+from morphid.workers.contact_scoring import base_rows, leg_height
+from morphid.workers.encoder_offsets import drift_columns, fit_sides, leg_side
+from morphid.workers.replay import Trial
+
+TILT_STEP_RAD = 1e-3
+TILT_PRIOR_STD_RAD = math.radians(10.0)  # wide: any way a camera could be mounted
+
+
+@dataclass(frozen=True)
+class TiltTest:
+    nats: float  # the tilted fit's negative log-likelihood below the level one's
+    tilt_rad: float  # the fitted tilt
+
+
+def _tilt_columns(trials: list[Trial], leg: int, code: RobotCode) -> np.ndarray:
+    """(F, 2) derivatives of leg `leg`'s heights by the frame turned about its x and y
+    axes: the third row of Rx(a) Ry(b) is (-b, a, 1) to first order."""
+    columns = []
+    for trial in trials:
+        x_row, y_row, z_row = base_rows(trial.base_position, trial.base_orientation)
+        angles = trial.joint_positions[:, 3 * leg : 3 * leg + 3]
+        turned = np.concatenate([z_row, z_row + TILT_STEP_RAD * y_row, z_row - TILT_STEP_RAD * x_row])
+        level, about_x, about_y = leg_height(turned, np.tile(angles, (3, 1)), code.legs[leg]).reshape(3, -1)
+        columns.append(np.stack([about_x - level, about_y - level], axis=1) / TILT_STEP_RAD)
+    return np.concatenate(columns).astype(np.float64)
+
+
+def tilt_test(
+    trials: list[Trial], code: RobotCode, sigma_m: float, ground_m: float | None, spread_rad: float, drift_m: float
+) -> TiltTest:
+    """The answer's four legs fitted level and tilted; trials on the joints' clock."""
+    z_rows = [base_rows(t.base_position, t.base_orientation)[2] for t in trials]
+    joints = [t.joint_positions for t in trials]
+    ramps = drift_columns([len(z) for z in z_rows], drift_m)
+    level = [leg_side(z_rows, joints, k, leg, ramps) for k, leg in enumerate(code.legs)]
+    tilted = [replace(s, shared=np.hstack([ramps, _tilt_columns(trials, k, code)])) for k, s in enumerate(level)]
+    drift_prior = np.ones(ramps.shape[1])
+    tilt_prior = np.concatenate([drift_prior, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2)])
+    flat = fit_sides(level, drift_prior, sigma_m, ground_m, spread_rad)
+    turned = fit_sides(tilted, tilt_prior, sigma_m, ground_m, spread_rad)
+    return TiltTest(flat.nll - turned.nll, float(np.hypot(*turned.shared[-2:])))
