@@ -225,6 +225,8 @@ def summary(rows: list[dict], name: str) -> dict:
         "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
         "support_right_p95": float(np.quantile([r["support_rms"] for r in part if r["exact"]] or [np.nan], 0.95)),
         "support_right_max": max([r["support_rms"] for r in part if r["exact"]], default=None),
+        "tilt_right_max": max([r["tilt_nats"] for r in part if r["exact"]], default=None),
+        "tilt_min": min([r["tilt_nats"] for r in part], default=None),
         "stopped": {s: sum(r["stopped"] == s for r in part) for s in sorted({r["stopped"] for r in part})},
     }
 

@@ -200,10 +200,22 @@ def delayed_pose(
     """The pose stream sampled `delay_s` late at every frame: frame i holds the pose of
     time t_i - delay, interpolated (linear positions, slerp orientations) and held at the
     ends. identify undoes the same shift with the opposite delay."""
-    frames = np.arange(len(base_position), dtype=np.float64)
     if delay_s == 0.0:
         return np.array(base_position, np.float64), np.array(base_orientation, np.float64)
-    at = np.clip(frames - delay_s / SUBSTEP_S, 0.0, frames[-1])
-    position = np.column_stack([np.interp(at, frames, np.asarray(base_position)[:, k]) for k in range(3)])
+    frames, at = _delayed_times(len(base_position), delay_s)
     orientation = Slerp(frames, Rotation.from_quat(np.asarray(base_orientation, np.float64)))(at).as_quat()
-    return position, orientation
+    return delayed_stream(base_position, delay_s), orientation
+
+
+def delayed_stream(values: np.ndarray, delay_s: float) -> np.ndarray:
+    """A stream of vectors (T, k) sampled `delay_s` late at every frame, interpolated
+    linearly and held at the ends."""
+    frames, at = _delayed_times(len(values), delay_s)
+    values = np.asarray(values, np.float64)
+    return np.column_stack([np.interp(at, frames, values[:, k]) for k in range(values.shape[1])])
+
+
+def _delayed_times(count: int, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The frames' indices and the (fractional) frames `delay_s` earlier, within the stream."""
+    frames = np.arange(count, dtype=np.float64)
+    return frames, np.clip(frames - delay_s / SUBSTEP_S, 0.0, frames[-1])

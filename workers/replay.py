@@ -17,7 +17,7 @@ from morphid.schemas.constants import PHYSICS_STEPS_PER_SUBSTEP, TARGET_SCALE_RA
 from morphid.schemas.features import euler_from_quaternion, wrap_angle
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
-from morphid.schemas.world import SUBSTEP_S, delayed_pose
+from morphid.schemas.world import SUBSTEP_S, delayed_stream
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.sim import PhysicsSession
 
@@ -44,15 +44,21 @@ class Trial:
         return len(self.targets)
 
     def aligned(self, offset_s: float) -> Trial:
-        """The trial with its pose stream moved onto the joints' clock: frame i takes the
-        pose recorded at t_i + offset (interpolated), for a pose stream `offset_s` late.
-        Frames whose pose would come after the recording ends are dropped; before it
-        starts, the robot stood at rest, so the first pose is held."""
+        """The trial's two streams paired on one clock, for a pose stream `offset_s` late:
+        frame i pairs the pose recorded at t_i with the joint angles of t_i - offset
+        (interpolated). The joints move, not the pose: the pose is the noisy stream, and
+        interpolating it averages its noise over neighbouring frames, which made offsets
+        between frames fit better than the true one (a true offset of 0 came out 8 ms off
+        at the median and 43 ms at p95, bench/identify.py --world). Frames whose angles
+        would come after the recording ends are dropped; before it starts, the robot
+        stood at rest, so the first angles are held."""
         if offset_s == 0.0:
             return self
-        position, orientation = delayed_pose(self.base_position, self.base_orientation, -offset_s)
-        frames = len(position) - math.ceil(max(offset_s, 0.0) / SUBSTEP_S - 1e-9)
-        return Trial(self.targets[: frames - 1], position[:frames], orientation[:frames], self.joint_positions[:frames])
+        joints = delayed_stream(self.joint_positions, offset_s)
+        frames = len(joints) - math.ceil(max(-offset_s, 0.0) / SUBSTEP_S - 1e-9)
+        return Trial(
+            self.targets[: frames - 1], self.base_position[:frames], self.base_orientation[:frames], joints[:frames]
+        )
 
     def lowered(self, height_m: float) -> Trial:
         """The same trial in a frame whose ground is at z = 0 (the simulator's)."""
