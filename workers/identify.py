@@ -1,18 +1,20 @@
 """identify: a robot's exact configuration from its recording, with no trained model.
 
 The kinematic stage (contact_scoring) ranks all 10,368 candidates of each right leg by
-how their geometry meets the ground over every frame, after moving the pose stream onto
-the joints' clock (time_alignment). The answer is the best-ranked code. It is certified
+how their geometry meets the ground over every frame, after pairing the pose and joint
+streams on one clock (time_alignment). The answer is the best-ranked code. It is certified
 when two things hold:
 
-- it is **consistent** (consistency): it fits the recording as the world model says the
-  true code must in any world it covers (on the ground in every frame, never through it).
-  A recording that departs from the model in a way the model does not cover fails here,
-  and nothing is certified, however far ahead the answer is;
+- it is **consistent** (consistency, frame_tilt): it fits the recording as the world
+  model says the true code must in any world it covers (on the ground in every frame,
+  never through it, in a level frame). A recording that departs from the model in a way
+  the model does not cover fails here, and nothing is certified, however far ahead the
+  answer is;
 - the evidence rules out every other code: its likelihood margin over the next-best code
-  (**geometry**, which needs no dynamics), or, when the settings say the world is the
-  simulator's, a physics replay (**replay**) that reproduces the recording within what
-  the noise explains while the next-ranked codes' replays stray.
+  of a complete candidate set (**geometry**, which needs no dynamics), or, when the
+  settings say the world is the simulator's, a physics replay (**replay**) that
+  reproduces the recording within what the noise explains while the next-ranked codes'
+  replays stray.
 
 Geometry reads poses and angles only, so it holds when the friction, masses and motors are
 not the simulator's; a replay only holds in the simulator's world. An optional prior (a
@@ -74,7 +76,7 @@ class LegCandidate:
 
 @dataclass(frozen=True)
 class KinematicSearch:
-    """What the kinematic stage found: the trials on the joints' clock and each right
+    """What the kinematic stage found: the trials on one clock and each right
     leg's best candidates (COMBINED_PER_LEG, or those refitted with encoder offsets)."""
 
     trials: list[Trial]  # aligned: the pose moved by time_offset_s
@@ -257,7 +259,7 @@ def _candidates(
 
 
 def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> KinematicSearch:
-    """The kinematic stage on the joints' clock: the time offset given, or estimated
+    """The kinematic stage with the streams paired on one clock: the time offset given, or estimated
     coarse over the whole grid, refined on the answer, and the stage run again when the
     refinement moved it further than RESCORE_S."""
     if not trials:
