@@ -23,8 +23,9 @@ classifier's per-head log-probabilities) reorders the combinations.
 
 from __future__ import annotations
 
+import functools
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,37 +232,46 @@ def _candidates(
     leaves the truth out certified a wrong code; the neighbours are where offsets make
     codes alike (a mount turned one step and a twist turned back one step read the same
     within a degree or two)."""
-    ground, spread = settings.ground_height_m, settings.encoder_offset_std_rad
-    scores = leg_scores(trials, ranking_noise_m(settings), ground)
-    if spread == 0.0:
+    scores = leg_scores(trials, ranking_noise_m(settings), settings.ground_height_m)
+    if settings.encoder_offset_std_rad == 0.0:
         return (best_candidates(scores[0], COMBINED_PER_LEG), best_candidates(scores[1], COMBINED_PER_LEG)), True
-    sigma = height_noise_m(settings.noise)
     z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
     joints = [t.joint_positions for t in trials]
     reach = REFIT_GAP_NATS_PER_FRAME * sum(len(z) for z in z_rows)
-    legs, complete = [], True
-    for leg, leg_scores_ in enumerate(scores):
+    (leg1, complete1), (leg2, complete2) = (
+        _refitted(s, functools.partial(_fitted, z_rows, joints, leg, settings), reach) for leg, s in enumerate(scores)
+    )
+    return (leg1, leg2), complete1 and complete2
 
-        def fitted(code: LegCode, leg: int = leg) -> LegCandidate:
-            r = refit(z_rows, joints, leg, code, sigma, ground, spread, settings.pose_drift_m)
-            return LegCandidate(code, r.nll, r.ground_m, r.offsets_rad)
 
-        grid = best_candidates(leg_scores_, REFIT_MAX_PER_LEG + 1)
-        near = sum(c.score <= grid[0].score + reach for c in grid)
-        complete &= near <= REFIT_MAX_PER_LEG
-        ranked = {c.leg: fitted(c.leg) for c in grid[: min(max(near, REFIT_MIN_PER_LEG), REFIT_MAX_PER_LEG)]}
-        best = None
-        while (top := min(ranked.values(), key=lambda c: c.score).leg) != best:
-            best = top
-            ranked |= {code: fitted(code) for code in neighbours(best) if code not in ranked}
-        legs.append(sorted(ranked.values(), key=lambda c: c.score))
-    return (legs[0], legs[1]), complete
+def _fitted(
+    z_rows: list[np.ndarray], joints: list[np.ndarray], leg: int, settings: IdentifySettings, code: LegCode
+) -> LegCandidate:
+    """Right leg `leg` as `code`, refitted with encoder offsets of its own."""
+    sigma, spread = height_noise_m(settings.noise), settings.encoder_offset_std_rad
+    r = refit(z_rows, joints, leg, code, sigma, settings.ground_height_m, spread, settings.pose_drift_m)
+    return LegCandidate(code, r.nll, r.ground_m, r.offsets_rad)
+
+
+def _refitted(
+    grid_scores: LegScores, fitted: Callable[[LegCode], LegCandidate], reach: float
+) -> tuple[list[LegCandidate], bool]:
+    """One leg's refitted candidates, best first, and whether every one the grid ranked
+    within `reach` of its best is among them."""
+    grid = best_candidates(grid_scores, REFIT_MAX_PER_LEG + 1)
+    near = sum(c.score <= grid[0].score + reach for c in grid)
+    ranked = {c.leg: fitted(c.leg) for c in grid[: min(max(near, REFIT_MIN_PER_LEG), REFIT_MAX_PER_LEG)]}
+    best = None
+    while (top := min(ranked.values(), key=lambda c: c.score).leg) != best:
+        best = top
+        ranked |= {code: fitted(code) for code in neighbours(best) if code not in ranked}
+    return sorted(ranked.values(), key=lambda c: c.score), near <= REFIT_MAX_PER_LEG
 
 
 def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> KinematicSearch:
-    """The kinematic stage with the streams paired on one clock: the time offset given, or estimated
-    coarse over the whole grid, refined on the answer, and the stage run again when the
-    refinement moved it further than RESCORE_S."""
+    """The kinematic stage with the streams paired on one clock: the time offset given,
+    or estimated coarse over the whole grid, refined on the answer, and the stage run
+    again when the refinement moved it further than RESCORE_S."""
     if not trials:
         raise ValueError("identify needs at least one trial")
     sigma, ground = ranking_noise_m(settings), settings.ground_height_m
