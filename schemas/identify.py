@@ -108,9 +108,9 @@ class IdentifyResponse(BaseModel):
     )
     stopped: str = Field(
         description="'certified'; 'inconsistent' (the answer does not fit the recording as the model says it "
-        "must: the recording departs from the model in a way it does not cover); 'not_unique' (another code comes "
-        "too close); with dynamics 'simulator' also 'over_threshold' (the answer's replay strays) and "
-        "'noise_too_high'"
+        "must: the recording departs from the model in a way it does not cover); 'noise_too_high' (more height "
+        "noise than certificates were measured sound at, 8 mm); 'not_unique' (another code comes too close); with "
+        "dynamics 'simulator' also 'over_threshold' (the answer's replay strays)"
     )
     time_offset_s: float = Field(description="how late the pose stream ran against the joints, s: estimated or given")
     encoder_offsets_rad: list[float] | None = Field(

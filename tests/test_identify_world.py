@@ -127,6 +127,19 @@ def test_a_slope_the_offsets_can_follow_is_refused_by_the_tilt_test(session, rob
     assert not result.certified and result.stopped == "inconsistent"
 
 
+def test_noise_beyond_what_certificates_were_measured_at_certifies_nothing(session, robot):
+    """At 4x the camera's noise geometry certified a wrong code (bench/identify.py
+    --world), so above 8 mm of height noise nothing is certified, right or wrong."""
+    heavy = NoiseModel(
+        position_std_m=4 * CAMERA.position_std_m,
+        orientation_std_rad=4 * CAMERA.orientation_std_rad,
+        joint_std_rad=4 * CAMERA.joint_std_rad,
+    )
+    trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
+    result = identify(session, [trial], IdentifySettings(noise=heavy))
+    assert not result.certified and result.stopped == "noise_too_high"
+
+
 def test_each_statistic_beyond_its_limit_is_inconsistent():
     fitting = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1, tilt_nats=1.0)
     assert fitting.consistent

@@ -54,9 +54,7 @@ CERTIFY_MARGIN = 1.5  # the next codes' replay error over the answer's, at least
 CERTIFY_GAP = (
     1.0  # ... and this much more, in noise units: under heavy noise every code replays at ~1 (bench/identify.py)
 )
-MAX_CERTIFIED_HEIGHT_NOISE_M = (
-    0.008  # certificates were measured sound up to 2x camera noise (7 mm); at 4x (13.5 mm) they were not
-)
+MAX_CERTIFIED_HEIGHT_NOISE_M = 0.008  # replay and geometry measured sound up to 2x camera noise (7 mm), not at 4x
 
 
 @dataclass(frozen=True)
@@ -348,13 +346,15 @@ def certify(
             ("geometry", margin >= MARGIN_NATS and search.complete),
             ("replay", replays is not None and replays.certified),
         )
-        if holds and consistency.consistent
+        if holds and consistency.consistent and _certifiable(settings)
     )
     stopped = (
         "inconsistent"
         if not consistency.consistent
         else "certified"
         if evidence
+        else "noise_too_high"
+        if not _certifiable(settings)
         else replays.stopped
         if replays is not None and replays.stopped != "certified"
         else "not_unique"
@@ -384,10 +384,9 @@ def _replay(
     unique, the next-ranked codes (settings.max_replays in all) straying CERTIFY_MARGIN
     times as far and CERTIFY_GAP further or more. Under noise a wrong code can replay
     within the threshold, and a chaotic replay can push the true one out of it, so the
-    geometry must rank the code first too. Above MAX_CERTIFIED_HEIGHT_NOISE_M of height
-    noise the replay cannot tell codes apart and certifies nothing."""
+    geometry must rank the code first too."""
     threshold = certify_threshold(settings.noise)
-    certifiable = height_noise_m(settings.noise) <= MAX_CERTIFIED_HEIGHT_NOISE_M
+    certifiable = _certifiable(settings)
     trial = search.trials[0]
     errors: list[float] = []
     for code, ground_m in ranked_codes(*search.legs, prior):
@@ -415,6 +414,14 @@ def _replay(
         else "not_unique"
     )
     return _Replays(certified, stopped, errors[0], threshold, len(errors))
+
+
+def _certifiable(settings: IdentifySettings) -> bool:
+    """Above MAX_CERTIFIED_HEIGHT_NOISE_M of height noise neither the replay nor the margin
+    tells codes apart soundly: at 4x camera noise (13.5 mm) replays of wrong codes came as
+    close as the truth's, and geometry certified 1 robot of 94, wrongly, at 33 nats
+    (bench/identify.py --world, seed 3509468047), so nothing is certified there."""
+    return height_noise_m(settings.noise) <= MAX_CERTIFIED_HEIGHT_NOISE_M
 
 
 def _offsets_chi2(offsets: np.ndarray, settings: IdentifySettings) -> float:
