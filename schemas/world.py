@@ -33,6 +33,7 @@ MAX_FACTOR = 10.0  # a dynamics factor beyond this is not a robot of this family
 MAX_POSE_DELAY_S = 1.0  # 8 sub-steps either way
 MAX_ENCODER_OFFSET_STD_RAD = math.radians(10.0)
 MAX_POSE_DRIFT_M = 0.1
+MAX_TILT_RAD = math.radians(10.0)  # an IMU further off than this is not mounted on the body
 
 
 class Dynamics(BaseModel):
@@ -138,6 +139,50 @@ def robot_dynamics(ranges: DynamicsRanges | None, seed: int, stream: int, draw: 
     return ranges.draw(rng_for(seed, Purpose.WORLD, stream, draw))
 
 
+class ImuModel(BaseModel):
+    """How an IMU's roll and pitch depart from the body's, beyond the white noise (the
+    orientation_std_rad of the per-frame noise): a constant tilt, the IMU mounted a little
+    off, and a slow drift of that tilt over a trial. An IMU's noise is mostly these, not
+    independent per frame; its yaw drifts freely and nothing that identify reads sees it.
+    The defaults are a perfectly mounted IMU."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    tilt_bias_std_rad: float = Field(
+        0.0,
+        ge=0.0,
+        le=MAX_TILT_RAD,
+        description="constant tilt of the IMU against the body, drawn N(0, std) about each horizontal body axis "
+        "per recording, rad",
+    )
+    tilt_drift_rad: float = Field(
+        0.0,
+        ge=0.0,
+        le=MAX_TILT_RAD,
+        description="the tilt changes linearly, about a random horizontal body axis, by this much over a trial, rad",
+    )
+    yaw_drift_rad: float = Field(
+        0.0, ge=0.0, le=math.pi, description="the heading drifts linearly by this much over a trial, rad"
+    )
+
+    @property
+    def is_perfect(self) -> bool:
+        return self.tilt_bias_std_rad == self.tilt_drift_rad == self.yaw_drift_rad == 0.0
+
+    def tilted(self, base_orientation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Quaternions x y z w as this IMU reads them: the body's orientation turned by the
+        drifting mount tilt in the body frame, and by the yaw drift about the world's z."""
+        if self.is_perfect:
+            return np.array(base_orientation, np.float64)
+        frames = np.linspace(0.0, 1.0, len(base_orientation))[:, None]
+        bias = np.append(rng.normal(0.0, self.tilt_bias_std_rad, 2), 0.0)
+        heading = rng.uniform(0.0, 2 * math.pi)
+        drift = self.tilt_drift_rad * np.array([math.cos(heading), math.sin(heading), 0.0])
+        yaw = self.yaw_drift_rad * rng.choice((-1.0, 1.0)) * np.array([0.0, 0.0, 1.0])
+        body = Rotation.from_quat(np.asarray(base_orientation, np.float64))
+        return (Rotation.from_rotvec(frames * yaw) * body * Rotation.from_rotvec(bias + frames * drift)).as_quat()
+
+
 class SensorModel(BaseModel):
     """What the sensors add to the physics' truth; the defaults are perfect sensors."""
 
@@ -162,6 +207,7 @@ class SensorModel(BaseModel):
         le=MAX_POSE_DRIFT_M,
         description="the pose's position drifts linearly, in a random direction, by this much over a trial, m",
     )
+    imu: ImuModel = Field(default_factory=ImuModel, description="the orientation's tilt bias and drift")
 
     def observe(
         self,
@@ -177,6 +223,7 @@ class SensorModel(BaseModel):
         joints = joint_positions + (0.0 if offsets is None else offsets)
         direction = rng.normal(size=3)
         drift = np.linspace(0.0, self.pose_drift_m, len(position))[:, None] * direction / np.linalg.norm(direction)
+        orientation = self.imu.tilted(orientation, rng)  # draws nothing for a perfect IMU: old seeds hold
         noisy = add_noise(position + drift, orientation, joints, self.noise, rng)
         return Observation(
             *(a.astype(np.asarray(b).dtype) for a, b in zip(noisy, (base_position, base_orientation, joint_positions))),

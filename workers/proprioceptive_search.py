@@ -1,0 +1,219 @@
+"""The kinematic stage without a base position: legs 1 and 2 searched together.
+
+With no position, every candidate is placed with the base at height 0 from the measured
+roll, pitch and joint angles (yaw moves nothing vertically), and the ground of a frame is
+where the robot's lowest point is: the lowest of its four legs and its body. That ground
+depends on both right legs at once (each with its mirror), so the score of a code is no
+longer a sum of one score per leg, and the 10,368^2 pairs cannot all be scored.
+
+The search is by exact best responses: with one side's candidate fixed, every one of the
+other side's 10,368 candidates is scored exactly (a few passes over a (frames, 10,368)
+array), and the sides take turns until neither moves. It starts from a few seeds per side,
+each side's best candidates against the body alone (a leg pair whose leg and mirror leg
+are often level). The answer is the best fixed point found; bench/identify.py
+--no-position counts how often the true code scores better than it (a search miss).
+
+The score is the kinematic stage's stance/swing likelihood (contact_scoring.height_nll)
+of each leg's height above the frame's ground, for all four legs. The lowest point is at
+the ground by construction, so a true code, whose robot stands on three or four legs,
+earns the stance likelihood for all of them, where a wrong code placed at the measured
+tilt usually earns it for one.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from morphid.schemas.constants import RIGHT_FACES
+from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.workers.body_mesh import body_mesh
+from morphid.workers.contact_scoring import CANDIDATES_PER_LEG, CODE_SHAPE, height_nll, right_leg_heights
+
+TABLE_STEPS_PER_STD = 32  # the likelihood is tabulated on heights this fine, in noise stds ...
+TABLE_SPAN_STDS = 12.0  # ... up to this far above the ground; beyond, a leg is in the air
+SEEDS_PER_SIDE = 512  # each side's best candidates against the body alone, paired with the other side
+PARTNERS = 64  # each seed's nearest curves of the other side, in least squares ...
+AGREE_STEPS = 2 * TABLE_STEPS_PER_STD  # ... among which agreeing frames (within 2 noise stds) are counted
+CLIMBS_PER_SIDE = 3  # each side's candidates in the best-scoring of those pairs start best-response climbs
+MAX_ROUNDS = 8  # best responses per side before a search stops, fixed point or not
+SIDES = 2  # side 0: legs 1 and 4 (leg 1's candidates); side 1: legs 2 and 3 (leg 2's)
+_FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGHT_FACES))
+
+
+def level_rows(base_orientation: np.ndarray) -> np.ndarray:
+    """(T, 4) third rows of the base's transform with the base at height 0: quaternions
+    x y z w in, the world's z axis in the body frame out (contact_scoring.base_z_rows)."""
+    q = np.asarray(base_orientation, np.float64)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    rows = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), np.zeros_like(x)]
+    return np.stack(rows, axis=-1).astype(np.float32)
+
+
+@functools.cache
+def _body_vertices() -> np.ndarray:
+    return np.asarray(body_mesh().vertices, np.float32)
+
+
+def body_heights(z_rows: np.ndarray) -> np.ndarray:
+    """(T,) height of the body's lowest vertex relative to the base."""
+    return (z_rows[:, :3] @ _body_vertices().T).min(axis=1) + z_rows[:, 3]
+
+
+def candidate_index(leg: LegCode) -> int:
+    return int(np.ravel_multi_index((RIGHT_FACES.index(leg.face), *leg.joints), CODE_SHAPE))
+
+
+def candidate_leg(index: int) -> LegCode:
+    f, c1, c2, c3 = np.unravel_index(int(index), CODE_SHAPE)
+    return LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3))
+
+
+def _nll_table(sigma_m: float) -> np.ndarray:
+    """-log of the stance/swing mixture at heights 0, 1/TABLE_STEPS_PER_STD, ... noise stds
+    above the ground."""
+    u = np.arange(0.0, TABLE_SPAN_STDS + 0.5 / TABLE_STEPS_PER_STD, 1.0 / TABLE_STEPS_PER_STD)
+    return height_nll(sigma_m * u[None, :], 0.0, sigma_m).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A code as candidate indices of legs 1 and 2, and its score (lower is better)."""
+
+    legs: tuple[int, int]
+    score: float
+
+    @property
+    def code(self) -> RobotCode:
+        return RobotCode.from_right_legs(candidate_leg(self.legs[0]), candidate_leg(self.legs[1]))
+
+
+class PairScorer:
+    """Every candidate's heights over the frames, in table steps, and the pair score.
+
+    heights[s] is (2, T, 10,368): side s's right leg and its mirror leg, by the right
+    leg's candidate index; body (T,) the body's lowest point.
+    """
+
+    def __init__(self, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> None:
+        scale = np.float32(TABLE_STEPS_PER_STD / sigma_m)
+        self.heights = [
+            np.concatenate(
+                [right_leg_heights(z, q, side).reshape(2, len(z), -1) for z, q in zip(z_rows, joints)], axis=1
+            )
+            * scale
+            for side in range(SIDES)
+        ]
+        self.body = np.concatenate([body_heights(z) for z in z_rows]) * scale
+        self.sigma_m = sigma_m
+        self._table = _nll_table(sigma_m)
+
+    def _nll(self, above: np.ndarray) -> np.ndarray:
+        """Summed over frames: the likelihood cost of heights (T, ...) above the ground,
+        in table steps (overwritten)."""
+        above += np.float32(0.5)
+        np.minimum(above, np.float32(len(self._table) - 1), out=above)
+        return self._table.take(above.astype(np.int32)).sum(axis=0, dtype=np.float64)
+
+    def responses(self, side: int, other: int | None) -> np.ndarray:
+        """(10,368,) the score of each candidate of `side` with the other side's candidate
+        `other` (None: the other side's legs left out, the body alone beside it);
+        candidates on the other's face cost inf, a code's legs stand on distinct faces."""
+        own = self.heights[side]
+        if other is None:
+            floor = self.body
+            fixed: list[np.ndarray] = []
+        else:
+            fixed = list(self.heights[1 - side][:, :, other])
+            floor = np.minimum(np.minimum(*fixed), self.body)
+        ground = np.minimum(own[0], own[1])
+        np.minimum(ground, floor[:, None], out=ground)
+        above = np.empty_like(ground)
+        cost = self._nll(np.subtract(own[0], ground, out=above)) + self._nll(np.subtract(own[1], ground, out=above))
+        for legs in fixed:
+            cost += self._nll(np.subtract(legs[:, None], ground, out=above))
+        if other is not None:
+            cost[_FACE_OF[other] == _FACE_OF] = np.inf
+        return cost
+
+    def scores(self, pairs: list[tuple[int, int]]) -> np.ndarray:
+        """(P,) the score of each code (leg 1's, leg 2's candidate index)."""
+        index = np.array(pairs, np.intp).reshape(-1, SIDES)
+        legs = [self.heights[s][:, :, index[:, s]] for s in range(SIDES)]  # (2, T, P) each
+        ground = np.minimum(np.minimum(legs[0].min(axis=0), legs[1].min(axis=0)), self.body[:, None])
+        return sum(self._nll(side[k] - ground) for side in legs for k in range(2))
+
+    def grid(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """(len(first), len(second)) the score of every code pairing leg 1's candidates
+        `first` with leg 2's `second`."""
+        one, two = self.heights[0][:, :, first, None], self.heights[1][:, :, None, second]
+        ground = np.minimum(np.minimum(one.min(axis=0), two.min(axis=0)), self.body[:, None, None])
+        return sum(self._nll(side[k] - ground) for side in (one, two) for k in range(2))
+
+    def score(self, legs: tuple[int, int]) -> float:
+        return float(self.scores([legs])[0])
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    answer: Pair
+    optima: list[Pair]  # every distinct fixed point (or last pair) the seeds reached, best first
+    responses: tuple[np.ndarray, np.ndarray]  # each side's scores with the answer's other side fixed
+    best_responses: int  # how many full sweeps of 10,368 candidates were scored
+
+
+def _climb(scorer: PairScorer, side: int, start: int) -> tuple[Pair, int]:
+    """Alternate exact best responses from `start` on `side` until neither side moves."""
+    legs = [0, 0]
+    legs[side] = start
+    sweeps = 0
+    moving = 1 - side
+    for _ in range(2 * MAX_ROUNDS):
+        response = scorer.responses(moving, legs[1 - moving])
+        sweeps += 1
+        best = int(np.argmin(response))
+        if best == legs[moving] and sweeps > 1:
+            break
+        legs[moving] = best
+        moving = 1 - moving
+    pair = (legs[0], legs[1])
+    return Pair(pair, scorer.score(pair)), sweeps
+
+
+def seeds(scorer: PairScorer, alone: list[np.ndarray]) -> list[tuple[int, int]]:
+    """(side, candidate) to climb from. Each side's SEEDS_PER_SIDE best candidates against
+    the body alone are paired with the other side's candidate whose lowest-height curve
+    agrees with theirs in the most frames (where both sides stand, the true legs' lowest
+    points are the same ground), looked for among the PARTNERS nearest in least squares
+    (one matrix product); those pairs are scored exactly, and the candidates of the
+    CLIMBS_PER_SIDE best pairs of each side start."""
+    lowest = [scorer.heights[s].min(axis=0) - scorer.body[:, None] for s in range(SIDES)]  # small numbers
+    norms = [(h.astype(np.float64) ** 2).sum(axis=0) for h in lowest]
+    starts = []
+    for side in range(SIDES):
+        mine = np.argsort(alone[side], kind="stable")[:SEEDS_PER_SIDE]
+        distance = norms[side][mine, None] + norms[1 - side][None, :] - 2 * (lowest[side][:, mine].T @ lowest[1 - side])
+        distance[_FACE_OF[mine][:, None] == _FACE_OF[None, :]] = np.inf
+        near = np.argpartition(distance, PARTNERS, axis=1)[:, :PARTNERS]  # (seeds, PARTNERS)
+        level = np.abs(lowest[1 - side][:, near] - lowest[side][:, mine, None]) < np.float32(AGREE_STEPS)
+        partner = near[np.arange(len(mine)), level.sum(axis=0).argmax(axis=1)]
+        pairs = [(int(a), int(b)) if side == 0 else (int(b), int(a)) for a, b in zip(mine, partner)]
+        best = np.argsort(scorer.scores(pairs), kind="stable")[:CLIMBS_PER_SIDE]
+        starts += [(side, int(mine[i])) for i in best]
+    return starts
+
+
+def search(scorer: PairScorer) -> SearchResult:
+    """The best code the best-response climbs from the seeds reach."""
+    optima: dict[tuple[int, int], Pair] = {}
+    sweeps = SIDES
+    alone = [scorer.responses(side, None) for side in range(SIDES)]
+    for side, start in seeds(scorer, alone):
+        pair, used = _climb(scorer, side, start)
+        sweeps += used
+        optima[pair.legs] = pair
+    ranked = sorted(optima.values(), key=lambda p: p.score)
+    answer = ranked[0]
+    responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
+    return SearchResult(answer, ranked, responses, sweeps + 2)
