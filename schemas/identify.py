@@ -11,7 +11,7 @@ from typing import Literal
 
 from morphid.schemas.noise import NoiseModel
 from morphid.schemas.predict import RecordingIn
-from morphid.schemas.world import MAX_ENCODER_OFFSET_STD_RAD, MAX_POSE_DELAY_S, MAX_POSE_DRIFT_M, SUBSTEP_S
+from morphid.schemas.world import MAX_ENCODER_OFFSET_STD_RAD, MAX_POSE_DELAY_S, MAX_POSE_DRIFT_M, SUBSTEP_S, ImuModel
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 MAX_REPLAYS = 64
@@ -20,7 +20,7 @@ DEFAULT_MAX_REPLAYS = 3  # the answer and the two codes ranked next
 DEFAULT_REPLAY_SUBSTEPS = 4  # a quarter gait cycle: contact events make longer replays chaotic (bench/identify.py)
 GROUND_LIMIT_M = 100.0
 DEFAULT_MAX_TIME_OFFSET_S = 1.2 * SUBSTEP_S  # one sub-step either way, and a little more
-Evidence = Literal["geometry", "replay"]
+Evidence = Literal["geometry", "replay", "proprioception"]
 
 
 class IdentifySettings(BaseModel):
@@ -66,6 +66,16 @@ class IdentifySettings(BaseModel):
     pose_drift_m: float = Field(
         0.0, ge=0.0, le=MAX_POSE_DRIFT_M, description="how far the pose stream may drift over a trial, m"
     )
+    imu: ImuModel = Field(
+        default_factory=ImuModel,
+        description="how far the orientation's roll and pitch may be tilted off the body's (an IMU mounted a "
+        "little off, drifting); fitted where the base position is not used",
+    )
+    ignore_base_position: bool = Field(
+        False,
+        description="identify from orientation and joint angles alone, as for a robot with an IMU and no camera, "
+        "even where the recording holds base positions; a recording without them is always identified so",
+    )
     dynamics: Literal["differs", "simulator"] = Field(
         "differs",
         description="'differs': the robot's friction, masses and motors are not the simulator's, so only geometry "
@@ -104,7 +114,8 @@ class IdentifyResponse(BaseModel):
     )
     evidence: list[Evidence] = Field(
         description="what certified it: 'geometry' (its likelihood margin over every other code), 'replay' (a "
-        "physics replay in the simulator's world); empty when not certified"
+        "physics replay in the simulator's world), 'proprioception' (without a base position: its margin over "
+        "every code the search scored); empty when not certified"
     )
     stopped: str = Field(
         description="'certified'; 'inconsistent' (the answer does not fit the recording as the model says it "
@@ -135,4 +146,9 @@ class IdentifyResponse(BaseModel):
     seconds: float = Field(description="CPU seconds: kinematic stage plus replays")
     kinematic_s: float
     replay_s: float
+    imu_tilt_rad: list[float] | None = Field(
+        None,
+        description="without a base position and with a declared IMU tilt: the tilt fitted about the body's x and "
+        "y, then (with a declared drift) its change over the trial, rad",
+    )
     model: str | None = None

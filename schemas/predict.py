@@ -23,7 +23,9 @@ class _Strict(BaseModel):
 
 class TrialIn(_Strict):
     targets: list[Row] = Field(description="(T, 12) commanded normalised targets")
-    base_position: list[Row] = Field(description="(T + 1, 3) m")
+    base_position: list[Row] | None = Field(
+        None, description="(T + 1, 3) m; identify takes a recording without it (an IMU and encoders, no camera)"
+    )
     base_orientation: list[Row] | None = Field(None, description="(T + 1, 4) quaternion x y z w")
     base_euler: list[Row] | None = Field(None, description="(T + 1, 3) roll, pitch, yaw in rad")
     joint_positions: list[Row] = Field(description="(T + 1, 12) rad")

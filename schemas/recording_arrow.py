@@ -1,6 +1,7 @@
 """The predict endpoint's binary body: an Arrow IPC stream holding one row per trial.
 
-Its columns are the JSON recording's trial fields (`targets`, `base_position`, one of
+Its columns are the JSON recording's trial fields (`targets`, `base_position` (identify
+goes without it), one of
 `base_orientation` or `base_euler`, `joint_positions`), each a fixed-size list of floats
 holding one trial's (rows, width) array flattened row by row: the layout of a dataset's
 trial columns as morphid reads them (schemas.dataset_format.read_trials), so a read
@@ -92,7 +93,7 @@ def _check_schema(schema: pa.Schema, window: int | None) -> int:
     unknown = sorted(names - set(WIDTHS))
     if unknown:
         raise ArrowBodyError(f"unexpected columns {unknown}; a recording has {sorted(WIDTHS)}")
-    missing = sorted({"targets", "base_position", "joint_positions"} - names)
+    missing = sorted({"targets", "joint_positions"} - names)  # base_position too, except for identify
     if missing:
         raise ArrowBodyError(f"missing columns {missing}")
     if len(names & set(ORIENTATIONS)) != 1:

@@ -25,7 +25,8 @@ def _rows(name: str, value: list, rows: int, columns: int) -> np.ndarray:
 
 
 def recording_trials(recording: RecordingIn) -> list[Trial]:
-    """The request's trials as arrays; Euler orientations become quaternions."""
+    """The request's trials as arrays; Euler orientations become quaternions. A trial
+    without base_position has none (an IMU and encoders): identify goes without it."""
     if recording.trials is None:
         raise RecordingError("identify needs raw trials (base pose and joints), not feature windows")
     trials = []
@@ -35,7 +36,11 @@ def recording_trials(recording: RecordingIn) -> list[Trial]:
         if targets.shape[0] < 1 or targets.shape[1] != NUM_JOINTS:
             raise RecordingError(f"{name}.targets must have shape (T >= 1, {NUM_JOINTS}), got {targets.shape}")
         rows = len(targets) + 1
-        position = _rows(f"{name}.base_position", trial.base_position, rows, POSITION_DIM)
+        position = (
+            None
+            if trial.base_position is None
+            else _rows(f"{name}.base_position", trial.base_position, rows, POSITION_DIM)
+        )
         if trial.base_orientation is not None:
             orientation = _rows(f"{name}.base_orientation", trial.base_orientation, rows, QUATERNION_DIM)
             if np.any(np.linalg.norm(orientation, axis=1) == 0.0):

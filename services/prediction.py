@@ -107,6 +107,10 @@ def trials_features(trials: Mapping[str, np.ndarray], predictor: Predictor) -> n
 
 def _trial_inputs(arrays: Mapping[str, np.ndarray]) -> np.ndarray:
     """Model inputs of trials recorded with either orientation (a quaternion or Euler angles)."""
+    if "base_position" not in arrays:
+        raise RecordingError(
+            "base_position is missing: the classifier reads the base's motion (identify takes a recording without it)"
+        )
     if "base_orientation" in arrays:
         return trial_inputs(
             arrays["targets"], arrays["base_position"], arrays["base_orientation"], arrays["joint_positions"]

@@ -10,6 +10,8 @@ import pyarrow.compute as pc
 from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
 from morphid.trainer.dataset import Dataset
 
+OPTIONAL_COLUMN = "base_position"  # of RAW_COLUMNS: a robot without a tracking camera records none
+
 
 def robot_trials(dataset: Dataset, code: str) -> dict[str, np.ndarray]:
     """(K, ...) arrays of every recorded trial of `code`, by raw column name. Shard by shard,
@@ -29,20 +31,23 @@ def robot_trials(dataset: Dataset, code: str) -> dict[str, np.ndarray]:
 
 def robots_of_rows(table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
     """Each robot's trials, by code in the rows' order, of Parquet trial rows (a shard, or
-    any table with its columns); ValueError naming the columns it lacks."""
+    any table with its columns); ValueError naming the columns it lacks. base_position may
+    be missing (a robot with an IMU and no camera): identify goes without it."""
     table = with_derived_columns(table)  # a format 2 or 3 shard derives some columns
-    missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names]
+    missing = [c for c in ("code", *RAW_COLUMNS) if c not in table.column_names and c != OPTIONAL_COLUMN]
     if missing:
         raise ValueError(f"Parquet rows need the columns {missing}")
     codes = np.asarray(table.column("code").to_pylist(), dtype=object)
-    arrays = {name: column_array(table, name) for name in RAW_COLUMNS}
+    arrays = {name: column_array(table, name) for name in RAW_COLUMNS if name in table.column_names}
     return {code: {n: a[codes == code] for n, a in arrays.items()} for code in dict.fromkeys(codes)}
 
 
 def recording_json(trials: dict[str, np.ndarray]) -> dict[str, Any]:
-    """The predict request body holding these trials (orientation as quaternions)."""
-    count = len(trials[RAW_COLUMNS[0]])
-    return {"trials": [{name: trials[name][k].tolist() for name in RAW_COLUMNS} for k in range(count)]}
+    """The predict request body holding these trials (orientation as quaternions; no
+    base_position where they hold none)."""
+    names = [name for name in RAW_COLUMNS if name in trials]
+    count = len(trials[names[0]])
+    return {"trials": [{name: trials[name][k].tolist() for name in names} for k in range(count)]}
 
 
 def recording_arrays(body: dict[str, Any]) -> dict[str, np.ndarray]:

@@ -96,7 +96,7 @@ def _without_offsets(trial: Trial, corrections: np.ndarray) -> Trial:
 class Identification:
     code: RobotCode
     certified: bool
-    evidence: tuple[str, ...]  # "geometry", "replay": what certified it
+    evidence: tuple[str, ...]  # "geometry", "replay", "proprioception": what certified it
     stopped: str  # "certified", "inconsistent", "not_unique"; with replays also "over_threshold", "noise_too_high"
     time_offset_s: float
     encoder_offsets_rad: tuple[float, ...] | None  # (12,) fitted, JOINT_NAMES order, where offsets were declared
@@ -108,6 +108,7 @@ class Identification:
     legs: tuple[list[LegCandidate], list[LegCandidate]]  # the best REPORTED_PER_LEG of legs 1 and 2
     kinematic_s: float
     replay_s: float
+    tilt_rad: tuple[float, ...] | None = None  # the IMU tilt fitted without a base position (imu_tilt)
 
     @property
     def seconds(self) -> float:
@@ -136,6 +137,7 @@ class Identification:
             seconds=self.seconds,
             kinematic_s=self.kinematic_s,
             replay_s=self.replay_s,
+            imu_tilt_rad=None if self.tilt_rad is None else list(self.tilt_rad),
             model=model,
         )
 
@@ -272,7 +274,13 @@ def identify(
     settings: IdentifySettings = IdentifySettings(),
     prior: Prior | None = None,
 ) -> Identification:
-    """The configuration that best explains `trials` (one robot), and whether it is certified."""
+    """The configuration that best explains `trials` (one robot), and whether it is
+    certified; from orientation and joints alone where the trials hold no base position
+    or the settings say to ignore it."""
+    if settings.ignore_base_position or any(t.base_position is None for t in trials):
+        from morphid.workers.proprioceptive_identify import identify_without_position  # it builds on this module
+
+        return identify_without_position(trials, settings)
     start = time.process_time()
     search = kinematic_search(trials, settings)
     return certify(session, search, settings, prior, time.process_time() - start)

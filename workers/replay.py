@@ -35,7 +35,7 @@ class Trial:
     """One recorded trial (spec 3.2): T targets, T + 1 state rows."""
 
     targets: np.ndarray  # (T, 12)
-    base_position: np.ndarray  # (T + 1, 3) m
+    base_position: np.ndarray | None  # (T + 1, 3) m; None: not recorded (an IMU and encoders only)
     base_orientation: np.ndarray  # (T + 1, 4) quaternion x y z w
     joint_positions: np.ndarray  # (T + 1, 12) rad
 

@@ -1,0 +1,144 @@
+"""identify from proprioception alone: roll, pitch and joint angles, no base position.
+
+A robot with an IMU and encoders and no tracking camera records no base position, and its
+yaw drifts freely. What it does record fixes every candidate's legs relative to the base
+(proprioceptive_search), and a true code stands on three or four of its legs at the
+lowest of them in every frame. The search gives the answer; with a declared IMU tilt
+(schemas.world.ImuModel) the tilt is fitted on it (imu_tilt) and the search is climbed
+again at the corrected orientation.
+
+The answer is certified when both hold, as on the camera path (workers/identify):
+
+- it is **consistent**: its two lowest legs meet one ground in every frame within the
+  height noise (support_rms, the camera path's statistic with the ground of each frame
+  free), its body is not under its legs, and a fitted tilt lies within its declared
+  spread. A recording the model does not cover (an IMU tilted further than declared, a
+  leg that is not the family's) fails here and is refused as `inconsistent`;
+- the evidence (**proprioception**) rules out the other codes: every code that differs
+  from the answer in one side's leg scores at least PROPRIOCEPTIVE_MARGIN_NATS worse
+  (exact: the best responses score all of them), and so does every other fixed point
+  the search reached. Codes that differ in both sides and were reached by no climb are
+  the search's blind spot; bench/identify.py --no-position counts how often the truth is
+  one of them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel
+from morphid.workers.consistency import BELOW_STDS, SUPPORT_LEGS, Consistency
+from morphid.workers.contact_scoring import height_noise_m, robot_heights
+from morphid.workers.identify import REPORTED_PER_LEG, Identification, LegCandidate
+from morphid.workers.imu_tilt import fit_tilt, tilt_chi2, untilted
+from morphid.workers.proprioceptive_search import (
+    PairScorer,
+    SearchResult,
+    body_heights,
+    candidate_leg,
+    climb_from,
+    level_rows,
+    search,
+)
+from morphid.workers.replay import Trial
+
+PROPRIOCEPTIVE_MARGIN_NATS = 30.0  # the next code's score over the answer's, for the evidence (bench/identify.py)
+TILT_LEVER_M = 0.15  # half the width of a stance: how far a tilt error moves a foot against the others
+
+
+def ranking_noise_m(settings: IdentifySettings) -> float:
+    """The height noise of a leg relative to the base, with no position noise in it: the
+    IMU's white noise and the encoders'; a declared tilt widens it until it is fitted."""
+    noise = NoiseModel(
+        orientation_std_rad=settings.noise.orientation_std_rad, joint_std_rad=settings.noise.joint_std_rad
+    )
+    sigma = height_noise_m(noise, settings.encoder_offset_std_rad)
+    imu = settings.imu
+    return math.sqrt(sigma**2 + (TILT_LEVER_M * (imu.tilt_bias_std_rad + imu.tilt_drift_rad)) ** 2)
+
+
+def fitted_noise_m(settings: IdentifySettings) -> float:
+    """The height noise once the tilt is fitted: the white noise alone."""
+    return ranking_noise_m(settings.model_copy(update={"imu": type(settings.imu)()}))
+
+
+def posture_check(
+    z_rows: list[np.ndarray], joints: list[np.ndarray], code: RobotCode, sigma_m: float, chi2: float
+) -> Consistency:
+    """The camera path's consistency statistics with the ground of each frame free: the
+    two lowest legs less their mean, and the share of frames whose body lies BELOW_STDS
+    under that ground (a robot babbling stands on its legs, never on its body)."""
+    support, below = [], []
+    for z, q in zip(z_rows, joints):
+        lowest = np.sort(robot_heights(z, q, code).astype(np.float64), axis=1)[:, :SUPPORT_LEGS]
+        ground = lowest.mean(axis=1)
+        support.append((lowest - ground[:, None]) / sigma_m)
+        below.append(body_heights(z) < ground - BELOW_STDS * sigma_m)
+    residuals = np.concatenate(support)
+    return Consistency(
+        support_rms=float(math.sqrt(np.mean(residuals**2))),
+        below_fraction=float(np.concatenate(below).mean()),
+        offsets_chi2=chi2,
+    )
+
+
+def margin_nats(result: SearchResult) -> float:
+    """The best score of any other code the search saw, less the answer's."""
+    answer = result.answer
+    rivals = [float(np.partition(r, 1)[1]) for r in result.responses]  # the best is the answer's own leg
+    rivals += [p.score for p in result.optima[1:]]
+    return min(rivals) - answer.score
+
+
+def _legs(result: SearchResult) -> tuple[list[LegCandidate], list[LegCandidate]]:
+    """Each side's best candidates with the answer's other side fixed, best first."""
+    out = []
+    for response in result.responses:
+        order = np.argsort(response, kind="stable")[:REPORTED_PER_LEG]
+        out.append([LegCandidate(candidate_leg(int(i)), float(response[i]), 0.0) for i in order])
+    return out[0], out[1]
+
+
+def identify_without_position(trials: list[Trial], settings: IdentifySettings) -> Identification:
+    """The configuration that best explains `trials` from their orientation and joints
+    alone, and whether it is certified."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    start = time.process_time()
+    z_rows = [level_rows(t.base_orientation) for t in trials]
+    joints = [np.asarray(t.joint_positions, np.float32) for t in trials]
+    sigma = ranking_noise_m(settings)
+    result = search(PairScorer(z_rows, joints, sigma))
+    tilt, chi2 = None, 0.0
+    if settings.imu.tilt_bias_std_rad > 0 or settings.imu.tilt_drift_rad > 0:
+        sigma = fitted_noise_m(settings)
+        tilt, _ = fit_tilt(z_rows, joints, result.answer.code, sigma, settings.imu)
+        z_rows = [untilted(z, tilt) for z in z_rows]
+        result = climb_from(PairScorer(z_rows, joints, sigma), result)
+        chi2 = tilt_chi2(tilt, settings.imu)
+    answer = result.answer.code
+    consistency = posture_check(z_rows, joints, answer, sigma, chi2)
+    margin = margin_nats(result)
+    certified = consistency.consistent and margin >= PROPRIOCEPTIVE_MARGIN_NATS
+    stopped = "certified" if certified else "inconsistent" if not consistency.consistent else "not_unique"
+    return Identification(
+        code=answer,
+        certified=certified,
+        evidence=("proprioception",) if certified else (),
+        stopped=stopped,
+        time_offset_s=0.0,
+        encoder_offsets_rad=None,
+        margin_nats=margin,
+        consistency=consistency,
+        replay_error=None,
+        threshold=None,
+        replays=0,
+        legs=_legs(result),
+        kinematic_s=time.process_time() - start,
+        replay_s=0.0,
+        tilt_rad=None if tilt is None else tuple(float(t) for t in tilt),
+    )
