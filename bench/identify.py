@@ -4,6 +4,10 @@
         [--levels 0,0.5,1,2,4] [--unknown-ground-levels 0,1] [--model NAME --home DIR]
         [--skip-shards 0] [--shards N] [--plot docs/img/identify.png] [--json out.json] [--reuse out.json]
     .venv/bin/python bench/identify.py --world all [--robots 100] [--seed S] [--workers 2] [--json out.json]
+    .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
+
+--no-position (bench/identify_proprioception.py) draws robots the same way and identifies
+each from its roll, pitch and joints alone, beside the camera case on the same robots.
 
 --world (a comma-separated list of bench/identify_worlds.py's classes, or "all") needs no
 dataset: it draws robots with morphid's sampling and babbles each in every class's world
@@ -236,6 +240,9 @@ def main() -> None:
     parser.add_argument("--dataset", type=Path, help="the robots of the noise levels (not with --world)")
     parser.add_argument("--world", help="classes of bench/identify_worlds.py, comma-separated, or 'all'")
     parser.add_argument("--workers", type=int, default=2, help="processes for --world")
+    parser.add_argument(
+        "--no-position", action="store_true", help="identify from orientation and joints alone (no dataset)"
+    )
     parser.add_argument("--robots", type=int, default=100)
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--levels", default="0,0.5,1,2,4")
@@ -263,6 +270,11 @@ def main() -> None:
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
     print(f"seed {seed}", flush=True)
+    if args.no_position:
+        from bench.identify_proprioception import main_no_position
+
+        main_no_position(args.robots, seed, args.json)
+        return
     if args.world:
         from bench.identify_worlds import main_worlds
 

@@ -4,7 +4,7 @@ A robot with an IMU and encoders and no tracking camera records no base position
 yaw drifts freely. What it does record fixes every candidate's legs relative to the base
 (proprioceptive_search), and a true code stands on three or four of its legs at the
 lowest of them in every frame. The search gives the answer; with a declared IMU tilt
-(schemas.world.ImuModel) the tilt is fitted on it (imu_tilt) and the search is climbed
+(schemas.world.ImuModel) the tilt is fitted on it (imu_tilt) and the search is run
 again at the corrected orientation.
 
 The answer is certified when both hold, as on the camera path (workers/identify):
@@ -17,7 +17,8 @@ The answer is certified when both hold, as on the camera path (workers/identify)
 - the evidence (**proprioception**) rules out the other codes: every code that differs
   from the answer in one side's leg scores at least PROPRIOCEPTIVE_MARGIN_NATS worse
   (exact: the best responses score all of them), and so does every other fixed point
-  the search reached. Codes that differ in both sides and were reached by no climb are
+  the search reached; with a fitted tilt, the closest of them are compared at tilts of
+  their own. Codes that differ in both sides and were reached by no climb are
   the search's blind spot; bench/identify.py --no-position counts how often the truth is
   one of them.
 """
@@ -40,7 +41,6 @@ from morphid.workers.proprioceptive_search import (
     SearchResult,
     body_heights,
     candidate_leg,
-    climb_from,
     level_rows,
     search,
 )
@@ -94,6 +94,20 @@ def margin_nats(result: SearchResult) -> float:
     return min(rivals) - answer.score
 
 
+def rivals(result: SearchResult) -> list[RobotCode]:
+    """The codes a fitted tilt could put ahead of the answer: each side's runner-up with
+    the answer's other side, and the next fixed point the search reached. Each is
+    compared at a tilt of its own, fitted as the answer's was: at the answer's tilt a
+    wrong code's margin over the truth was certified (1 of 8 robots at 1 deg)."""
+    legs = result.answer.legs
+    out = []
+    for side, response in enumerate(result.responses):
+        other = list(legs)
+        other[side] = int(np.argsort(response, kind="stable")[1])
+        out.append(RobotCode.from_right_legs(candidate_leg(other[0]), candidate_leg(other[1])))
+    return out + [p.code for p in result.optima[1:2]]
+
+
 def _legs(result: SearchResult) -> tuple[list[LegCandidate], list[LegCandidate]]:
     """Each side's best candidates with the answer's other side fixed, best first."""
     out = []
@@ -114,15 +128,18 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
     sigma = ranking_noise_m(settings)
     result = search(PairScorer(z_rows, joints, sigma))
     tilt, chi2 = None, 0.0
+    margin = margin_nats(result)
     if settings.imu.tilt_bias_std_rad > 0 or settings.imu.tilt_drift_rad > 0:
+        measured = z_rows
         sigma = fitted_noise_m(settings)
-        tilt, _ = fit_tilt(z_rows, joints, result.answer.code, sigma, settings.imu)
-        z_rows = [untilted(z, tilt) for z in z_rows]
-        result = climb_from(PairScorer(z_rows, joints, sigma), result)
+        tilt, _ = fit_tilt(measured, joints, result.answer.code, sigma, settings.imu)
+        result = search(PairScorer([untilted(z, tilt) for z in measured], joints, sigma))
+        tilt, own = fit_tilt(measured, joints, result.answer.code, sigma, settings.imu)
+        z_rows = [untilted(z, tilt) for z in measured]
         chi2 = tilt_chi2(tilt, settings.imu)
+        margin = min(fit_tilt(measured, joints, code, sigma, settings.imu)[1] for code in rivals(result)) - own
     answer = result.answer.code
     consistency = posture_check(z_rows, joints, answer, sigma, chi2)
-    margin = margin_nats(result)
     certified = consistency.consistent and margin >= PROPRIOCEPTIVE_MARGIN_NATS
     stopped = "certified" if certified else "inconsistent" if not consistency.consistent else "not_unique"
     return Identification(

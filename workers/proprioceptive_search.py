@@ -221,15 +221,3 @@ def _result(scorer: PairScorer, optima: dict[tuple[int, int], Pair], sweeps: int
     answer = ranked[0]
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
     return SearchResult(answer, ranked, responses, sweeps + SIDES)
-
-
-def climb_from(scorer: PairScorer, previous: SearchResult) -> SearchResult:
-    """The search again from an earlier search's fixed points only, on a scorer whose
-    recording was corrected (a fitted IMU tilt): the answer moves little, if at all."""
-    optima: dict[tuple[int, int], Pair] = {}
-    sweeps = 0
-    for earlier in previous.optima[:CLIMBS_PER_SIDE]:
-        pair, used = _climb(scorer, 0, earlier.legs[0])
-        sweeps += used
-        optima[pair.legs] = pair
-    return _result(scorer, optima, sweeps)

@@ -1,0 +1,147 @@
+"""identify from roll, pitch and joints alone beside the camera case: bench/identify.py --no-position.
+
+Robots are drawn with morphid's own sampling from the seed and babbled one trial each in
+the simulator's world. Each is identified with its positions (camera-and-encoder noise,
+the camera case) and, with the positions removed, at each proprioceptive level: white
+IMU noise (0.5 or 1 deg) with 0.1 deg encoder noise, and an IMU tilted by a constant
+N(0, 1 deg) per axis (declared, so it is fitted). Besides exact and certified it counts
+the search's misses (the true code scores better than the answer: the search did not
+reach it) against the score's (the answer scores better: the recording does not say).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel
+from morphid.schemas.seeding import Purpose, rng_for
+from morphid.schemas.world import ImuModel, SensorModel
+from morphid.workers.babbling import babble_in_world
+from morphid.workers.identify import identify
+from morphid.workers.imu_tilt import code_score, untilted
+from morphid.workers.proprioceptive_identify import fitted_noise_m
+from morphid.workers.proprioceptive_search import level_rows
+from morphid.workers.replay import Trial
+from morphid.workers.sampling import take_accepted
+from morphid.workers.sim import PhysicsSession
+
+CAMERA = NoiseModel.camera_and_encoders()
+ENCODERS_RAD = math.radians(0.1)
+LEVELS = {
+    "camera (positions)": SensorModel(noise=CAMERA),
+    "imu 0.5 deg": SensorModel(noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=ENCODERS_RAD)),
+    "imu 0.5 deg + 1 deg tilt": SensorModel(
+        noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=ENCODERS_RAD),
+        imu=ImuModel(tilt_bias_std_rad=math.radians(1.0)),
+    ),
+    "imu 1 deg": SensorModel(noise=NoiseModel(orientation_std_rad=math.radians(1.0), joint_std_rad=ENCODERS_RAD)),
+}
+
+
+def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: RobotCode, tilt) -> str:
+    """'search' when the true code scores better than the answer, else 'score'."""
+    rows = [level_rows(trial.base_orientation)]
+    if tilt is not None:
+        rows = [untilted(rows[0], np.asarray(tilt))]
+    joints = [np.asarray(trial.joint_positions, np.float32)]
+    sigma = fitted_noise_m(settings)
+    return "search" if code_score(rows, joints, truth, sigma) < code_score(rows, joints, answer, sigma) else "score"
+
+
+def run(robots: int, seed: int) -> list[dict]:
+    rows = []
+    with PhysicsSession() as session:
+        accepted, _ = take_accepted(session, robots, seed)
+        for index, (_, result) in enumerate(accepted):
+            recording = babble_in_world(
+                session, result.code, result.posture, BabblingSettings(trials=1), seed, (index, 0)
+            )
+            if recording.truth.dropped:
+                continue
+            truth = recording.truth.trials[0]
+            for k, (name, sensors) in enumerate(LEVELS.items()):
+                seen = sensors.observe(
+                    truth.base_position,
+                    truth.base_orientation,
+                    truth.joint_positions,
+                    rng_for(seed, Purpose.SENSORS, index, k),
+                )
+                positions = sensors.imu.is_perfect and name.startswith("camera")
+                trial = Trial(
+                    truth.targets.astype(np.float64),
+                    np.asarray(seen.base_position, np.float64) if positions else None,
+                    np.asarray(seen.base_orientation, np.float64),
+                    np.asarray(seen.joint_positions, np.float64),
+                )
+                settings = IdentifySettings(noise=sensors.noise, imu=sensors.imu)
+                answer = identify(session, [trial], settings)
+                exact = str(answer.code) == str(result.code)
+                rows.append(
+                    {
+                        "level": name,
+                        "robot": str(result.code),
+                        "exact": exact,
+                        "certified": answer.certified,
+                        "stopped": answer.stopped,
+                        "margin": answer.margin_nats,
+                        "support_rms": answer.consistency.support_rms,
+                        "below_fraction": answer.consistency.below_fraction,
+                        "chi2": answer.consistency.offsets_chi2,
+                        "seconds": answer.seconds,
+                        "miss": None
+                        if exact or positions
+                        else _miss(trial, settings, answer.code, result.code, answer.tilt_rad),
+                    }
+                )
+            done = [r for r in rows if r["level"] != "camera (positions)"]
+            wrong = sum(r["certified"] and not r["exact"] for r in done)
+            print(f"  {index + 1}/{robots} robots, {wrong} certified and wrong without positions", flush=True)
+    return rows
+
+
+def summary(rows: list[dict], name: str) -> dict:
+    part = [r for r in rows if r["level"] == name]
+    exact = np.array([r["exact"] for r in part])
+    certified = np.array([r["certified"] for r in part])
+    return {
+        "level": name,
+        "robots": len(part),
+        "exact": float(exact.mean()),
+        "certified": float(certified.mean()),
+        "wrong_certified": int((certified & ~exact).sum()),
+        "search_misses": sum(r["miss"] == "search" for r in part),
+        "score_misses": sum(r["miss"] == "score" for r in part),
+        "seconds_p50": float(np.median([r["seconds"] for r in part])),
+        "margin_right_p05": float(np.quantile([r["margin"] for r in part if r["exact"]] or [np.nan], 0.05)),
+        "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
+        "support_right_max": max([r["support_rms"] for r in part if r["exact"]], default=None),
+        "stopped": {s: sum(r["stopped"] == s for r in part) for s in sorted({r["stopped"] for r in part})},
+    }
+
+
+def main_no_position(robots: int, seed: int, json_path: Path | None) -> None:
+    """bench/identify.py --no-position: the table of docs/results.md."""
+    start = time.perf_counter()
+    rows = run(robots, seed)
+    print(
+        f"{'recording':<26} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'search/score miss':>18} "
+        f"{'p50 s':>6} {'margin right p05 / wrong max':>29}  stopped"
+    )
+    summaries = [summary(rows, name) for name in LEVELS]
+    for s in summaries:
+        wrong_max = "-" if s["margin_wrong_max"] is None else f"{s['margin_wrong_max']:.1f}"
+        print(
+            f"{s['level']:<26} {s['robots']:>6} {s['exact']:>6.2f} {s['certified']:>6.2f} {s['wrong_certified']:>10} "
+            f"{s['search_misses']:>8}/{s['score_misses']:<9} {s['seconds_p50']:>6.2f} "
+            f"{s['margin_right_p05']:>14.1f} / {wrong_max:<12}  {s['stopped']}"
+        )
+    print(f"{time.perf_counter() - start:.0f} s")
+    if json_path:
+        json_path.write_text(json.dumps({"seed": seed, "summaries": summaries, "rows": rows}, indent=1))
