@@ -55,7 +55,8 @@ def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: Ro
     return "search" if code_score(rows, joints, truth, sigma) < code_score(rows, joints, answer, sigma) else "score"
 
 
-def run(robots: int, seed: int) -> list[dict]:
+def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
+    """Every level for every robot; the rows so far written to json_path after each robot."""
     rows = []
     with PhysicsSession() as session:
         accepted, _ = take_accepted(session, robots, seed)
@@ -103,6 +104,8 @@ def run(robots: int, seed: int) -> list[dict]:
             done = [r for r in rows if r["level"] != "camera (positions)"]
             wrong = sum(r["certified"] and not r["exact"] for r in done)
             print(f"  {index + 1}/{robots} robots, {wrong} certified and wrong without positions", flush=True)
+            if json_path:
+                json_path.write_text(json.dumps({"seed": seed, "rows": rows}))
     return rows
 
 
@@ -129,7 +132,7 @@ def summary(rows: list[dict], name: str) -> dict:
 def main_no_position(robots: int, seed: int, json_path: Path | None) -> None:
     """bench/identify.py --no-position: the table of docs/results.md."""
     start = time.perf_counter()
-    rows = run(robots, seed)
+    rows = run(robots, seed, json_path)
     print(
         f"{'recording':<26} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'search/score miss':>18} "
         f"{'p50 s':>6} {'margin right p05 / wrong max':>29}  stopped"

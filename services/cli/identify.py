@@ -1,7 +1,9 @@
 """`morphid identify RECORDING`: the exact configuration, from a file, with no model.
 
 RECORDING is what `morphid predict` reads: a JSON request body, or Parquet trial rows
-grouped by robot. One JSON line per robot; `true_code` where the rows carry one.
+grouped by robot; base_position may be absent or null (an IMU and encoders, no camera),
+and --no-position ignores it where it is there. One JSON line per robot; `true_code`
+where the rows carry one.
 """
 
 from __future__ import annotations
@@ -43,6 +45,11 @@ def _request(body: dict, args: argparse.Namespace):
         "encoder_offset_std_rad": math.radians(args.encoder_offset_deg),
         "pose_drift_m": args.pose_drift_m,
         "dynamics": args.dynamics,
+        "imu": {
+            "tilt_bias_std_rad": math.radians(args.imu_tilt_deg),
+            "tilt_drift_rad": math.radians(args.imu_drift_deg),
+        },
+        "ignore_base_position": args.no_position,
         "model": args.model,
     }
     return IdentifyRequest(**{**body, **options})
@@ -127,6 +134,24 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--pose-drift-m", type=float, default=0.0, help="how far the pose may drift over a trial, m (default 0)"
+    )
+    p.add_argument(
+        "--no-position",
+        action="store_true",
+        help="identify from orientation and joints alone, as a robot with an IMU and no camera records them "
+        "(a recording without base_position always is)",
+    )
+    p.add_argument(
+        "--imu-tilt-deg",
+        type=float,
+        default=0.0,
+        help="std of the IMU's constant tilt against the body, per axis, deg; fitted without positions (default 0)",
+    )
+    p.add_argument(
+        "--imu-drift-deg",
+        type=float,
+        default=0.0,
+        help="how far the IMU's tilt may drift over a trial, deg (default 0)",
     )
     p.add_argument(
         "--dynamics",

@@ -1,0 +1,157 @@
+"""identify from roll, pitch and joints alone (a robot with an IMU and encoders, no
+camera): a recording with its positions removed identified exactly, a tilted IMU fitted,
+a tilt the model does not cover refused, and the endpoint and the CLI taking recordings
+without base_position."""
+
+import json
+import math
+
+import httpx
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.noise import NoiseModel
+from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow
+from morphid.schemas.world import ImuModel, SensorModel
+from morphid.services.cli import main
+from morphid.services.recordings import recording_json
+from morphid.workers.babbling import babble_in_world
+from morphid.workers.identify import identify
+from morphid.workers.replay import Trial
+from morphid.workers.sampling import take_accepted
+from morphid.workers.sim import PhysicsSession
+from scipy.spatial.transform import Rotation
+
+from tests.server import Server
+
+SEED = 23
+TOKEN = "proprioception-token"
+IMU = NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1))
+
+
+@pytest.fixture(scope="module")
+def session():
+    with PhysicsSession() as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def robot(session):
+    """(code, the truth's trial with positions, the sensors' seen arrays) of one robot
+    babbled one trial of the spec's 10 gait cycles."""
+    (draw, result), *_ = take_accepted(session, 1, SEED)[0]
+    recording = babble_in_world(session, result.code, result.posture, BabblingSettings(trials=1), SEED, (0, draw))
+    assert not recording.truth.dropped
+    truth = recording.truth.trials[0]
+    return result.code, Trial(truth.targets, truth.base_position, truth.base_orientation, truth.joint_positions)
+
+
+def _seen(trial: Trial, sensors: SensorModel, seed: int = 0) -> Trial:
+    """The trial as an IMU and encoders record it: no position."""
+    seen = sensors.observe(
+        trial.base_position, trial.base_orientation, trial.joint_positions, np.random.default_rng(seed)
+    )
+    return Trial(trial.targets, None, seen.base_orientation, seen.joint_positions)
+
+
+def test_a_recording_with_its_positions_removed_is_identified_and_certified(session, robot):
+    code, trial = robot
+    result = identify(session, [_seen(trial, SensorModel(noise=IMU))], IdentifySettings(noise=IMU))
+    assert str(result.code) == str(code)
+    assert result.certified and result.evidence == ("proprioception",) and result.stopped == "certified"
+    assert result.time_offset_s == 0.0 and result.replay_error is None and result.tilt_rad is None
+    assert [str(c.leg) for c in result.legs[0][:1]] == [str(code.legs[0])] and len(result.legs[1]) == 5
+
+
+def test_ignore_base_position_takes_the_proprioceptive_path_with_positions_there(session, robot):
+    code, trial = robot
+    result = identify(session, [trial], IdentifySettings(ignore_base_position=True))
+    assert str(result.code) == str(code) and result.evidence == ("proprioception",)
+
+
+def test_a_declared_imu_tilt_is_fitted(session, robot):
+    code, trial = robot
+    imu = ImuModel(tilt_bias_std_rad=math.radians(1.0))
+    tilted = _tilted_imu(_seen(trial, SensorModel(noise=IMU)), 1.0)
+    result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
+    assert str(result.code) == str(code) and result.consistency.consistent
+    assert result.tilt_rad is not None and len(result.tilt_rad) == 2
+
+
+def _tilted_imu(trial: Trial, degrees: float) -> Trial:
+    """An IMU mounted `degrees` off about the body's x axis, and nobody said so."""
+    turn = Rotation.from_rotvec([math.radians(degrees), 0.0, 0.0])
+    return Trial(
+        trial.targets, None, (Rotation.from_quat(trial.base_orientation) * turn).as_quat(), trial.joint_positions
+    )
+
+
+def test_an_undeclared_imu_tilt_is_refused_not_certified(session, robot):
+    """Not in the model as declared: a 6 deg tilt where none was declared. The robot
+    no longer stands on one ground at the measured tilt, and nothing is certified."""
+    _, trial = robot
+    level = _seen(trial, SensorModel(noise=IMU))
+    result = identify(session, [_tilted_imu(level, 6.0)], IdentifySettings(noise=IMU))
+    assert not result.certified and result.stopped == "inconsistent" and result.evidence == ()
+    assert not result.consistency.consistent
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("proprioception-home"), MORPHID_API_TOKEN=TOKEN).start()
+    yield s
+    s.stop()
+
+
+def _arrays(trial: Trial) -> dict:
+    return {
+        "targets": trial.targets[None],
+        "base_orientation": trial.base_orientation[None],
+        "joint_positions": trial.joint_positions[None],
+    }
+
+
+def _post(server, content: bytes, media_type: str) -> httpx.Response:
+    headers = {"Authorization": f"Bearer {TOKEN}", "Content-Type": media_type}
+    return httpx.post(f"{server.url}/v1/identify", content=content, headers=headers, timeout=120)
+
+
+def test_endpoint_takes_absent_or_null_base_position_in_json_and_arrow(server, robot):
+    code, trial = robot
+    body = recording_json(_arrays(trial))
+    assert "base_position" not in body["trials"][0]
+    answers = [_post(server, json.dumps(body).encode(), "application/json")]
+    body["trials"][0]["base_position"] = None
+    answers.append(_post(server, json.dumps(body).encode(), "application/json"))
+    answers.append(_post(server, trials_to_arrow(_arrays(trial)), ARROW_STREAM))
+    for answer in answers:
+        assert answer.status_code == 200, answer.text
+        assert answer.json()["code"] == str(code) and answer.json()["evidence"] == ["proprioception"]
+
+
+def test_endpoint_refuses_a_bad_proprioceptive_body_with_a_4xx_naming_it(server, robot):
+    _, trial = robot
+    body = recording_json(_arrays(trial))
+    body["trials"][0]["base_orientation"] = body["trials"][0]["base_orientation"][:-1]
+    answer = _post(server, json.dumps(body).encode(), "application/json")
+    assert answer.status_code == 422 and "base_orientation must have shape" in answer.text
+    body = recording_json(_arrays(trial)) | {"imu": {"tilt_bias_std_rad": 1.0}}
+    answer = _post(server, json.dumps(body).encode(), "application/json")
+    assert answer.status_code == 422 and "tilt_bias_std_rad" in answer.text
+
+
+def test_cli_reads_parquet_rows_without_positions_and_ignores_positions(robot, tmp_path, capsys):
+    code, trial = robot
+    table = pa.ipc.open_stream(trials_to_arrow(_arrays(trial))).read_all()  # shard-shaped columns, no position
+    pq.write_table(table.append_column("code", pa.array([str(code)])), tmp_path / "imu.parquet")
+    assert main(["identify", str(tmp_path / "imu.parquet")]) == 0
+    line = json.loads(capsys.readouterr().out.strip())
+    assert line["code"] == line["true_code"] == str(code) and line["evidence"] == ["proprioception"]
+
+    with_positions = recording_json({**_arrays(trial), "base_position": trial.base_position[None]})
+    (tmp_path / "camera.json").write_text(json.dumps(with_positions))
+    assert main(["identify", str(tmp_path / "camera.json"), "--no-position"]) == 0
+    assert json.loads(capsys.readouterr().out.strip())["evidence"] == ["proprioception"]
