@@ -7,6 +7,8 @@ IMU noise (0.5 or 1 deg) with 0.1 deg encoder noise, and an IMU tilted by a cons
 N(0, 1 deg) per axis (declared, so it is fitted). Besides exact and certified it counts
 the search's misses (the true code scores better than the answer: the search did not
 reach it) against the score's (the answer scores better: the recording does not say).
+A last class tilts the IMU N(0, 3 deg) per axis and does not say so: a departure the
+model does not cover, where refusing is the right answer.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from morphid.workers.sim import PhysicsSession
 
 CAMERA = NoiseModel.camera_and_encoders()
 ENCODERS_RAD = math.radians(0.1)
+UNCOVERED = "imu 0.5 deg, 3 deg tilt undeclared"  # identified as if the IMU were level: not in the model
 LEVELS = {
     "camera (positions)": SensorModel(noise=CAMERA),
     "imu 0.5 deg": SensorModel(noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=ENCODERS_RAD)),
@@ -42,6 +45,10 @@ LEVELS = {
         imu=ImuModel(tilt_bias_std_rad=math.radians(1.0)),
     ),
     "imu 1 deg": SensorModel(noise=NoiseModel(orientation_std_rad=math.radians(1.0), joint_std_rad=ENCODERS_RAD)),
+    UNCOVERED: SensorModel(
+        noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=ENCODERS_RAD),
+        imu=ImuModel(tilt_bias_std_rad=math.radians(3.0)),
+    ),
 }
 
 
@@ -81,7 +88,7 @@ def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
                     np.asarray(seen.base_orientation, np.float64),
                     np.asarray(seen.joint_positions, np.float64),
                 )
-                settings = IdentifySettings(noise=sensors.noise, imu=sensors.imu)
+                settings = IdentifySettings(noise=sensors.noise, imu=ImuModel() if name == UNCOVERED else sensors.imu)
                 answer = identify(session, [trial], settings)
                 exact = str(answer.code) == str(result.code)
                 rows.append(

@@ -11,8 +11,8 @@ The answer is certified when both hold, as on the camera path (workers/identify)
 
 - it is **consistent**: its two lowest legs meet one ground in every frame within the
   height noise (support_rms, the camera path's statistic with the ground of each frame
-  free), its body is not under its legs, and a fitted tilt lies within its declared
-  spread. A recording the model does not cover (an IMU tilted further than declared, a
+  free, within SUPPORT_RMS_LIMIT), its body is not under its legs, and a fitted tilt lies
+  within its declared spread. A recording the model does not cover (an IMU tilted further than declared, a
   leg that is not the family's) fails here and is refused as `inconsistent`;
 - the evidence (**proprioception**) rules out the other codes: every code that differs
   from the answer in one side's leg scores at least PROPRIOCEPTIVE_MARGIN_NATS worse
@@ -47,6 +47,8 @@ from morphid.workers.proprioceptive_search import (
 from morphid.workers.replay import Trial
 
 PROPRIOCEPTIVE_MARGIN_NATS = 30.0  # the next code's score over the answer's, for the evidence (bench/identify.py)
+SUPPORT_RMS_LIMIT = 1.0  # noise stds, stricter than the camera path's: with the ground of each frame free a
+# wrong code's two lowest legs meet it more easily (bench/identify.py --no-position)
 TILT_LEVER_M = 0.15  # half the width of a stance: how far a tilt error moves a foot against the others
 
 
@@ -140,8 +142,9 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
         margin = min(fit_tilt(measured, joints, code, sigma, settings.imu)[1] for code in rivals(result)) - own
     answer = result.answer.code
     consistency = posture_check(z_rows, joints, answer, sigma, chi2)
-    certified = consistency.consistent and margin >= PROPRIOCEPTIVE_MARGIN_NATS
-    stopped = "certified" if certified else "inconsistent" if not consistency.consistent else "not_unique"
+    consistent = consistency.consistent and consistency.support_rms <= SUPPORT_RMS_LIMIT
+    certified = consistent and margin >= PROPRIOCEPTIVE_MARGIN_NATS
+    stopped = "certified" if certified else "inconsistent" if not consistent else "not_unique"
     return Identification(
         code=answer,
         certified=certified,

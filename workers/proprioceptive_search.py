@@ -189,7 +189,7 @@ def seeds(scorer: PairScorer, alone: list[np.ndarray]) -> list[tuple[int, int]]:
     (one matrix product); those pairs are scored exactly, and the candidates of the
     CLIMBS_PER_SIDE best pairs of each side start."""
     lowest = [scorer.heights[s].min(axis=0) - scorer.body[:, None] for s in range(SIDES)]  # small numbers
-    norms = [(h.astype(np.float64) ** 2).sum(axis=0) for h in lowest]
+    norms = [(h * h).sum(axis=0) for h in lowest]
     starts = []
     for side in range(SIDES):
         mine = np.argsort(alone[side], kind="stable")[:SEEDS_PER_SIDE]
