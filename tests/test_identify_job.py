@@ -49,6 +49,18 @@ def test_identify_job_identifies_every_robot_exactly(server, client, dataset_id)
     assert written["metrics"] == metrics
 
 
+def test_an_identify_job_can_ignore_the_datasets_positions(server, client, dataset_id):
+    """A dataset of robots with an IMU and no camera: the job identifies from orientation
+    and joints alone (one gait cycle a robot: whatever is certified says proprioception)."""
+    spec = {"kind": "identify", "dataset_id": dataset_id, "identify": {"ignore_base_position": True}}
+    final = client.wait(client.submit(spec)["id"], timeout_s=300, poll_s=0.5)
+    assert final["state"] == "succeeded", final
+    assert final["result"]["settings"]["ignore_base_position"] is True
+    table = pq.read_table(server.home / final["result"]["results"]).to_pandas()
+    assert len(table) == 2 and (table.time_offset_s == 0.0).all() and (table.replays == 0).all()
+    assert all(list(e) == (["proprioception"] if c else []) for e, c in zip(table.evidence, table.certified))
+
+
 def test_cli_identifies_a_chosen_robot(server, dataset_id):
     code = Dataset.open(server.home / "datasets" / dataset_id).robots().column("code")[1].as_py()
     spec = {"kind": "identify", "dataset_id": dataset_id, "robots": [code], "trials_per_robot": 1}

@@ -47,8 +47,10 @@ from morphid.workers.proprioceptive_search import (
 from morphid.workers.replay import Trial
 
 PROPRIOCEPTIVE_MARGIN_NATS = 30.0  # the next code's score over the answer's, for the evidence (bench/identify.py)
-SUPPORT_RMS_LIMIT = 1.0  # noise stds, stricter than the camera path's: with the ground of each frame free a
-# wrong code's two lowest legs meet it more easily (bench/identify.py --no-position)
+SUPPORT_RMS_LIMIT = 0.75  # noise stds, stricter than the camera path's: with the ground of each frame free a
+# wrong code's two lowest legs meet it more easily. True answers reached 0.73 (25 robots at 0.5 deg); wrong
+# codes that absorbed a tilt, 0.69-0.87 (bench/identify.py --no-position, a first run)
+TILT_STARTS = 3  # the first search's fixed points a declared tilt is fitted on
 TILT_LEVER_M = 0.15  # half the width of a stance: how far a tilt error moves a foot against the others
 
 
@@ -119,6 +121,28 @@ def _legs(result: SearchResult) -> tuple[list[LegCandidate], list[LegCandidate]]
     return out[0], out[1]
 
 
+def _tilted_search(
+    measured: list[np.ndarray],
+    joints: list[np.ndarray],
+    first: SearchResult,
+    sigma_m: float,
+    settings: IdentifySettings,
+) -> tuple[SearchResult, np.ndarray, float]:
+    """The search at the fitted tilt, the tilt and the margin. The tilt is fitted on each
+    of the first search's best TILT_STARTS fixed points (at the measured tilt a wrong code
+    can absorb the tilt and fit best; fitted, the true code fits far better), the search
+    runs at the best of those tilts, and the tilt is refitted on its answer. The margin is
+    over the rivals and over the first search's fixed points, each at its own tilt."""
+    imu = settings.imu
+    fits = {p.legs: fit_tilt(measured, joints, p.code, sigma_m, imu) for p in first.optima[:TILT_STARTS]}
+    start = min(fits.values(), key=lambda fit: fit[1])[0]
+    result = search(PairScorer([untilted(z, start) for z in measured], joints, sigma_m))
+    tilt, own = fits.get(result.answer.legs) or fit_tilt(measured, joints, result.answer.code, sigma_m, imu)
+    others = [fit_tilt(measured, joints, code, sigma_m, imu)[1] for code in rivals(result)]
+    others += [score for legs, (_, score) in fits.items() if legs != result.answer.legs]
+    return result, tilt, min(others) - own
+
+
 def identify_without_position(trials: list[Trial], settings: IdentifySettings) -> Identification:
     """The configuration that best explains `trials` from their orientation and joints
     alone, and whether it is certified."""
@@ -132,14 +156,10 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
     tilt, chi2 = None, 0.0
     margin = margin_nats(result)
     if settings.imu.tilt_bias_std_rad > 0 or settings.imu.tilt_drift_rad > 0:
-        measured = z_rows
         sigma = fitted_noise_m(settings)
-        tilt, _ = fit_tilt(measured, joints, result.answer.code, sigma, settings.imu)
-        result = search(PairScorer([untilted(z, tilt) for z in measured], joints, sigma))
-        tilt, own = fit_tilt(measured, joints, result.answer.code, sigma, settings.imu)
-        z_rows = [untilted(z, tilt) for z in measured]
+        result, tilt, margin = _tilted_search(z_rows, joints, result, sigma, settings)
+        z_rows = [untilted(z, tilt) for z in z_rows]
         chi2 = tilt_chi2(tilt, settings.imu)
-        margin = min(fit_tilt(measured, joints, code, sigma, settings.imu)[1] for code in rivals(result)) - own
     answer = result.answer.code
     consistency = posture_check(z_rows, joints, answer, sigma, chi2)
     consistent = consistency.consistent and consistency.support_rms <= SUPPORT_RMS_LIMIT

@@ -96,7 +96,8 @@ def openapi_body(model: type[BaseModel], arrow: str | None = None) -> dict[str, 
                 "format": "binary",
                 "description": (
                     f"{arrow} One row per trial; columns {columns}, each a fixed-size list of float32 holding the trial's "
-                    "array row by row (a dataset shard's layout), exactly one of base_orientation or base_euler."
+                    "array row by row (a dataset shard's layout), exactly one of base_orientation or base_euler; identify "
+                    "takes a body without base_position (an IMU and encoders, no camera)."
                 ),
             }
         }
