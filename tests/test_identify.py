@@ -196,7 +196,7 @@ def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path,
     (tmp_path / "bad.json").write_text('{"trials": [{"targets": [[0.0]]}]}')
     assert main(["identify", str(tmp_path / "bad.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "base_position" in err[0]
+    assert len(err) == 1 and "joint_positions" in err[0]  # base_position may be left out (an IMU, no camera)
 
 
 def test_a_mirrored_recording_is_the_same_robot(robots):
