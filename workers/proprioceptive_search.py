@@ -8,10 +8,10 @@ longer a sum of one score per leg, and the 10,368^2 pairs cannot all be scored.
 
 The search is by exact best responses: with one side's candidate fixed, every one of the
 other side's 10,368 candidates is scored exactly (a few passes over a (frames, 10,368)
-array), and the sides take turns until neither moves. It starts from a few seeds per side,
-each side's best candidates against the body alone (a leg pair whose leg and mirror leg
-are often level). The answer is the best fixed point found; bench/identify.py
---no-position counts how often the true code scores better than it (a search miss).
+array), and the sides take turns until neither moves. It starts from a few seeds per side
+(`seeds`: candidates against the body alone, paired by where their lowest-height curves
+agree). The answer is the best fixed point found; bench/identify.py --no-position counts
+how often the true code scores better than it (a search miss).
 
 The score is the kinematic stage's stance/swing likelihood (contact_scoring.height_nll)
 of each leg's height above the frame's ground, for all four legs. The lowest point is at
@@ -29,7 +29,13 @@ import numpy as np
 from morphid.schemas.constants import RIGHT_FACES
 from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.body_mesh import body_mesh
-from morphid.workers.contact_scoring import CANDIDATES_PER_LEG, CODE_SHAPE, height_nll, right_leg_heights
+from morphid.workers.contact_scoring import (
+    CANDIDATES_PER_LEG,
+    CODE_SHAPE,
+    base_z_rows,
+    height_nll,
+    right_leg_heights,
+)
 
 TABLE_STEPS_PER_STD = 32  # the likelihood is tabulated on heights this fine, in noise stds ...
 TABLE_SPAN_STDS = 12.0  # ... up to this far above the ground; beyond, a leg is in the air
@@ -43,12 +49,9 @@ _FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGH
 
 
 def level_rows(base_orientation: np.ndarray) -> np.ndarray:
-    """(T, 4) third rows of the base's transform with the base at height 0: quaternions
-    x y z w in, the world's z axis in the body frame out (contact_scoring.base_z_rows)."""
-    q = np.asarray(base_orientation, np.float64)
-    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
-    rows = [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), np.zeros_like(x)]
-    return np.stack(rows, axis=-1).astype(np.float32)
+    """(T, 4) third rows of the base's transform with the base at height 0, from
+    quaternions x y z w: heights relative to the base."""
+    return base_z_rows(np.zeros((len(base_orientation), 3)), base_orientation)
 
 
 @functools.cache
@@ -59,10 +62,6 @@ def _body_vertices() -> np.ndarray:
 def body_heights(z_rows: np.ndarray) -> np.ndarray:
     """(T,) height of the body's lowest vertex relative to the base."""
     return (z_rows[:, :3] @ _body_vertices().T).min(axis=1) + z_rows[:, 3]
-
-
-def candidate_index(leg: LegCode) -> int:
-    return int(np.ravel_multi_index((RIGHT_FACES.index(leg.face), *leg.joints), CODE_SHAPE))
 
 
 def candidate_leg(index: int) -> LegCode:
@@ -160,25 +159,21 @@ class SearchResult:
     answer: Pair
     optima: list[Pair]  # every distinct fixed point (or last pair) the seeds reached, best first
     responses: tuple[np.ndarray, np.ndarray]  # each side's scores with the answer's other side fixed
-    best_responses: int  # how many full sweeps of 10,368 candidates were scored
 
 
-def _climb(scorer: PairScorer, side: int, start: int) -> tuple[Pair, int]:
+def _climb(scorer: PairScorer, side: int, start: int) -> Pair:
     """Alternate exact best responses from `start` on `side` until neither side moves."""
     legs = [0, 0]
     legs[side] = start
-    sweeps = 0
     moving = 1 - side
-    for _ in range(2 * MAX_ROUNDS):
-        response = scorer.responses(moving, legs[1 - moving])
-        sweeps += 1
-        best = int(np.argmin(response))
-        if best == legs[moving] and sweeps > 1:
+    for sweep in range(2 * MAX_ROUNDS):
+        best = int(np.argmin(scorer.responses(moving, legs[1 - moving])))
+        if best == legs[moving] and sweep > 0:
             break
         legs[moving] = best
         moving = 1 - moving
     pair = (legs[0], legs[1])
-    return Pair(pair, scorer.score(pair)), sweeps
+    return Pair(pair, scorer.score(pair))
 
 
 def seeds(scorer: PairScorer, alone: list[np.ndarray]) -> list[tuple[int, int]]:
@@ -206,18 +201,9 @@ def seeds(scorer: PairScorer, alone: list[np.ndarray]) -> list[tuple[int, int]]:
 
 def search(scorer: PairScorer) -> SearchResult:
     """The best code the best-response climbs from the seeds reach."""
-    optima: dict[tuple[int, int], Pair] = {}
-    sweeps = SIDES
     alone = [scorer.responses(side, None) for side in range(SIDES)]
-    for side, start in seeds(scorer, alone):
-        pair, used = _climb(scorer, side, start)
-        sweeps += used
-        optima[pair.legs] = pair
-    return _result(scorer, optima, sweeps)
-
-
-def _result(scorer: PairScorer, optima: dict[tuple[int, int], Pair], sweeps: int) -> SearchResult:
-    ranked = sorted(optima.values(), key=lambda p: p.score)
+    climbs = [_climb(scorer, side, start) for side, start in seeds(scorer, alone)]
+    ranked = sorted({p.legs: p for p in climbs}.values(), key=lambda p: p.score)
     answer = ranked[0]
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
-    return SearchResult(answer, ranked, responses, sweeps + SIDES)
+    return SearchResult(answer, ranked, responses)
