@@ -40,7 +40,7 @@ def session():
 
 @pytest.fixture(scope="module")
 def robot(session):
-    """(code, the truth's trial with positions, the sensors' seen arrays) of one robot
+    """(code, the truth's trial, positions included) of one robot
     babbled one trial of the spec's 10 gait cycles."""
     (draw, result), *_ = take_accepted(session, 1, SEED)[0]
     recording = babble_in_world(session, result.code, result.posture, BabblingSettings(trials=1), SEED, (0, draw))
