@@ -16,13 +16,14 @@ from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_robot
-from morphid.workers.contact_scoring import height_noise_m
+from morphid.workers.contact_scoring import STANCE_WEIGHT, SWING_RANGE_M, height_nll, height_noise_m
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.identify import identify
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sampling import take_accepted
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession
+from scipy import special
 
 from tests.server import Server
 
@@ -281,3 +282,15 @@ def test_a_burst_past_the_identify_queue_gets_503_with_retry_after_and_no_reques
     assert set(statuses) == {200, 503} and statuses.count(200) >= 10, statuses
     assert all(a.headers["retry-after"].isdigit() for a in answers if a.status_code == 503)
     assert httpx.get(f"{server.url}/v1/server").json()["identify_running"] == 2
+
+
+@pytest.mark.parametrize("sigma", [0.002, 0.0045, 0.0135])
+def test_the_tabulated_mixture_matches_its_formula(sigma):
+    """height_nll reads the stance/swing mixture from a table: it must agree with the
+    formula (in float64) everywhere, deep under the ground and far above it included."""
+    heights = np.linspace(-80 * sigma, 80 * sigma, 20001)
+    log_stance = math.log(STANCE_WEIGHT / (sigma * math.sqrt(2 * math.pi))) - 0.5 * (heights / sigma) ** 2
+    log_swing = math.log((1 - STANCE_WEIGHT) / SWING_RANGE_M) + special.log_ndtr(heights / sigma)
+    exact = -np.logaddexp(log_stance, log_swing)
+    tabled = height_nll(heights.astype(np.float32)[None, :], 0.0, sigma)  # one frame, a candidate per height
+    np.testing.assert_allclose(tabled, exact, rtol=1e-5, atol=1e-3)
