@@ -82,6 +82,7 @@ class KinematicSearch:
     legs: tuple[list[LegCandidate], list[LegCandidate]]
     complete: bool  # every candidate the grid ranked near the best was scored as the answer was
     time_offset_s: float
+    recorded: list[Trial]  # as recorded, for the replay
 
     def corrected(self, leg1: LegCandidate, leg2: LegCandidate) -> list[Trial]:
         """The trials with the encoder offsets that legs 1 and 2's candidates fitted
@@ -280,7 +281,7 @@ def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> Kinemat
     if offset is None:
         offset = coarse_offset(trials, sigma, ground, limit) if estimate else 0.0
     aligned = [t.aligned(offset) for t in trials]
-    search = KinematicSearch(aligned, *_candidates(aligned, settings), offset)
+    search = KinematicSearch(aligned, *_candidates(aligned, settings), offset, trials)
     if not estimate:
         return search
     leg1, leg2 = _answer(search.legs, None)
@@ -298,7 +299,7 @@ def kinematic_search(trials: list[Trial], settings: IdentifySettings) -> Kinemat
     legs, complete = (
         _candidates(aligned, settings) if abs(fine - offset) > RESCORE_S else (search.legs, search.complete)
     )
-    return KinematicSearch(aligned, legs, complete, fine)
+    return KinematicSearch(aligned, legs, complete, fine, trials)
 
 
 def identify(
@@ -395,7 +396,7 @@ def _replay(
     geometry must rank the code first too."""
     threshold = certify_threshold(settings.noise)
     certifiable = _certifiable(settings)
-    trial = search.trials[0]
+    trial = search.recorded[0].pose_on_joint_clock(search.time_offset_s)
     errors: list[float] = []
     for code, ground_m in ranked_codes(*search.legs, prior):
         errors.append(replay_error(session, code, trial.lowered(ground_m), settings.replay_substeps, settings.noise))

@@ -17,7 +17,7 @@ from morphid.schemas.constants import PHYSICS_STEPS_PER_SUBSTEP, TARGET_SCALE_RA
 from morphid.schemas.features import euler_from_quaternion, wrap_angle
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
-from morphid.schemas.world import SUBSTEP_S, delayed_stream
+from morphid.schemas.world import SUBSTEP_S, delayed_pose, delayed_stream
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.sim import PhysicsSession
 
@@ -59,6 +59,17 @@ class Trial:
         return Trial(
             self.targets[: frames - 1], self.base_position[:frames], self.base_orientation[:frames], joints[:frames]
         )
+
+    def pose_on_joint_clock(self, offset_s: float) -> Trial:
+        """The streams paired the other way: the pose moved onto the joints' clock
+        (interpolated positions, slerp orientations). What a replay compares against, as
+        the targets drive the joints on their own clock; frames whose pose would come
+        after the recording ends are dropped, and before it starts the first is held."""
+        if offset_s == 0.0:
+            return self
+        position, orientation = delayed_pose(self.base_position, self.base_orientation, -offset_s)
+        frames = len(position) - math.ceil(max(offset_s, 0.0) / SUBSTEP_S - 1e-9)
+        return Trial(self.targets[: frames - 1], position[:frames], orientation[:frames], self.joint_positions[:frames])
 
     def lowered(self, height_m: float) -> Trial:
         """The same trial in a frame whose ground is at z = 0 (the simulator's)."""
