@@ -11,3 +11,12 @@ def ray_local():
     ray.init(**LOCAL_RAY)
     yield ray
     ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def session():
+    """A PyBullet session for a module's identify tests (a test module may define its own)."""
+    from morphid.workers.sim import PhysicsSession
+
+    with PhysicsSession() as s:
+        yield s

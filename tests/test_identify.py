@@ -22,7 +22,6 @@ from morphid.workers.identify import identify
 from morphid.workers.replay import Trial, certify_threshold, replay_error
 from morphid.workers.sampling import take_accepted
 from morphid.workers.shard_writer import write_shard
-from morphid.workers.sim import PhysicsSession
 from scipy import special
 
 from tests.server import Server
@@ -30,12 +29,6 @@ from tests.server import Server
 TOKEN = "identify-token"
 SEED = 23
 ROBOTS = 3
-
-
-@pytest.fixture(scope="module")
-def session():
-    with PhysicsSession() as s:
-        yield s
 
 
 @pytest.fixture(scope="module")

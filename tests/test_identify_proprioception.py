@@ -22,7 +22,6 @@ from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
-from morphid.workers.sim import PhysicsSession
 from scipy.spatial.transform import Rotation
 
 from tests.server import Server
@@ -30,12 +29,6 @@ from tests.server import Server
 SEED = 23
 TOKEN = "proprioception-token"
 IMU = NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1))
-
-
-@pytest.fixture(scope="module")
-def session():
-    with PhysicsSession() as s:
-        yield s
 
 
 @pytest.fixture(scope="module")

@@ -16,18 +16,11 @@ from morphid.workers.consistency import OFFSETS_CHI2_LIMIT, SUPPORT_RMS_LIMIT, T
 from morphid.workers.identify import identify
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
-from morphid.workers.sim import PhysicsSession
 from scipy.spatial.transform import Rotation
 
 SEED = 23
 CAMERA = NoiseModel.camera_and_encoders()
 CHANGED = Dynamics(ground_friction=0.6, foot_friction=0.6, motor_force=0.7, motor_speed=0.8)
-
-
-@pytest.fixture(scope="module")
-def session():
-    with PhysicsSession() as s:
-        yield s
 
 
 @pytest.fixture(scope="module")

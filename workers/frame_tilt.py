@@ -32,12 +32,12 @@ class TiltTest:
     tilt_rad: float  # the fitted tilt
 
 
-def _tilt_columns(trials: list[Trial], leg: int, code: RobotCode) -> np.ndarray:
+def _tilt_columns(rows: list[np.ndarray], trials: list[Trial], leg: int, code: RobotCode) -> np.ndarray:
     """(F, 2) derivatives of leg `leg`'s heights by the frame turned about its x and y
-    axes: the third row of Rx(a) Ry(b) is (-b, a, 1) to first order."""
+    axes: the third row of Rx(a) Ry(b) is (-b, a, 1) to first order. rows: each trial's
+    base_rows."""
     columns = []
-    for trial in trials:
-        x_row, y_row, z_row = base_rows(trial.base_position, trial.base_orientation)
+    for (x_row, y_row, z_row), trial in zip(rows, trials):
         angles = trial.joint_positions[:, 3 * leg : 3 * leg + 3]
         turned = np.concatenate([z_row, z_row + TILT_STEP_RAD * y_row, z_row - TILT_STEP_RAD * x_row])
         level, about_x, about_y = leg_height(turned, np.tile(angles, (3, 1)), code.legs[leg]).reshape(3, -1)
@@ -49,11 +49,12 @@ def tilt_test(
     trials: list[Trial], code: RobotCode, sigma_m: float, ground_m: float | None, spread_rad: float, drift_m: float
 ) -> TiltTest:
     """The answer's four legs fitted level and tilted; trials on the joints' clock."""
-    z_rows = [base_rows(t.base_position, t.base_orientation)[2] for t in trials]
+    rows = [base_rows(t.base_position, t.base_orientation) for t in trials]
+    z_rows = [r[2] for r in rows]
     joints = [t.joint_positions for t in trials]
     ramps = drift_columns([len(z) for z in z_rows], drift_m)
     level = [leg_side(z_rows, joints, k, leg, ramps) for k, leg in enumerate(code.legs)]
-    tilted = [replace(s, shared=np.hstack([ramps, _tilt_columns(trials, k, code)])) for k, s in enumerate(level)]
+    tilted = [replace(s, shared=np.hstack([ramps, _tilt_columns(rows, trials, k, code)])) for k, s in enumerate(level)]
     drift_prior = np.ones(ramps.shape[1])
     tilt_prior = np.concatenate([drift_prior, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2)])
     flat = fit_sides(level, drift_prior, sigma_m, ground_m, spread_rad)

@@ -349,13 +349,14 @@ def certify(
     tilt = tilt_test(search.trials, answer, sigma, settings.ground_height_m, spread, drift)
     consistency = check(search.corrected(leg1, leg2), answer, sigma, ground_m, drift, chi2, tilt.nats)
     replays = _replay(session, search, settings, prior) if settings.dynamics == "simulator" else None
+    certifiable = _certifiable(settings)
     evidence = tuple(
         name
         for name, holds in (
             ("geometry", margin >= MARGIN_NATS and search.complete),
             ("replay", replays is not None and replays.certified),
         )
-        if holds and consistency.consistent and _certifiable(settings)
+        if holds and consistency.consistent and certifiable
     )
     stopped = (
         "inconsistent"
@@ -363,7 +364,7 @@ def certify(
         else "certified"
         if evidence
         else "noise_too_high"
-        if not _certifiable(settings)
+        if not certifiable
         else replays.stopped
         if replays is not None and replays.stopped != "certified"
         else "not_unique"
