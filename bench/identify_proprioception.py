@@ -27,8 +27,8 @@ from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.world import ImuModel, SensorModel
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
-from morphid.workers.imu_tilt import code_score, untilted
-from morphid.workers.proprioceptive_identify import fitted_noise_m
+from morphid.workers.imu_tilt import code_score, fit_tilt
+from morphid.workers.proprioceptive_identify import white_noise_m
 from morphid.workers.proprioceptive_search import level_rows
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
@@ -52,14 +52,17 @@ LEVELS = {
 }
 
 
-def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: RobotCode, tilt) -> str:
-    """'search' when the true code scores better than the answer, else 'score'."""
+def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: RobotCode) -> str:
+    """'search' when the true code scores better than the answer, else 'score'; with a
+    declared tilt, each code at a tilt fitted of its own."""
     rows = [level_rows(trial.base_orientation)]
-    if tilt is not None:
-        rows = [untilted(rows[0], np.asarray(tilt))]
     joints = [np.asarray(trial.joint_positions, np.float32)]
-    sigma = fitted_noise_m(settings)
-    return "search" if code_score(rows, joints, truth, sigma) < code_score(rows, joints, answer, sigma) else "score"
+    sigma = white_noise_m(settings)
+    if settings.imu.is_perfect:
+        truth_score, answer_score = (code_score(rows, joints, code, sigma) for code in (truth, answer))
+    else:
+        truth_score, answer_score = (fit_tilt(rows, joints, code, sigma, settings.imu)[1] for code in (truth, answer))
+    return "search" if truth_score < answer_score else "score"
 
 
 def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
@@ -103,9 +106,7 @@ def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
                         "below_fraction": answer.consistency.below_fraction,
                         "chi2": answer.consistency.offsets_chi2,
                         "seconds": answer.seconds,
-                        "miss": None
-                        if exact or positions
-                        else _miss(trial, settings, answer.code, result.code, answer.tilt_rad),
+                        "miss": None if exact or positions else _miss(trial, settings, answer.code, result.code),
                     }
                 )
             done = [r for r in rows if r["level"] != "camera (positions)"]

@@ -4,7 +4,7 @@
         [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
         [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
         [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
-        [--changed RANDOMISED_RUN [--sensors JSON]]
+        [--changed RANDOMISED_RUN [--changed-held-out-shards 16] [--sensors JSON] [--world-plot PNG]]
     (--sizes "" trains nothing and plots the --include rows)
 
 One generation run serves every size: its first --held-out-shards shards are the test set
@@ -13,16 +13,23 @@ is scored on), and each size trains on the robots that follow (the smaller sets 
 prefixes of the larger, as a longer run grows them). Each block is published as a dataset
 of its own whose shards are links to the run's, so the curve can start while the run is
 still writing its later shards. Accuracy is per robot, its trials combined. A model name
-takes "+mirror", "+rename" (legs 1 and 2 renamed) and "+noise" for the augmentations and "@W" for its own width H.
+takes "+mirror", "+rename" (legs 1 and 2 renamed), "+noise" and "+sensors" (trained on the
+recordings as --sensors would make them, drawn from the run's seed) for the augmentations
+and "@W" for its own width H.
 
 With --changed, every model is also scored on a changed world: the first --held-out-shards
 shards of a run generated with randomised physics (`morphid generate --friction ...`),
 read through --sensors (a SensorModel as JSON; default: a tracking camera's and encoders'
 noise, a pose stream one sub-step late, 0.5 deg encoder offsets, 1 cm drift), beside the
 nominal held-out set; the rows gain changed_leg_acc, changed_jnt_acc_mean and
-changed_exact_rate. To compare a model trained on randomised data, pass the randomised
-run as --dataset and a fixed-world run as --nominal (its first shards then are the
-nominal held-out set) and --changed.
+changed_exact_rate, and changed_by_friction: the changed set's accuracy in bins of each
+robot's contact friction (its drawn ground and foot factors multiplied, from the run's
+meta/robots.parquet), which --world-plot
+draws for every model. --changed-held-out-shards is the changed set's size in shards
+(default: --held-out-shards). To compare a model trained on randomised data, pass the
+randomised run as --dataset and --changed (its training robots then follow its
+--changed-held-out-shards) and a fixed-world run as --nominal (its first shards are the
+nominal held-out set).
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from morphid.schemas.constants import (
@@ -178,18 +186,75 @@ def train_config(model: str, dataset: Dataset, registry: Path, args: argparse.Na
         mirror="mirror" in augmentations,
         rename_legs="rename" in augmentations,
         noise_std=NOISE_STD if "noise" in augmentations else 0.0,
+        sensors=args.sensors if "sensors" in augmentations else None,
         split_seed=args.split_seed,
     )
 
 
-def changed_scores(registered, changed: Dataset, sensors: SensorModel) -> dict[str, float]:
-    """The model on the changed world's held-out robots, as `sensors` record them."""
-    metrics = evaluate_model(registered, changed, sensors).robots
+FRICTION_BINS = (0.36, 0.6, 0.8, 1.0, 1.25, 1.6, 2.25)  # edges of --world-plot's contact-friction bins
+
+
+def changed_scores(registered, changed: Dataset, sensors: SensorModel, friction: dict[str, float]) -> dict:
+    """The model on the changed world's held-out robots, as `sensors` record them, and
+    per contact-friction bin (friction: each robot's factor, by code)."""
+    evaluation = evaluate_model(registered, changed, sensors)
+    metrics = evaluation.robots
+    truth = np.array([(lab.leg, *lab.joints) for lab in (RobotCode.parse(c).labels for c in evaluation.robot_codes)])
+    correct = evaluation.robot_predicted == truth
+    factor = np.array([friction[code] for code in evaluation.robot_codes])
+    bins = np.digitize(factor, FRICTION_BINS[1:-1])
+    by_friction = [
+        {
+            "low": FRICTION_BINS[k],
+            "high": FRICTION_BINS[k + 1],
+            "robots": int(inside.sum()),
+            "leg_acc": float(correct[inside, 0].mean()),
+            "jnt_acc_mean": float(correct[inside, 1:].mean()),
+        }
+        for k in range(len(FRICTION_BINS) - 1)
+        if (inside := bins == k).any()
+    ]
     return {
         "changed_leg_acc": metrics.leg_acc,
         "changed_jnt_acc_mean": metrics.jnt_acc_mean,
         "changed_exact_rate": metrics.exact_rate,
+        "changed_by_friction": by_friction,
     }
+
+
+def drawn_friction(run: Path) -> dict[str, float]:
+    """Each robot's contact-friction factor in a committed randomised run, by code: its
+    drawn ground and foot factors multiplied, as Bullet combines two bodies' friction."""
+    robots = Dataset.open(run).robots()
+    product = pc.multiply(robots.column("ground_friction"), robots.column("foot_friction"))
+    return dict(zip(robots.column("code").to_pylist(), product.to_pylist()))
+
+
+def world_plot(rows: list[dict], path: Path) -> None:
+    """Held-out accuracy against the contact-friction factor, each model on the changed set
+    (points, per bin) beside its accuracy on the nominal held-out set (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharex=True)
+    for ax, key, title in ((axes[0], "leg_acc", "Leg-Acc"), (axes[1], "jnt_acc_mean", "Jnt-Acc (mean of 6 joints)")):
+        for i, row in enumerate(r for r in rows if "changed_by_friction" in r):
+            bins = row["changed_by_friction"]
+            x = [(b["low"] + b["high"]) / 2 for b in bins]
+            label = f"{row['model']} on {row['trained_on']} ({row['train_robots']:,} robots)"
+            ax.plot(x, [b[key] for b in bins], "o-", color=f"C{i}", label=f"{label}: changed world")
+            ax.axhline(row[key], color=f"C{i}", ls="--", lw=1, label=f"{label}: nominal held-out")
+        ax.axvline(1.0, color="grey", ls=":", lw=1)
+        ax.set_ylim(0, 1)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("contact-friction factor drawn, ground x foot (binned)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("held-out robots, trials combined")
+    axes[0].legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -269,17 +334,25 @@ def main() -> None:
     parser.add_argument("--nominal", type=Path, help="the nominal held-out set's run (default: --dataset)")
     parser.add_argument("--changed", type=Path, help="a randomised run whose first shards are a changed test set")
     parser.add_argument(
+        "--changed-held-out-shards", type=int, help="the changed set's shards (default: --held-out-shards)"
+    )
+    parser.add_argument("--world-plot", type=Path, help="accuracy against the drawn ground friction, every model")
+    parser.add_argument(
         "--sensors", type=SensorModel.model_validate_json, default=CHANGED_SENSORS, help="the changed set's sensors"
     )
     args = parser.parse_args()
     held_shards = args.held_out_shards
+    changed_shards = args.changed_held_out_shards or held_shards
     held = view(args.nominal or args.dataset, range(held_shards), args.out / "held-out", args.seed)
-    changed = args.changed and view(args.changed, range(held_shards), args.out / "held-out-changed", args.seed)
-    per_shard = held.info.generation.shard_size
+    changed = args.changed and view(args.changed, range(changed_shards), args.out / "held-out-changed", args.seed)
+    friction = drawn_friction(args.changed) if args.changed else {}
+    trains_on_changed = args.changed is not None and args.dataset.resolve() == args.changed.resolve()
+    first_training_shard = changed_shards if trains_on_changed else held_shards
+    per_shard = (changed if trains_on_changed else held).info.generation.shard_size
     rows, earlier = [], [row for path in args.include for row in json.loads(path.read_text())]
     print(f"held out: {held.info.counts.robots} robots ({held.info.counts.trials} trials)", flush=True)
     for size in (int(s) for s in args.sizes.split(",") if s):  # --sizes "": only plot the --include rows
-        shards = range(held_shards, held_shards + -(-size // per_shard))
+        shards = range(first_training_shard, first_training_shard + -(-size // per_shard))
         if not (args.dataset / "data" / shard_name(shards[-1])).exists():
             print(f"{size}: shard {shard_name(shards[-1])} is not written yet; stopping here", flush=True)
             break
@@ -291,6 +364,7 @@ def main() -> None:
             card = registered.card
             row = {
                 "model": model,
+                "trained_on": "randomised" if trains_on_changed else "nominal",
                 "train_robots": prefix.info.counts.robots,
                 "test_robots": heldout.count,
                 "leg_acc": heldout.leg_acc,
@@ -306,7 +380,7 @@ def main() -> None:
                 "dropout": args.dropout,
                 "weight_decay": args.weight_decay,
                 "seconds": time.perf_counter() - start,
-                **(changed_scores(registered, changed, args.sensors) if changed else {}),
+                **(changed_scores(registered, changed, args.sensors, friction) if changed else {}),
             }
             rows.append(row)
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
@@ -314,6 +388,9 @@ def main() -> None:
                 args.json.write_text(json.dumps(rows, indent=1))
     plot(earlier + rows, args.plot)
     print(f"plot: {args.plot}")
+    if args.world_plot:
+        world_plot(earlier + rows, args.world_plot)
+        print(f"world plot: {args.world_plot}")
 
 
 if __name__ == "__main__":

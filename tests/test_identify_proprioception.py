@@ -20,6 +20,9 @@ from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
+from morphid.workers.imu_tilt import fit_tilt, untilted
+from morphid.workers.proprioceptive_identify import white_noise_m
+from morphid.workers.proprioceptive_search import PairScorer, level_rows, search
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
 from scipy.spatial.transform import Rotation
@@ -72,6 +75,25 @@ def test_a_declared_imu_tilt_is_fitted(session, robot):
     result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
     assert str(result.code) == str(code) and result.consistency.consistent
     assert result.tilt_rad is not None and len(result.tilt_rad) == 2
+
+
+def test_a_tilt_a_wrong_code_absorbs_is_scanned_for_not_fitted_on_the_level_answer(session, robot):
+    """The failing case first: at 1.5 deg about x, the code that fits the recording at the
+    measured orientation is wrong, and a tilt fitted on it and searched at again keeps a
+    wrong code (the first design). The scan over the declared spread finds the robot."""
+    code, trial = robot
+    imu = ImuModel(tilt_bias_std_rad=math.radians(1.0))
+    tilted = _tilted_imu(_seen(trial, SensorModel(noise=IMU)), 1.5)
+    z_rows, joints = [level_rows(tilted.base_orientation)], [np.asarray(tilted.joint_positions, np.float32)]
+    sigma = white_noise_m(IdentifySettings(noise=IMU))
+    level = search(PairScorer.measured(z_rows, joints, sigma)).answer
+    tilt, _ = fit_tilt(z_rows, joints, level.code, sigma, imu)
+    refitted = search(PairScorer.measured([untilted(z_rows[0], tilt)], joints, sigma)).answer
+    assert str(level.code) != str(code) and str(refitted.code) != str(code)
+
+    result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
+    assert str(result.code) == str(code) and result.certified
+    assert abs(math.degrees(result.tilt_rad[0]) - 1.5) < 0.3 and abs(math.degrees(result.tilt_rad[1])) < 0.3
 
 
 def _tilted_imu(trial: Trial, degrees: float, from_frame: int = 0) -> Trial:

@@ -6,19 +6,33 @@ at 1 deg that is enough to lose it (the probe of issue #26: 7 of 20 robots). The
 two angles about the body's horizontal axes (and, with a declared drift, their change
 over a trial), so for one code it is fitted cheaply: the code's pair score at the
 corrected orientation plus the tilt's Gaussian prior, minimised by Nelder-Mead.
+
+Which code is the robot depends on the tilt, and a wrong code fits a tilt of its own: fitted
+from the answer at the measured orientation, the tilt stays that wrong code's (bench/identify.py
+--no-position: 0.69 of robots exact at 1 deg). So the tilt is scanned first: a grid over its
+declared spread (TiltSecant, tilt_grid), a short pair search at each point, and only then
+the fit, on the codes the best points found. The search finds the true code from within
+about 0.5 deg of its tilt (12 of 12 robots at 0.25 deg off, 11 at 0.5, 10 at 0.75), so
+the grid's points are TILT_SCAN_STEP_RAD apart.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import ImuModel
 from morphid.workers.contact_scoring import height_nll, robot_heights
-from morphid.workers.proprioceptive_search import body_heights
+from morphid.workers.proprioceptive_search import PairScorer, body_heights, scaled_heights
 from scipy import optimize
 from scipy.spatial.transform import Rotation
 
-FIT_TOLERANCE_RAD = 1e-4
+FIT_TOLERANCE_RAD = 5e-4
+TILT_SCAN_STEP_RAD = math.radians(1.0)  # between the scan's grid points: at most 0.71 deg from any tilt
+TILT_SCAN_RADIUS_STDS = 2.2  # the scan's reach, in declared spreads: 91% of a 2-d Gaussian tilt
+MAX_SCAN_POINTS = 25  # a wider declared spread spaces the grid further apart instead
+SECANT_STEP_RAD = math.radians(1.0)  # the tilt about each axis the heights' slopes are taken over
 
 
 def untilted(z_rows: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
@@ -30,6 +44,46 @@ def untilted(z_rows: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
     turn[:, :2] = tilt[:2] + (ramp * tilt[2:4] if len(tilt) == 4 else 0.0)
     rows = np.einsum("ti,tji->tj", z_rows[:, :3].astype(np.float64), Rotation.from_rotvec(turn).as_matrix())
     return np.column_stack([rows, z_rows[:, 3]]).astype(np.float32)
+
+
+class TiltSecant:
+    """Every candidate's heights at any small IMU tilt, without their kinematics again: the
+    heights at the measured orientation plus the tilt times their slopes, taken as secants
+    over SECANT_STEP_RAD about each body axis (a height is linear in the z-row but for
+    which point of a link is lowest). Three scorers' kinematics serve the whole scan; each
+    of its points then costs a few array passes."""
+
+    def __init__(self, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> None:
+        self._level, self.sigma_m = scaled_heights(z_rows, joints, sigma_m), sigma_m
+        step = SECANT_STEP_RAD
+        self._slopes = []
+        for axis in np.eye(2):
+            heights, body = scaled_heights([untilted(z, step * axis) for z in z_rows], joints, sigma_m)
+            slopes = [(a - b) / np.float32(step) for a, b in zip(heights, self._level[0])]
+            self._slopes.append((slopes, (body - self._level[1]) / np.float32(step)))
+
+    def at(self, tilt_rad: np.ndarray) -> PairScorer:
+        """The scorer of the recording corrected by a constant tilt (2,), in rad."""
+        (heights, body), ((hx, bx), (hy, by)) = self._level, self._slopes
+        tx, ty = (np.float32(t) for t in tilt_rad[:2])
+        tilted = [h + tx * x + ty * y for h, x, y in zip(heights, hx, hy)]
+        return PairScorer(tilted, body + tx * bx + ty * by, self.sigma_m)
+
+
+def tilt_grid(imu: ImuModel) -> list[np.ndarray]:
+    """The scan's constant tilts (2,): a square grid inside TILT_SCAN_RADIUS_STDS declared
+    spreads, TILT_SCAN_STEP_RAD apart, or further where that would be more than
+    MAX_SCAN_POINTS points."""
+    radius = TILT_SCAN_RADIUS_STDS * imu.tilt_bias_std_rad
+    step = max(TILT_SCAN_STEP_RAD, 2 * radius / math.sqrt(MAX_SCAN_POINTS))
+    reach = int(radius // step)
+    points = (step * np.array((a, b)) for a in range(-reach, reach + 1) for b in range(-reach, reach + 1))
+    return [p for p in points if p @ p <= radius**2 + 1e-12]
+
+
+def tilt_prior_nats(tilt_rad: np.ndarray, imu: ImuModel) -> float:
+    """-log of the tilt's declared Gaussian prior, up to a constant."""
+    return 0.5 * tilt_chi2(tilt_rad, imu)
 
 
 def code_score(z_rows: list[np.ndarray], joints: list[np.ndarray], code: RobotCode, sigma_m: float) -> float:
@@ -48,18 +102,26 @@ def _spread(imu: ImuModel) -> np.ndarray:
 
 
 def fit_tilt(
-    z_rows: list[np.ndarray], joints: list[np.ndarray], code: RobotCode, sigma_m: float, imu: ImuModel
+    z_rows: list[np.ndarray],
+    joints: list[np.ndarray],
+    code: RobotCode,
+    sigma_m: float,
+    imu: ImuModel,
+    start_rad: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """The tilt that best explains the recording as `code` under the IMU's declared
-    spread, and its score: the code's pair score plus the tilt's prior."""
+    spread, and its score: the code's pair score plus the tilt's prior. The fit starts
+    from `start_rad` (a constant tilt, (2,); default level): where the scan found the code."""
     spread = np.maximum(_spread(imu), 1e-9)
 
     def cost(tilt: np.ndarray) -> float:
         rows = [untilted(z, tilt) for z in z_rows]
-        return code_score(rows, joints, code, sigma_m) + 0.5 * float(np.sum((tilt / spread) ** 2))
+        return code_score(rows, joints, code, sigma_m) + tilt_prior_nats(tilt, imu)
 
     start = np.zeros(len(spread))
-    simplex = np.vstack([start, np.diag(spread)])
+    if start_rad is not None:
+        start[:2] = start_rad[:2]
+    simplex = np.vstack([start, start + np.diag(spread)])
     fit = optimize.minimize(
         cost, start, method="Nelder-Mead", options={"initial_simplex": simplex, "xatol": FIT_TOLERANCE_RAD}
     )
@@ -67,5 +129,7 @@ def fit_tilt(
 
 
 def tilt_chi2(tilt_rad: np.ndarray, imu: ImuModel) -> float:
-    """The fitted tilt in units of its declared spread, summed in squares."""
-    return float(np.sum((tilt_rad / np.maximum(_spread(imu), 1e-9)) ** 2))
+    """The tilt in units of its declared spread, summed in squares: its constant part
+    alone where tilt_rad is (2,)."""
+    spread = _spread(imu)[: len(tilt_rad)]
+    return float(np.sum((np.asarray(tilt_rad) / np.maximum(spread, 1e-9)) ** 2))

@@ -32,15 +32,19 @@ import numpy as np
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
+from morphid.schemas.world import ImuModel
 from morphid.workers.consistency import BELOW_STDS, SUPPORT_LEGS, Consistency
 from morphid.workers.contact_scoring import height_noise_m, robot_heights
 from morphid.workers.identify import REPORTED_PER_LEG, Identification, LegCandidate
-from morphid.workers.imu_tilt import fit_tilt, tilt_chi2, untilted
+from morphid.workers.imu_tilt import TiltSecant, fit_tilt, tilt_chi2, tilt_grid, tilt_prior_nats, untilted
 from morphid.workers.proprioceptive_search import (
+    SIDES,
+    Pair,
     PairScorer,
     SearchResult,
     body_heights,
     candidate_leg,
+    climb,
     level_rows,
     search,
 )
@@ -51,24 +55,22 @@ PROPRIOCEPTIVE_MARGIN_NATS = 45.0  # the next code's score over the answer's, fo
 SUPPORT_RMS_LIMIT = 0.75  # noise stds, stricter than the camera path's: with the ground of each frame free a
 # wrong code's two lowest legs meet it more easily. True answers reached 0.73 (25 robots at 0.5 deg); wrong
 # codes that absorbed a tilt, 0.69-0.87 (bench/identify.py --no-position, a first run)
-TILT_STARTS = 3  # the first search's fixed points a declared tilt is fitted on
-TILT_LEVER_M = 0.15  # half the width of a stance: how far a tilt error moves a foot against the others
+TILT_SCAN_STRIDE = 2  # the tilt scan reads every second frame: it only has to land near the tilt
+TILT_SCAN_SEEDS = (
+    256  # seeds a side at each of the scan's tilts (the search's own: 512; at 64 or 128 it missed robots) ...
+)
+TILT_SCAN_CLIMBS = 1  # ... and climbs a side from them
+TILT_FINE_STARTS = 2  # the scan's best points whose codes are fitted with a tilt of their own
+MAX_REFITS = 4  # rounds of fitting the tilt and best-responding to it, in _fitted
 
 
-def ranking_noise_m(settings: IdentifySettings) -> float:
+def white_noise_m(settings: IdentifySettings) -> float:
     """The height noise of a leg relative to the base, with no position noise in it: the
-    IMU's white noise and the encoders'; a declared tilt widens it until it is fitted."""
+    IMU's white noise and the encoders'. A declared tilt is not in it; it is fitted."""
     noise = NoiseModel(
         orientation_std_rad=settings.noise.orientation_std_rad, joint_std_rad=settings.noise.joint_std_rad
     )
-    sigma = height_noise_m(noise, settings.encoder_offset_std_rad)
-    imu = settings.imu
-    return math.sqrt(sigma**2 + (TILT_LEVER_M * (imu.tilt_bias_std_rad + imu.tilt_drift_rad)) ** 2)
-
-
-def fitted_noise_m(settings: IdentifySettings) -> float:
-    """The height noise once the tilt is fitted: the white noise alone."""
-    return ranking_noise_m(settings.model_copy(update={"imu": type(settings.imu)()}))
+    return height_noise_m(noise, settings.encoder_offset_std_rad)
 
 
 def posture_check(
@@ -100,18 +102,11 @@ def margin_nats(result: SearchResult) -> float:
     return min(rivals) - answer.score
 
 
-def rivals(result: SearchResult) -> list[RobotCode]:
-    """The codes a fitted tilt could put ahead of the answer: each side's runner-up with
-    the answer's other side, and the next fixed point the search reached. Each is
-    compared at a tilt of its own, fitted as the answer's was: at the answer's tilt a
-    wrong code's margin over the truth was certified (1 of 8 robots at 1 deg)."""
-    legs = result.answer.legs
-    out = []
-    for side, response in enumerate(result.responses):
-        other = list(legs)
-        other[side] = int(np.argsort(response, kind="stable")[1])
-        out.append(RobotCode.from_right_legs(candidate_leg(other[0]), candidate_leg(other[1])))
-    return out + [p.code for p in result.optima[1:2]]
+def runner_up(responses: tuple[np.ndarray, np.ndarray], legs: tuple[int, int], side: int) -> tuple[int, int]:
+    """The code that differs from `legs` in `side`'s leg alone and scores best after it."""
+    other = list(legs)
+    other[side] = int(np.argsort(responses[side], kind="stable")[1])
+    return other[0], other[1]
 
 
 def _legs(result: SearchResult) -> tuple[list[LegCandidate], list[LegCandidate]]:
@@ -123,26 +118,58 @@ def _legs(result: SearchResult) -> tuple[list[LegCandidate], list[LegCandidate]]
     return out[0], out[1]
 
 
-def _tilted_search(
-    measured: list[np.ndarray],
+def _fitted(
+    z_rows: list[np.ndarray],
     joints: list[np.ndarray],
-    first: SearchResult,
+    legs: tuple[int, int],
     sigma_m: float,
-    settings: IdentifySettings,
+    imu: ImuModel,
+    start: np.ndarray,
+) -> tuple[Pair, np.ndarray, PairScorer]:
+    """The code best-responded to at its own fitted tilt, until the code stays: its pair
+    (scored with the tilt's prior), the tilt and the scorer at that tilt."""
+    tilt, score = fit_tilt(z_rows, joints, Pair(legs, 0.0).code, sigma_m, imu, start)
+    for _ in range(MAX_REFITS):
+        scorer = PairScorer.measured([untilted(z, tilt) for z in z_rows], joints, sigma_m)
+        moved = climb(scorer, 0, legs[0]).legs
+        if moved == legs:
+            return Pair(legs, score), tilt, scorer
+        legs = moved
+        tilt, score = fit_tilt(z_rows, joints, Pair(legs, 0.0).code, sigma_m, imu, tilt)
+    return Pair(legs, score), tilt, PairScorer.measured([untilted(z, tilt) for z in z_rows], joints, sigma_m)
+
+
+def _tilted_search(
+    z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float, imu: ImuModel
 ) -> tuple[SearchResult, np.ndarray, float]:
-    """The search at the fitted tilt, the tilt and the margin. The tilt is fitted on each
-    of the first search's best TILT_STARTS fixed points (at the measured tilt a wrong code
-    can absorb the tilt and fit best; fitted, the true code fits far better), the search
-    runs at the best of those tilts, and the tilt is refitted on its answer. The margin is
-    over the rivals and over the first search's fixed points, each at its own tilt."""
-    imu = settings.imu
-    fits = {p.legs: fit_tilt(measured, joints, p.code, sigma_m, imu) for p in first.optima[:TILT_STARTS]}
-    start = min(fits.values(), key=lambda fit: fit[1])[0]
-    result = search(PairScorer([untilted(z, start) for z in measured], joints, sigma_m))
-    tilt, own = fits.get(result.answer.legs) or fit_tilt(measured, joints, result.answer.code, sigma_m, imu)
-    others = [fit_tilt(measured, joints, code, sigma_m, imu)[1] for code in rivals(result)]
-    others += [score for legs, (_, score) in fits.items() if legs != result.answer.legs]
-    return result, tilt, min(others) - own
+    """The search over codes and a declared tilt together; the answer, its tilt and its
+    margin. A short pair search runs at every point of the tilt's grid (imu_tilt.tilt_grid),
+    on every TILT_SCAN_STRIDE-th frame; the TILT_FINE_STARTS best points' codes are then
+    fitted (imu_tilt.fit_tilt) and best-responded to at their tilts (_fitted). The margin
+    is over every other code the scan found and each side's runner-up with the answer's
+    other side, each at a tilt fitted of its own: at the answer's tilt a wrong code's
+    margin over the truth was certified (1 of 8 robots at 1 deg)."""
+    secant = TiltSecant([z[::TILT_SCAN_STRIDE] for z in z_rows], [q[::TILT_SCAN_STRIDE] for q in joints], sigma_m)
+    scanned = {}
+    for tilt in tilt_grid(imu):
+        found = search(secant.at(tilt), TILT_SCAN_SEEDS, TILT_SCAN_CLIMBS).answer
+        score = TILT_SCAN_STRIDE * found.score + tilt_prior_nats(tilt, imu)
+        if found.legs not in scanned or score < scanned[found.legs][0]:
+            scanned[found.legs] = (score, tilt)
+    starts = sorted(scanned.items(), key=lambda item: item[1][0])[:TILT_FINE_STARTS]
+    fine = [_fitted(z_rows, joints, legs, sigma_m, imu, tilt) for legs, (_, tilt) in starts]
+    answer, tilt, scorer = min(fine, key=lambda fit: fit[0].score)
+    responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
+    rivals = {runner_up(responses, answer.legs, side) for side in range(SIDES)}
+    rivals |= set(scanned) | {pair.legs for pair, _, _ in fine}
+    rivals.discard(answer.legs)
+    scores = {
+        legs: fit_tilt(z_rows, joints, Pair(legs, 0.0).code, sigma_m, imu, scanned.get(legs, (0, tilt))[1])[1]
+        for legs in rivals
+    }
+    optima = [answer, *sorted((Pair(legs, score) for legs, score in scores.items()), key=lambda p: p.score)]
+    margin = min(scores.values(), default=math.inf) - answer.score
+    return SearchResult(answer, optima, responses), tilt, margin
 
 
 def identify_without_position(trials: list[Trial], settings: IdentifySettings) -> Identification:
@@ -153,15 +180,15 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
     start = time.process_time()
     z_rows = [level_rows(t.base_orientation) for t in trials]
     joints = [np.asarray(t.joint_positions, np.float32) for t in trials]
-    sigma = ranking_noise_m(settings)
-    result = search(PairScorer(z_rows, joints, sigma))
     tilt, chi2 = None, 0.0
-    margin = margin_nats(result)
+    sigma = white_noise_m(settings)
     if settings.imu.tilt_bias_std_rad > 0 or settings.imu.tilt_drift_rad > 0:
-        sigma = fitted_noise_m(settings)
-        result, tilt, margin = _tilted_search(z_rows, joints, result, sigma, settings)
+        result, tilt, margin = _tilted_search(z_rows, joints, sigma, settings.imu)
         z_rows = [untilted(z, tilt) for z in z_rows]
         chi2 = tilt_chi2(tilt, settings.imu)
+    else:
+        result = search(PairScorer.measured(z_rows, joints, sigma))
+        margin = margin_nats(result)
     answer = result.answer.code
     consistency = posture_check(z_rows, joints, answer, sigma, chi2)
     consistent = consistency.consistent and consistency.support_rms <= SUPPORT_RMS_LIMIT

@@ -88,32 +88,48 @@ class Pair:
         return RobotCode.from_right_legs(candidate_leg(self.legs[0]), candidate_leg(self.legs[1]))
 
 
+def scaled_heights(
+    z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Every candidate's heights (PairScorer.heights) and the body's lowest point over
+    trials' z-rows (level_rows) and joint angles, frames concatenated, in table steps."""
+    scale = np.float32(TABLE_STEPS_PER_STD / sigma_m)
+    heights = [
+        np.concatenate([right_leg_heights(z, q, side).reshape(2, len(z), -1) for z, q in zip(z_rows, joints)], axis=1)
+        * scale
+        for side in range(SIDES)
+    ]
+    return heights, np.concatenate([body_heights(z) for z in z_rows]) * scale
+
+
 class PairScorer:
-    """Every candidate's heights over the frames, in table steps, and the pair score.
+    """Every candidate's heights over the frames, in whole table steps, and the pair score.
 
     heights[s] is (2, T, 10,368): side s's right leg and its mirror leg, by the right
-    leg's candidate index; body (T,) the body's lowest point.
+    leg's candidate index; body (T,) the body's lowest point. Heights are rounded to the
+    table's steps once, so a height above the ground is an index into the table with no
+    rounding or clipping per candidate (the table reaches the highest): the responses,
+    which every search is made of, take half the passes.
     """
 
-    def __init__(self, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> None:
-        scale = np.float32(TABLE_STEPS_PER_STD / sigma_m)
-        self.heights = [
-            np.concatenate(
-                [right_leg_heights(z, q, side).reshape(2, len(z), -1) for z, q in zip(z_rows, joints)], axis=1
-            )
-            * scale
-            for side in range(SIDES)
-        ]
-        self.body = np.concatenate([body_heights(z) for z in z_rows]) * scale
+    def __init__(self, heights: list[np.ndarray], body: np.ndarray, sigma_m: float) -> None:
+        self.heights = [np.rint(h).astype(np.int32) for h in heights]
+        self.body = np.rint(body).astype(np.int32)
         self.sigma_m = sigma_m
-        self._table = _nll_table(sigma_m)
+        highest = max(int(h.max()) for h in [*self.heights, self.body])
+        lowest = min(int(h.min()) for h in [*self.heights, self.body])
+        table = _nll_table(sigma_m)
+        self._table = np.concatenate([table, np.full(max(0, highest - lowest + 1 - len(table)), table[-1])])
+
+    @classmethod
+    def measured(cls, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> PairScorer:
+        """The scorer of trials' z-rows (level_rows) and joint angles, frames concatenated."""
+        return cls(*scaled_heights(z_rows, joints, sigma_m), sigma_m)
 
     def _nll(self, above: np.ndarray) -> np.ndarray:
         """Summed over frames: the likelihood cost of heights (T, ...) above the ground,
-        in table steps (overwritten)."""
-        above += np.float32(0.5)
-        np.minimum(above, np.float32(len(self._table) - 1), out=above)
-        return self._table.take(above.astype(np.int32)).sum(axis=0, dtype=np.float64)
+        in table steps."""
+        return self._table.take(above).sum(axis=0, dtype=np.float64)
 
     def responses(self, side: int, other: int | None) -> np.ndarray:
         """(10,368,) the score of each candidate of `side` with the other side's candidate
@@ -161,7 +177,7 @@ class SearchResult:
     responses: tuple[np.ndarray, np.ndarray]  # each side's scores with the answer's other side fixed
 
 
-def _climb(scorer: PairScorer, side: int, start: int) -> Pair:
+def climb(scorer: PairScorer, side: int, start: int) -> Pair:
     """Alternate exact best responses from `start` on `side` until neither side moves."""
     legs = [0, 0]
     legs[side] = start
@@ -176,33 +192,36 @@ def _climb(scorer: PairScorer, side: int, start: int) -> Pair:
     return Pair(pair, scorer.score(pair))
 
 
-def seeds(scorer: PairScorer, alone: list[np.ndarray]) -> list[tuple[int, int]]:
-    """(side, candidate) to climb from. Each side's SEEDS_PER_SIDE best candidates against
+def seeds(
+    scorer: PairScorer, alone: list[np.ndarray], per_side: int = SEEDS_PER_SIDE, climbs: int = CLIMBS_PER_SIDE
+) -> list[tuple[int, int]]:
+    """(side, candidate) to climb from. Each side's `per_side` best candidates against
     the body alone are paired with the other side's candidate whose lowest-height curve
     agrees with theirs in the most frames (where both sides stand, the true legs' lowest
     points are the same ground), looked for among the PARTNERS nearest in least squares
     (one matrix product); those pairs are scored exactly, and the candidates of the
-    CLIMBS_PER_SIDE best pairs of each side start."""
-    lowest = [scorer.heights[s].min(axis=0) - scorer.body[:, None] for s in range(SIDES)]  # small numbers
+    `climbs` best pairs of each side start."""
+    lowest = [(scorer.heights[s].min(axis=0) - scorer.body[:, None]).astype(np.float32) for s in range(SIDES)]
     norms = [(h * h).sum(axis=0) for h in lowest]
     starts = []
     for side in range(SIDES):
-        mine = np.argsort(alone[side], kind="stable")[:SEEDS_PER_SIDE]
+        mine = np.argsort(alone[side], kind="stable")[:per_side]
         distance = norms[side][mine, None] + norms[1 - side][None, :] - 2 * (lowest[side][:, mine].T @ lowest[1 - side])
         distance[_FACE_OF[mine][:, None] == _FACE_OF[None, :]] = np.inf
         near = np.argpartition(distance, PARTNERS, axis=1)[:, :PARTNERS]  # (seeds, PARTNERS)
         level = np.abs(lowest[1 - side][:, near] - lowest[side][:, mine, None]) < np.float32(AGREE_STEPS)
         partner = near[np.arange(len(mine)), level.sum(axis=0).argmax(axis=1)]
         pairs = [(int(a), int(b)) if side == 0 else (int(b), int(a)) for a, b in zip(mine, partner)]
-        best = np.argsort(scorer.scores(pairs), kind="stable")[:CLIMBS_PER_SIDE]
+        best = np.argsort(scorer.scores(pairs), kind="stable")[:climbs]
         starts += [(side, int(mine[i])) for i in best]
     return starts
 
 
-def search(scorer: PairScorer) -> SearchResult:
-    """The best code the best-response climbs from the seeds reach."""
+def search(scorer: PairScorer, per_side: int = SEEDS_PER_SIDE, climbs_per_side: int = CLIMBS_PER_SIDE) -> SearchResult:
+    """The best code the best-response climbs from the seeds reach (`per_side` seeds and
+    `climbs_per_side` climbs a side: fewer where many searches are run, one per tilt)."""
     alone = [scorer.responses(side, None) for side in range(SIDES)]
-    climbs = [_climb(scorer, side, start) for side, start in seeds(scorer, alone)]
+    climbs = [climb(scorer, side, start) for side, start in seeds(scorer, alone, per_side, climbs_per_side)]
     ranked = sorted({p.legs: p for p in climbs}.values(), key=lambda p: p.score)
     answer = ranked[0]
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
