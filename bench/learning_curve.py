@@ -5,6 +5,7 @@
         [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
         [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
         [--changed RANDOMISED_RUN [--changed-held-out-shards 16] [--sensors JSON] [--world-plot PNG]]
+        [--reuse-models]
     (--sizes "" trains nothing and plots the --include rows)
 
 One generation run serves every size: its first --held-out-shards shards are the test set
@@ -75,6 +76,7 @@ from morphid.schemas.world import SensorModel
 from morphid.trainer.config import TrainConfig
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import evaluate_model
+from morphid.trainer.registry import ModelRegistry
 from morphid.trainer.training import run_training
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.generate import physics_settings
@@ -336,7 +338,13 @@ def main() -> None:
     parser.add_argument(
         "--changed-held-out-shards", type=int, help="the changed set's shards (default: --held-out-shards)"
     )
-    parser.add_argument("--world-plot", type=Path, help="accuracy against the drawn ground friction, every model")
+    parser.add_argument("--world-plot", type=Path, help="accuracy against the drawn contact friction, every model")
+    parser.add_argument(
+        "--reuse-models",
+        action="store_true",
+        help="score a model --out already holds under the point's name instead of training it again "
+        "(to score an earlier run's models on a --changed set)",
+    )
     parser.add_argument(
         "--sensors", type=SensorModel.model_validate_json, default=CHANGED_SENSORS, help="the changed set's sensors"
     )
@@ -359,7 +367,10 @@ def main() -> None:
         prefix = view(args.dataset, shards, args.out / f"train-{size}", args.seed)
         for model in args.models.split(","):
             start = time.perf_counter()
-            registered = run_training(train_config(model, prefix, args.out / "models", args))
+            config = train_config(model, prefix, args.out / "models", args)
+            registry = ModelRegistry(config.registry)
+            reuse = args.reuse_models and config.model_name in registry.names()
+            registered = registry.get(config.model_name) if reuse else run_training(config)
             heldout = evaluate_model(registered, held).robots
             card = registered.card
             row = {
