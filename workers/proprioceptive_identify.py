@@ -50,8 +50,9 @@ from morphid.workers.proprioceptive_search import (
 )
 from morphid.workers.replay import Trial
 
-PROPRIOCEPTIVE_MARGIN_NATS = 45.0  # the next code's score over the answer's, for the evidence: consistent wrong
-# answers reached 38.7 in bench/identify.py --no-position (seed 3730947550, 465 answers; at 30, 2 were certified)
+PROPRIOCEPTIVE_MARGIN_NATS = 60.0  # the next code's score over the answer's, for the evidence. Consistent wrong
+# answers reached 38.7 nats (bench/identify.py --no-position, seed 3730947550) and then, from a fresh seed at
+# 45, 43.5 (seed 304353059, both at 1 deg of IMU noise, where the score's independent legs are least true)
 SUPPORT_RMS_LIMIT = 0.75  # noise stds, stricter than the camera path's: with the ground of each frame free a
 # wrong code's two lowest legs meet it more easily. True answers reached 0.73 (25 robots at 0.5 deg); wrong
 # codes that absorbed a tilt, 0.69-0.87 (bench/identify.py --no-position, a first run)
