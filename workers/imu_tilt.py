@@ -28,20 +28,26 @@ from morphid.workers.proprioceptive_search import PairScorer, body_heights, scal
 from scipy import optimize
 from scipy.spatial.transform import Rotation
 
-FIT_TOLERANCE_RAD = 5e-4
+FIT_TOLERANCE_RAD = 5e-4  # a fit stops once its simplex is this small ...
+FIT_TOLERANCE_NATS = 0.01  # ... and its scores this close
 TILT_SCAN_STEP_RAD = math.radians(1.0)  # between the scan's grid points: at most 0.71 deg from any tilt
 TILT_SCAN_RADIUS_STDS = 2.2  # the scan's reach, in declared spreads: 91% of a 2-d Gaussian tilt
 MAX_SCAN_POINTS = 25  # a wider declared spread spaces the grid further apart instead
 SECANT_STEP_RAD = math.radians(1.0)  # the tilt about each axis the heights' slopes are taken over
+POLISH_SIMPLEX = 0.1  # the exact fit's first simplex, in declared spreads: the secant fit is that close
+
+
+def _frame_tilts(tilt_rad: np.ndarray, frames: int) -> np.ndarray:
+    """(T, 2) each frame's tilt: the constant, plus its change over the trial where given."""
+    ramp = np.linspace(0.0, 1.0, frames)[:, None]
+    return tilt_rad[:2] + ramp * (tilt_rad[2:4] if len(tilt_rad) == 4 else np.zeros(2))
 
 
 def untilted(z_rows: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
     """z_rows (T, 4) of an IMU tilted by tilt_rad, (2,) constant or (4,) constant then its
     change over the trial, about the body's x and y, corrected to the body's."""
-    tilt = np.asarray(tilt_rad, np.float64)
-    ramp = np.linspace(0.0, 1.0, len(z_rows))[:, None]
     turn = np.zeros((len(z_rows), 3))
-    turn[:, :2] = tilt[:2] + (ramp * tilt[2:4] if len(tilt) == 4 else 0.0)
+    turn[:, :2] = _frame_tilts(np.asarray(tilt_rad, np.float64), len(z_rows))
     rows = np.einsum("ti,tji->tj", z_rows[:, :3].astype(np.float64), Rotation.from_rotvec(turn).as_matrix())
     return np.column_stack([rows, z_rows[:, 3]]).astype(np.float32)
 
@@ -86,14 +92,20 @@ def tilt_prior_nats(tilt_rad: np.ndarray, imu: ImuModel) -> float:
     return 0.5 * tilt_chi2(tilt_rad, imu)
 
 
+def _code_heights(z_rows: np.ndarray, joints: np.ndarray, code: RobotCode) -> np.ndarray:
+    """(T, 5) heights of one code's four legs and its body relative to the base."""
+    return np.column_stack([robot_heights(z_rows, joints, code), body_heights(z_rows)]).astype(np.float64)
+
+
+def _score_heights(heights: np.ndarray, sigma_m: float) -> float:
+    """The pair score of (T, 5) heights: the legs' above the lowest of legs and body."""
+    ground = heights.min(axis=1)
+    return float(height_nll((heights[:, :4] - ground[:, None]).T, 0.0, sigma_m).sum())
+
+
 def code_score(z_rows: list[np.ndarray], joints: list[np.ndarray], code: RobotCode, sigma_m: float) -> float:
     """The pair score of one code (proprioceptive_search.PairScorer's, untabulated)."""
-    cost = 0.0
-    for z, q in zip(z_rows, joints):
-        heights = robot_heights(z, q, code).astype(np.float64)
-        ground = np.minimum(heights.min(axis=1), body_heights(z))
-        cost += float(height_nll((heights - ground[:, None]).T, 0.0, sigma_m).sum())
-    return cost
+    return sum(_score_heights(_code_heights(z, q, code), sigma_m) for z, q in zip(z_rows, joints))
 
 
 def _spread(imu: ImuModel) -> np.ndarray:
@@ -111,8 +123,23 @@ def fit_tilt(
 ) -> tuple[np.ndarray, float]:
     """The tilt that best explains the recording as `code` under the IMU's declared
     spread, and its score: the code's pair score plus the tilt's prior. The fit starts
-    from `start_rad` (a constant tilt, (2,); default level): where the scan found the code."""
+    from `start_rad` (a constant tilt, (2,); default level): where the scan found the code.
+    It runs on the code's heights taken from secants (TiltSecant's, for one code: three
+    kinematics passes instead of one an evaluation), then is polished, and scored, on the
+    exact heights from a simplex POLISH_SIMPLEX of the spread across."""
     spread = np.maximum(_spread(imu), 1e-9)
+    level = [_code_heights(z, q, code) for z, q in zip(z_rows, joints)]
+    slopes = [
+        [(_code_heights(untilted(z, SECANT_STEP_RAD * axis), q, code) - h) / SECANT_STEP_RAD for axis in np.eye(2)]
+        for z, q, h in zip(z_rows, joints, level)
+    ]
+
+    def secant_cost(tilt: np.ndarray) -> float:
+        cost = tilt_prior_nats(tilt, imu)
+        for h, (sx, sy) in zip(level, slopes):
+            turn = _frame_tilts(tilt, len(h))
+            cost += _score_heights(h + turn[:, :1] * sx + turn[:, 1:] * sy, sigma_m)
+        return cost
 
     def cost(tilt: np.ndarray) -> float:
         rows = [untilted(z, tilt) for z in z_rows]
@@ -121,11 +148,19 @@ def fit_tilt(
     start = np.zeros(len(spread))
     if start_rad is not None:
         start[:2] = start_rad[:2]
-    simplex = np.vstack([start, start + np.diag(spread)])
-    fit = optimize.minimize(
-        cost, start, method="Nelder-Mead", options={"initial_simplex": simplex, "xatol": FIT_TOLERANCE_RAD}
-    )
+    near = _nelder_mead(secant_cost, start, spread).x
+    fit = _nelder_mead(cost, near, POLISH_SIMPLEX * spread)
     return fit.x, float(fit.fun)
+
+
+def _nelder_mead(cost, start: np.ndarray, size: np.ndarray) -> optimize.OptimizeResult:
+    simplex = np.vstack([start, start + np.diag(size)])
+    return optimize.minimize(
+        cost,
+        start,
+        method="Nelder-Mead",
+        options={"initial_simplex": simplex, "xatol": FIT_TOLERANCE_RAD, "fatol": FIT_TOLERANCE_NATS},
+    )
 
 
 def tilt_chi2(tilt_rad: np.ndarray, imu: ImuModel) -> float:

@@ -45,6 +45,7 @@ from morphid.workers.proprioceptive_search import (
     body_heights,
     candidate_leg,
     climb,
+    fixed_points,
     level_rows,
     search,
 )
@@ -153,7 +154,7 @@ def _tilted_search(
     secant = TiltSecant([z[::TILT_SCAN_STRIDE] for z in z_rows], [q[::TILT_SCAN_STRIDE] for q in joints], sigma_m)
     scanned = {}
     for tilt in tilt_grid(imu):
-        found = search(secant.at(tilt), TILT_SCAN_SEEDS, TILT_SCAN_CLIMBS).answer
+        found = fixed_points(secant.at(tilt), TILT_SCAN_SEEDS, TILT_SCAN_CLIMBS)[0]
         score = TILT_SCAN_STRIDE * found.score + tilt_prior_nats(tilt, imu)
         if found.legs not in scanned or score < scanned[found.legs][0]:
             scanned[found.legs] = (score, tilt)

@@ -217,12 +217,20 @@ def seeds(
     return starts
 
 
-def search(scorer: PairScorer, per_side: int = SEEDS_PER_SIDE, climbs_per_side: int = CLIMBS_PER_SIDE) -> SearchResult:
-    """The best code the best-response climbs from the seeds reach (`per_side` seeds and
-    `climbs_per_side` climbs a side: fewer where many searches are run, one per tilt)."""
+def fixed_points(
+    scorer: PairScorer, per_side: int = SEEDS_PER_SIDE, climbs_per_side: int = CLIMBS_PER_SIDE
+) -> list[Pair]:
+    """Every distinct code the best-response climbs from the seeds reach, best first
+    (`per_side` seeds and `climbs_per_side` climbs a side: fewer where many searches are
+    run, one per tilt)."""
     alone = [scorer.responses(side, None) for side in range(SIDES)]
     climbs = [climb(scorer, side, start) for side, start in seeds(scorer, alone, per_side, climbs_per_side)]
-    ranked = sorted({p.legs: p for p in climbs}.values(), key=lambda p: p.score)
+    return sorted({p.legs: p for p in climbs}.values(), key=lambda p: p.score)
+
+
+def search(scorer: PairScorer) -> SearchResult:
+    """The best code the best-response climbs from the seeds reach."""
+    ranked = fixed_points(scorer)
     answer = ranked[0]
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
     return SearchResult(answer, ranked, responses)
