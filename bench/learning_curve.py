@@ -3,7 +3,7 @@
     .venv/bin/python bench/learning_curve.py --dataset RUN [--held-out-shards 16]
         [--sizes 100,200,400,800,1600,2000] [--models om,om-pose+mirror] [--epochs 60]
         [--width 64] [--learning-rate 1e-3] [--monitor val_loss] [--patience 10] [--seed S] [--out DIR]
-        [--json ROWS] [--include EARLIER_ROWS ...] [--plot docs/img/learning_curve.png]
+        [--json ROWS] [--include EARLIER_ROWS ...] [--plot PNG]
         [--changed RANDOMISED_RUN [--changed-held-out-shards 16] [--sensors JSON] [--world-plot PNG]]
         [--reuse-models]
     (--sizes "" trains nothing and plots the --include rows)
@@ -324,7 +324,7 @@ def main() -> None:
     parser.add_argument("--split-seed", type=int, default=0)
     parser.add_argument("--seed", type=int, default=0, help="the run's generation seed, for the views' info.json")
     parser.add_argument("--out", type=Path, default=Path("/tmp/morphid-learning-curve"))
-    parser.add_argument("--plot", type=Path, default=Path("docs/img/learning_curve.png"))
+    parser.add_argument("--plot", type=Path, help="the curve's plot (docs/img/learning_curve.png in docs/results.md)")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument(
         "--include",
@@ -397,8 +397,9 @@ def main() -> None:
             print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
             if args.json:
                 args.json.write_text(json.dumps(rows, indent=1))
-    plot(earlier + rows, args.plot)
-    print(f"plot: {args.plot}")
+    if args.plot:
+        plot(earlier + rows, args.plot)
+        print(f"plot: {args.plot}")
     if args.world_plot:
         world_plot(earlier + rows, args.world_plot)
         print(f"world plot: {args.world_plot}")
