@@ -58,9 +58,7 @@ SUPPORT_RMS_LIMIT = 0.75  # noise stds, stricter than the camera path's: with th
 # wrong code's two lowest legs meet it more easily. True answers reached 0.73 (25 robots at 0.5 deg); wrong
 # codes that absorbed a tilt, 0.69-0.87 (bench/identify.py --no-position, a first run)
 TILT_SCAN_STRIDE = 2  # the tilt scan reads every second frame: it only has to land near the tilt
-TILT_SCAN_SEEDS = (
-    256  # seeds a side at each of the scan's tilts (the search's own: 512; at 64 or 128 it missed robots) ...
-)
+TILT_SCAN_SEEDS = 256  # seeds a side at each of the scan's tilts (the search's 512; 64 or 128 missed robots) ...
 TILT_SCAN_CLIMBS = 1  # ... and climbs a side from them
 TILT_FINE_STARTS = 2  # the scan's best points whose codes are fitted with a tilt of their own
 MAX_REFITS = 4  # rounds of fitting the tilt and best-responding to it, in _fitted
@@ -162,13 +160,12 @@ def _tilted_search(
     fine = [_fitted(z_rows, joints, legs, sigma_m, imu, tilt) for legs, (_, tilt) in starts]
     answer, tilt, scorer = min(fine, key=lambda fit: fit[0].score)
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
-    rivals = {runner_up(responses, answer.legs, side) for side in range(SIDES)}
-    rivals |= set(scanned) | {pair.legs for pair, _, _ in fine}
-    rivals.discard(answer.legs)
-    scores = {
-        legs: fit_tilt(z_rows, joints, Pair(legs, 0.0).code, sigma_m, imu, scanned.get(legs, (0, tilt))[1])[1]
-        for legs in rivals
-    }
+    scores = {pair.legs: pair.score for pair, _, _ in fine}  # fitted already
+    unfitted = {runner_up(responses, answer.legs, side) for side in range(SIDES)} | set(scanned)
+    for legs in unfitted - set(scores):
+        start = scanned[legs][1] if legs in scanned else tilt
+        scores[legs] = fit_tilt(z_rows, joints, Pair(legs, 0.0).code, sigma_m, imu, start)[1]
+    del scores[answer.legs]
     optima = [answer, *sorted((Pair(legs, score) for legs, score in scores.items()), key=lambda p: p.score)]
     margin = min(scores.values(), default=math.inf) - answer.score
     return SearchResult(answer, optima, responses), tilt, margin
