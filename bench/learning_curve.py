@@ -201,8 +201,7 @@ def changed_scores(registered, changed: Dataset, sensors: SensorModel, friction:
     per contact-friction bin (friction: each robot's factor, by code)."""
     evaluation = evaluate_model(registered, changed, sensors)
     metrics = evaluation.robots
-    truth = np.array([(lab.leg, *lab.joints) for lab in (RobotCode.parse(c).labels for c in evaluation.robot_codes)])
-    correct = evaluation.robot_predicted == truth
+    correct = evaluation.robot_predicted == evaluation.robot_truth
     factor = np.array([friction[code] for code in evaluation.robot_codes])
     bins = np.digitize(factor, FRICTION_BINS[1:-1])
     by_friction = [

@@ -27,6 +27,7 @@ class Evaluation:
     leg_confusion: np.ndarray  # (30, 30) windows, row = true class
     robot_codes: tuple[str, ...]  # per robot, ascending robot_index
     robot_predicted: np.ndarray  # (robots, 7) combined predictions
+    robot_truth: np.ndarray  # (robots, 7) their labels
     correct_codes: tuple[str, ...]  # robots identified exactly (all 7 heads, combined)
 
     def to_dict(self) -> dict:
@@ -70,6 +71,7 @@ def evaluate(predictor: Predictor, dataset: Dataset, codes: Set[str], sensors: S
         leg_confusion=leg_confusion(window_predicted[:, 0], truth[:, 0]),
         robot_codes=robot_codes,
         robot_predicted=robot_predicted,
+        robot_truth=robot_truth,
         correct_codes=tuple(c for c, ok in zip(robot_codes, exact) if ok),
     )
 
