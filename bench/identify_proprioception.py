@@ -27,15 +27,21 @@ from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.world import ImuModel, SensorModel
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
+from morphid.workers.imu_jitter import scorers
 from morphid.workers.imu_tilt import code_score, fit_tilt
 from morphid.workers.proprioceptive_identify import white_noise_m
-from morphid.workers.proprioceptive_search import level_rows
+from morphid.workers.proprioceptive_search import code_legs, level_rows
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
 CAMERA = NoiseModel.camera_and_encoders()
 ENCODERS_RAD = math.radians(0.1)
+CHECKED_MARGINS_NATS = (
+    30.0,
+    45.0,
+    60.0,
+)  # what certification would be at other evidence margins, from the same answers
 UNCOVERED = "imu 0.5 deg, 3 deg tilt undeclared"  # identified as if the IMU were level: not in the model
 LEVELS = {
     "camera (positions)": SensorModel(noise=CAMERA),
@@ -53,12 +59,17 @@ LEVELS = {
 
 
 def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: RobotCode) -> str:
-    """'search' when the true code scores better than the answer, else 'score'; with a
-    declared tilt, each code at a tilt fitted of its own."""
+    """'search' when the true code scores better than the answer, else 'score': by the
+    score the answer was searched with (with white IMU noise, each frame's tilt fitted;
+    with a declared tilt, each code at a tilt fitted of its own)."""
     rows = [level_rows(trial.base_orientation)]
     joints = [np.asarray(trial.joint_positions, np.float32)]
     sigma = white_noise_m(settings)
-    if settings.imu.is_perfect:
+    if settings.imu.is_perfect and settings.noise.orientation_std_rad > 0:
+        encoders = white_noise_m(settings, orientation=False)
+        _, fine = scorers(rows, joints, sigma, encoders, settings.noise.orientation_std_rad)
+        truth_score, answer_score = (fine.score(code_legs(code)) for code in (truth, answer))
+    elif settings.imu.is_perfect:
         truth_score, answer_score = (code_score(rows, joints, code, sigma) for code in (truth, answer))
     else:
         truth_score, answer_score = (fit_tilt(rows, joints, code, sigma, settings.imu)[1] for code in (truth, answer))
@@ -129,6 +140,14 @@ def summary(rows: list[dict], name: str) -> dict:
         "wrong_certified": int((certified & ~exact).sum()),
         "search_misses": sum(r["miss"] == "search" for r in part),
         "score_misses": sum(r["miss"] == "score" for r in part),
+        "certified_at_margin": {
+            str(m): float(np.mean([r["stopped"] != "inconsistent" and r["margin"] >= m for r in part]))
+            for m in CHECKED_MARGINS_NATS
+        },
+        "wrong_certified_at_margin": {
+            str(m): sum(r["stopped"] != "inconsistent" and r["margin"] >= m and not r["exact"] for r in part)
+            for m in CHECKED_MARGINS_NATS
+        },
         "seconds_p50": float(np.median([r["seconds"] for r in part])),
         "margin_right_p05": float(np.quantile([r["margin"] for r in part if r["exact"]] or [np.nan], 0.05)),
         "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
@@ -153,6 +172,11 @@ def main_no_position(robots: int, seed: int, json_path: Path | None) -> None:
             f"{s['search_misses']:>8}/{s['score_misses']:<9} {s['seconds_p50']:>6.2f} "
             f"{s['margin_right_p05']:>14.1f} / {wrong_max:<12}  {s['stopped']}"
         )
+        at = ", ".join(
+            f"{m}: {s['certified_at_margin'][m]:.2f} ({s['wrong_certified_at_margin'][m]} wrong)"
+            for m in s["certified_at_margin"]
+        )
+        print(f"{'':<26} certified at margin {at}")
     print(f"{time.perf_counter() - start:.0f} s")
     if json_path:
         json_path.write_text(json.dumps({"seed": seed, "summaries": summaries, "rows": rows}, indent=1))

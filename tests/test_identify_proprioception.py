@@ -1,6 +1,6 @@
 """identify from roll, pitch and joints alone (a robot with an IMU and encoders, no
-camera): a recording with its positions removed identified exactly, a tilted IMU fitted,
-a tilt the model does not cover refused, and the endpoint and the CLI taking recordings
+camera): a recording with its positions removed identified exactly, white IMU noise fitted
+frame by frame, a tilted IMU fitted, noise and a tilt the model does not cover refused, and the endpoint and the CLI taking recordings
 without base_position."""
 
 import json
@@ -20,9 +20,10 @@ from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
-from morphid.workers.imu_tilt import fit_tilt, untilted
+from morphid.workers.imu_jitter import scorers
+from morphid.workers.imu_tilt import code_score, fit_tilt, untilted
 from morphid.workers.proprioceptive_identify import white_noise_m
-from morphid.workers.proprioceptive_search import PairScorer, level_rows, search
+from morphid.workers.proprioceptive_search import FACE_OF, PairScorer, code_legs, level_rows, search
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
 from scipy.spatial.transform import Rotation
@@ -32,6 +33,7 @@ from tests.server import Server
 SEED = 23
 TOKEN = "proprioception-token"
 IMU = NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1))
+JITTER = NoiseModel(orientation_std_rad=math.radians(1.0), joint_std_rad=math.radians(0.1))
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +68,61 @@ def test_ignore_base_position_takes_the_proprioceptive_path_with_positions_there
     code, trial = robot
     result = identify(session, [trial], IdentifySettings(ignore_base_position=True))
     assert str(result.code) == str(code) and result.evidence == ("proprioception",)
+
+
+def _proprioception(trial: Trial) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    return [level_rows(trial.base_orientation)], [np.asarray(trial.joint_positions, np.float32)]
+
+
+def test_white_imu_noise_is_fitted_frame_by_frame_where_independent_legs_rank_a_wrong_code_first(session, robot):
+    """The failing case first: at 1 deg of white IMU noise, the score that counts the
+    orientation's share in each leg's noise as if the legs erred apart ranks a wrong code
+    above the truth (the truth scores worse: the score misses, not the search). A frame's
+    orientation error tilts all legs as one plane; fitted so, the truth ranks first."""
+    code, trial = robot
+    seen = _seen(trial, SensorModel(noise=JITTER))
+    z_rows, joints = _proprioception(seen)
+    sigma = white_noise_m(IdentifySettings(noise=JITTER))
+    independent = search(PairScorer.measured(z_rows, joints, sigma)).answer
+    assert str(independent.code) != str(code)
+    assert code_score(z_rows, joints, independent.code, sigma) < code_score(z_rows, joints, code, sigma)
+
+    result = identify(session, [seen], IdentifySettings(noise=JITTER))
+    assert str(result.code) == str(code) and result.consistency.consistent
+    encoders = white_noise_m(IdentifySettings(noise=JITTER), orientation=False)
+    _, fine = scorers(z_rows, joints, sigma, encoders, JITTER.orientation_std_rad)
+    assert fine.score(code_legs(code)) < fine.score(independent.legs)
+
+
+def test_the_fine_responses_score_every_candidate_as_the_code_scores_do(robot):
+    """The margin's claim that every code differing in one leg was scored: a response,
+    whole or over a pool, is each code's own score, the answer's to the last bit."""
+    code, trial = robot
+    z_rows, joints = _proprioception(_seen(trial, SensorModel(noise=JITTER)))
+    settings = IdentifySettings(noise=JITTER)
+    _, fine = scorers(
+        z_rows, joints, white_noise_m(settings), white_noise_m(settings, orientation=False), JITTER.orientation_std_rad
+    )
+    legs = code_legs(code)
+    for side in (0, 1):
+        other = legs[1 - side]
+        whole = fine.responses(side, other)
+        pool = np.array([c for c in (legs[side], 17, 5000, 10367) if FACE_OF[c] != FACE_OF[other]])
+        pairs = [(int(c), other) if side == 0 else (other, int(c)) for c in pool]
+        assert np.allclose(whole[pool], fine.scores(pairs), rtol=1e-6)
+        assert whole[legs[side]] == fine.score(legs) and np.isinf(whole[FACE_OF[other] == FACE_OF]).all()
+        pooled = fine.responses(side, other, pool)
+        assert np.array_equal(pooled[pool], whole[pool]) and np.isinf(np.delete(pooled, pool)).all()
+
+
+def test_imu_noise_beyond_its_declared_spread_is_not_certified(session, robot):
+    """Not in the model: white IMU noise at 3 deg where 1 deg was declared. The frames'
+    tilts cost far more than their prior allows the truth, and codes that bend to them
+    fit no better; no answer may be certified."""
+    _, trial = robot
+    loud = NoiseModel(orientation_std_rad=math.radians(3.0), joint_std_rad=JITTER.joint_std_rad)
+    result = identify(session, [_seen(trial, SensorModel(noise=loud))], IdentifySettings(noise=JITTER))
+    assert not result.certified and result.stopped in ("inconsistent", "not_unique") and result.evidence == ()
 
 
 def test_a_declared_imu_tilt_is_fitted(session, robot):

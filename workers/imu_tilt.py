@@ -60,20 +60,26 @@ class TiltSecant:
     of its points then costs a few array passes."""
 
     def __init__(self, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> None:
-        self._level, self.sigma_m = scaled_heights(z_rows, joints, sigma_m), sigma_m
+        self.level, self.sigma_m = scaled_heights(z_rows, joints, sigma_m), sigma_m
         step = SECANT_STEP_RAD
-        self._slopes = []
+        self.slopes = []  # per body axis: each side's (2, T, 10,368) and the body's (T,), table steps per rad
         for axis in np.eye(2):
             heights, body = scaled_heights([untilted(z, step * axis) for z in z_rows], joints, sigma_m)
-            slopes = [(a - b) / np.float32(step) for a, b in zip(heights, self._level[0])]
-            self._slopes.append((slopes, (body - self._level[1]) / np.float32(step)))
+            slopes = [(a - b) / np.float32(step) for a, b in zip(heights, self.level[0])]
+            self.slopes.append((slopes, (body - self.level[1]) / np.float32(step)))
 
     def at(self, tilt_rad: np.ndarray) -> PairScorer:
         """The scorer of the recording corrected by a constant tilt (2,), in rad."""
-        (heights, body), ((hx, bx), (hy, by)) = self._level, self._slopes
+        (heights, body), ((hx, bx), (hy, by)) = self.level, self.slopes
         tx, ty = (np.float32(t) for t in tilt_rad[:2])
         tilted = [h + tx * x + ty * y for h, x, y in zip(heights, hx, hy)]
         return PairScorer(tilted, body + tx * bx + ty * by, self.sigma_m)
+
+    def level_scorer(self, sigma_m: float) -> PairScorer:
+        """The scorer of the recording as measured, at a wider height noise sigma_m."""
+        heights, body = self.level
+        scale = np.float32(self.sigma_m / sigma_m)
+        return PairScorer([h * scale for h in heights], body * scale, sigma_m)
 
 
 def tilt_grid(imu: ImuModel) -> list[np.ndarray]:

@@ -36,6 +36,7 @@ from morphid.schemas.world import ImuModel
 from morphid.workers.consistency import BELOW_STDS, SUPPORT_LEGS, Consistency
 from morphid.workers.contact_scoring import height_noise_m, robot_heights
 from morphid.workers.identify import REPORTED_PER_LEG, Identification, LegCandidate
+from morphid.workers.imu_jitter import jitter_search, scorers
 from morphid.workers.imu_tilt import TiltSecant, fit_tilt, tilt_chi2, tilt_grid, tilt_prior_nats, untilted
 from morphid.workers.proprioceptive_search import (
     SIDES,
@@ -64,11 +65,13 @@ TILT_FINE_STARTS = 2  # the scan's best points whose codes are fitted with a til
 MAX_REFITS = 4  # rounds of fitting the tilt and best-responding to it, in _fitted
 
 
-def white_noise_m(settings: IdentifySettings) -> float:
+def white_noise_m(settings: IdentifySettings, orientation: bool = True) -> float:
     """The height noise of a leg relative to the base, with no position noise in it: the
-    IMU's white noise and the encoders'. A declared tilt is not in it; it is fitted."""
+    IMU's white noise (unless `orientation` is False: the fine score fits it frame by
+    frame, imu_jitter) and the encoders'. A declared tilt is not in it; it is fitted."""
     noise = NoiseModel(
-        orientation_std_rad=settings.noise.orientation_std_rad, joint_std_rad=settings.noise.joint_std_rad
+        orientation_std_rad=settings.noise.orientation_std_rad if orientation else 0.0,
+        joint_std_rad=settings.noise.joint_std_rad,
     )
     return height_noise_m(noise, settings.encoder_offset_std_rad)
 
@@ -185,6 +188,9 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
         result, tilt, margin = _tilted_search(z_rows, joints, sigma, settings.imu)
         z_rows = [untilted(z, tilt) for z in z_rows]
         chi2 = tilt_chi2(tilt, settings.imu)
+    elif settings.noise.orientation_std_rad > 0:
+        encoders = white_noise_m(settings, orientation=False)
+        result, margin = jitter_search(*scorers(z_rows, joints, sigma, encoders, settings.noise.orientation_std_rad))
     else:
         result = search(PairScorer.measured(z_rows, joints, sigma))
         margin = margin_nats(result)

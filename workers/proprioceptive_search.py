@@ -45,7 +45,7 @@ AGREE_STEPS = 2 * TABLE_STEPS_PER_STD  # ... among which agreeing frames (within
 CLIMBS_PER_SIDE = 3  # each side's candidates in the best-scoring of those pairs start best-response climbs
 MAX_ROUNDS = 8  # best responses per side before a search stops, fixed point or not
 SIDES = 2  # side 0: legs 1 and 4 (leg 1's candidates); side 1: legs 2 and 3 (leg 2's)
-_FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGHT_FACES))
+FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGHT_FACES))  # each candidate's face
 
 
 def level_rows(base_orientation: np.ndarray) -> np.ndarray:
@@ -69,7 +69,15 @@ def candidate_leg(index: int) -> LegCode:
     return LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3))
 
 
-def _nll_table(sigma_m: float) -> np.ndarray:
+def code_legs(code: RobotCode) -> tuple[int, int]:
+    """A code's candidate indices of legs 1 and 2 (candidate_leg's inverse)."""
+    leg1, leg2 = (
+        int(np.ravel_multi_index((RIGHT_FACES.index(leg.face), *leg.joints), CODE_SHAPE)) for leg in code.legs[:2]
+    )
+    return leg1, leg2
+
+
+def nll_table(sigma_m: float) -> np.ndarray:
     """-log of the stance/swing mixture at heights 0, 1/TABLE_STEPS_PER_STD, ... noise stds
     above the ground."""
     u = np.arange(0.0, TABLE_SPAN_STDS + 0.5 / TABLE_STEPS_PER_STD, 1.0 / TABLE_STEPS_PER_STD)
@@ -118,7 +126,7 @@ class PairScorer:
         self.sigma_m = sigma_m
         highest = max(int(h.max()) for h in [*self.heights, self.body])
         lowest = min(int(h.min()) for h in [*self.heights, self.body])
-        table = _nll_table(sigma_m)
+        table = nll_table(sigma_m)
         self._table = np.concatenate([table, np.full(max(0, highest - lowest + 1 - len(table)), table[-1])])
 
     @classmethod
@@ -149,7 +157,7 @@ class PairScorer:
         for legs in fixed:
             cost += self._nll(np.subtract(legs[:, None], ground, out=above))
         if other is not None:
-            cost[_FACE_OF[other] == _FACE_OF] = np.inf
+            cost[FACE_OF[other] == FACE_OF] = np.inf
         return cost
 
     def scores(self, pairs: list[tuple[int, int]]) -> np.ndarray:
@@ -207,7 +215,7 @@ def seeds(
     for side in range(SIDES):
         mine = np.argsort(alone[side], kind="stable")[:per_side]
         distance = norms[side][mine, None] + norms[1 - side][None, :] - 2 * (lowest[side][:, mine].T @ lowest[1 - side])
-        distance[_FACE_OF[mine][:, None] == _FACE_OF[None, :]] = np.inf
+        distance[FACE_OF[mine][:, None] == FACE_OF[None, :]] = np.inf
         near = np.argpartition(distance, PARTNERS, axis=1)[:, :PARTNERS]  # (seeds, PARTNERS)
         level = np.abs(lowest[1 - side][:, near] - lowest[side][:, mine, None]) < np.float32(AGREE_STEPS)
         partner = near[np.arange(len(mine)), level.sum(axis=0).argmax(axis=1)]
