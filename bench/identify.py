@@ -5,6 +5,7 @@
         [--skip-shards 0] [--shards N] [--plot docs/img/identify.png] [--json out.json] [--reuse out.json]
     .venv/bin/python bench/identify.py --world all [--robots 100] [--seed S] [--workers 2] [--json out.json]
     .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
+        [--recording NAME ...]
 
 --no-position (bench/identify_proprioception.py) draws robots the same way and identifies
 each from its roll, pitch and joints alone, beside the camera case on the same robots.
@@ -35,6 +36,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+# CPU seconds are one core's: OpenBLAS's threads would spin on the second core and count there
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import pyarrow.parquet as pq
 
@@ -243,6 +246,11 @@ def main() -> None:
     parser.add_argument(
         "--no-position", action="store_true", help="identify from orientation and joints alone (no dataset)"
     )
+    parser.add_argument(
+        "--recording",
+        action="append",
+        help="with --no-position: only this row (repeat for more); the noise each row draws is unchanged",
+    )
     parser.add_argument("--robots", type=int, default=100)
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--levels", default="0,0.5,1,2,4")
@@ -273,7 +281,7 @@ def main() -> None:
     if args.no_position:
         from bench.identify_proprioception import main_no_position
 
-        main_no_position(args.robots, seed, args.json)
+        main_no_position(args.robots, seed, args.json, args.recording)
         return
     if args.world:
         from bench.identify_worlds import main_worlds

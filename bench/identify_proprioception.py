@@ -76,8 +76,8 @@ def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: Ro
     return "search" if truth_score < answer_score else "score"
 
 
-def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
-    """Every level for every robot; the rows so far written to json_path after each robot."""
+def run(robots: int, seed: int, json_path: Path | None, names: list[str]) -> list[dict]:
+    """The named levels for every robot; the rows so far written to json_path after each robot."""
     rows = []
     with PhysicsSession() as session:
         accepted, _ = take_accepted(session, robots, seed)
@@ -89,6 +89,8 @@ def run(robots: int, seed: int, json_path: Path | None) -> list[dict]:
                 continue
             truth = recording.truth.trials[0]
             for k, (name, sensors) in enumerate(LEVELS.items()):
+                if name not in names:
+                    continue
                 seen = sensors.observe(
                     truth.base_position,
                     truth.base_orientation,
@@ -156,15 +158,20 @@ def summary(rows: list[dict], name: str) -> dict:
     }
 
 
-def main_no_position(robots: int, seed: int, json_path: Path | None) -> None:
-    """bench/identify.py --no-position: the table of docs/results.md."""
+def main_no_position(robots: int, seed: int, json_path: Path | None, names: list[str] | None = None) -> None:
+    """bench/identify.py --no-position: the table of docs/results.md (of the named rows;
+    default all)."""
+    unknown = set(names or ()) - set(LEVELS)
+    if unknown:
+        raise SystemExit(f"no such recording {sorted(unknown)}; the rows are {list(LEVELS)}")
+    names = names or list(LEVELS)
     start = time.perf_counter()
-    rows = run(robots, seed, json_path)
+    rows = run(robots, seed, json_path, names)
     print(
         f"{'recording':<26} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'search/score miss':>18} "
         f"{'p50 s':>6} {'margin right p05 / wrong max':>29}  stopped"
     )
-    summaries = [summary(rows, name) for name in LEVELS]
+    summaries = [summary(rows, name) for name in names]
     for s in summaries:
         wrong_max = "-" if s["margin_wrong_max"] is None else f"{s['margin_wrong_max']:.1f}"
         print(

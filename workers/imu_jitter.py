@@ -174,7 +174,7 @@ def scorers(
     sigma_m: a leg's height noise with the orientation's share in it (the coarse
     score's); encoder_sigma_m: without it (the fine score's); jitter_rad: the
     orientation's white noise per axis."""
-    secant = TiltSecant(z_rows, joints, encoder_sigma_m)
+    secant = TiltSecant.measured(z_rows, joints, encoder_sigma_m)
     stance_steps = STANCE_STDS * sigma_m / encoder_sigma_m * TABLE_STEPS_PER_STD
     return secant.level_scorer(sigma_m), JitterScorer(secant, jitter_rad, stance_steps)
 

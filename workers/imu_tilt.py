@@ -19,6 +19,7 @@ the grid's points are TILT_SCAN_STEP_RAD apart.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.morphology import RobotCode
@@ -52,6 +53,10 @@ def untilted(z_rows: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
     return np.column_stack([rows, z_rows[:, 3]]).astype(np.float32)
 
 
+Heights = tuple[list[np.ndarray], np.ndarray]  # each side's (2, T, 10,368) and the body's (T,), table steps
+
+
+@dataclass(frozen=True)
 class TiltSecant:
     """Every candidate's heights at any small IMU tilt, without their kinematics again: the
     heights at the measured orientation plus the tilt times their slopes, taken as secants
@@ -59,14 +64,20 @@ class TiltSecant:
     which point of a link is lowest). Three scorers' kinematics serve the whole scan; each
     of its points then costs a few array passes."""
 
-    def __init__(self, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> None:
-        self.level, self.sigma_m = scaled_heights(z_rows, joints, sigma_m), sigma_m
-        step = SECANT_STEP_RAD
-        self.slopes = []  # per body axis: each side's (2, T, 10,368) and the body's (T,), table steps per rad
+    level: Heights
+    slopes: list[Heights]  # per body axis, table steps per rad
+    sigma_m: float
+
+    @classmethod
+    def measured(cls, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> TiltSecant:
+        """The secants of trials' z-rows (level_rows) and joint angles, frames concatenated."""
+        level = scaled_heights(z_rows, joints, sigma_m)
+        slopes = []
         for axis in np.eye(2):
-            heights, body = scaled_heights([untilted(z, step * axis) for z in z_rows], joints, sigma_m)
-            slopes = [(a - b) / np.float32(step) for a, b in zip(heights, self.level[0])]
-            self.slopes.append((slopes, (body - self.level[1]) / np.float32(step)))
+            heights, body = scaled_heights([untilted(z, SECANT_STEP_RAD * axis) for z in z_rows], joints, sigma_m)
+            step = np.float32(SECANT_STEP_RAD)
+            slopes.append(([(a - b) / step for a, b in zip(heights, level[0])], (body - level[1]) / step))
+        return cls(level, slopes, sigma_m)
 
     def at(self, tilt_rad: np.ndarray) -> PairScorer:
         """The scorer of the recording corrected by a constant tilt (2,), in rad."""

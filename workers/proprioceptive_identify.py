@@ -3,9 +3,9 @@
 A robot with an IMU and encoders and no tracking camera records no base position, and its
 yaw drifts freely. What it does record fixes every candidate's legs relative to the base
 (proprioceptive_search), and a true code stands on three or four of its legs at the
-lowest of them in every frame. The search gives the answer; with a declared IMU tilt
-(schemas.world.ImuModel) the tilt is fitted on it (imu_tilt) and the search is run
-again at the corrected orientation.
+lowest of them in every frame. The search gives the answer. With white IMU noise, each
+frame's tilt error is fitted under its prior in the score (imu_jitter); with a declared
+IMU tilt (schemas.world.ImuModel) the tilt is scanned for and fitted (imu_tilt).
 
 The answer is certified when both hold, as on the camera path (workers/identify):
 
@@ -152,7 +152,9 @@ def _tilted_search(
     is over every other code the scan found and each side's runner-up with the answer's
     other side, each at a tilt fitted of its own: at the answer's tilt a wrong code's
     margin over the truth was certified (1 of 8 robots at 1 deg)."""
-    secant = TiltSecant([z[::TILT_SCAN_STRIDE] for z in z_rows], [q[::TILT_SCAN_STRIDE] for q in joints], sigma_m)
+    secant = TiltSecant.measured(
+        [z[::TILT_SCAN_STRIDE] for z in z_rows], [q[::TILT_SCAN_STRIDE] for q in joints], sigma_m
+    )
     scanned = {}
     for tilt in tilt_grid(imu):
         found = fixed_points(secant.at(tilt), TILT_SCAN_SEEDS, TILT_SCAN_CLIMBS)[0]
