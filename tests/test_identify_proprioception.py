@@ -5,6 +5,7 @@ without base_position."""
 
 import json
 import math
+from pathlib import Path
 
 import httpx
 import numpy as np
@@ -21,8 +22,8 @@ from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
 from morphid.workers.imu_jitter import scorers
-from morphid.workers.imu_tilt import code_score, fit_tilt, untilted
-from morphid.workers.proprioceptive_identify import white_noise_m
+from morphid.workers.imu_tilt import code_score, fit_tilt, untilted, within_scan
+from morphid.workers.proprioceptive_identify import PROPRIOCEPTIVE_MARGIN_NATS, SUPPORT_RMS_LIMIT, white_noise_m
 from morphid.workers.proprioceptive_search import FACE_OF, PairScorer, code_legs, level_rows, search
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
@@ -33,6 +34,7 @@ from tests.server import Server
 SEED = 23
 TOKEN = "proprioception-token"
 IMU = NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1))
+ABSORBED = Path(__file__).parent / "data" / "imu_tilt_absorbed.npz"  # bench/identify.py --no-position's robot
 JITTER = NoiseModel(orientation_std_rad=math.radians(1.0), joint_std_rad=math.radians(0.1))
 
 
@@ -151,6 +153,22 @@ def test_a_tilt_a_wrong_code_absorbs_is_scanned_for_not_fitted_on_the_level_answ
     result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
     assert str(result.code) == str(code) and result.certified
     assert abs(math.degrees(result.tilt_rad[0]) - 1.5) < 0.3 and abs(math.degrees(result.tilt_rad[1])) < 0.3
+
+
+def test_a_wrong_code_that_absorbed_a_tilt_beyond_the_scan_is_not_certified(session):
+    """The failing case first: a recording of the bench's (seed 2718281828, its 100th kept
+    robot, the tilt row's IMU as drawn) where a wrong code absorbed a tilt of 3.5 declared
+    spreads and met every other check: 72 nats over every rival the scan found, its tilt's
+    chi^2 (12) inside the consistency check's. The scan looked for rivals within 2.2
+    spreads and the search finds the truth from 0.5 deg; past that, nothing vouches."""
+    saved = np.load(ABSORBED)
+    trial = Trial(saved["targets"], None, saved["base_orientation"], saved["joint_positions"])
+    settings = IdentifySettings(noise=IMU, imu=ImuModel(tilt_bias_std_rad=math.radians(1.0)))
+    result = identify(session, [trial], settings)
+    assert str(result.code) != str(saved["code"]) and result.margin_nats >= PROPRIOCEPTIVE_MARGIN_NATS
+    assert result.consistency.consistent and result.consistency.support_rms <= SUPPORT_RMS_LIMIT
+    assert not within_scan(np.array(result.tilt_rad), settings.imu)
+    assert not result.certified and result.stopped == "inconsistent" and result.evidence == ()
 
 
 def _tilted_imu(trial: Trial, degrees: float, from_frame: int = 0) -> Trial:

@@ -13,7 +13,8 @@ from the answer at the measured orientation, the tilt stays that wrong code's (b
 declared spread (TiltSecant, tilt_grid), a short pair search at each point, and only then
 the fit, on the codes the best points found. The search finds the true code from within
 about 0.5 deg of its tilt (12 of 12 robots at 0.25 deg off, 11 at 0.5, 10 at 0.75), so
-the grid's points are TILT_SCAN_STEP_RAD apart.
+the grid's points are TILT_SCAN_STEP_RAD apart, and an answer is only vouched for at a
+tilt the scan came that near (within_scan).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ FIT_TOLERANCE_RAD = 5e-4  # a fit stops once its simplex is this small ...
 FIT_TOLERANCE_NATS = 0.01  # ... and its scores this close
 TILT_SCAN_STEP_RAD = math.radians(1.0)  # between the scan's grid points: at most 0.71 deg from any tilt
 TILT_SCAN_RADIUS_STDS = 2.2  # the scan's reach, in declared spreads: 91% of a 2-d Gaussian tilt
+SCAN_CAPTURE_RAD = math.radians(0.5)  # the search finds the true code from within about this of its tilt
 MAX_SCAN_POINTS = 25  # a wider declared spread spaces the grid further apart instead
 SECANT_STEP_RAD = math.radians(1.0)  # the tilt about each axis the heights' slopes are taken over
 POLISH_SIMPLEX = 0.1  # the exact fit's first simplex, in declared spreads: the secant fit is that close
@@ -102,6 +104,17 @@ def tilt_grid(imu: ImuModel) -> list[np.ndarray]:
     reach = int(radius // step)
     points = (step * np.array((a, b)) for a in range(-reach, reach + 1) for b in range(-reach, reach + 1))
     return [p for p in points if p @ p <= radius**2 + 1e-12]
+
+
+def within_scan(tilt_rad: np.ndarray, imu: ImuModel) -> bool:
+    """Whether a fitted tilt (its constant part) lies where the scan searched: within its
+    reach, TILT_SCAN_RADIUS_STDS declared spreads, and the SCAN_CAPTURE_RAD beyond it that
+    the search finds the true code from. The scan's codes are the certificate's rivals, so
+    past that no rival was looked for near the answer's tilt: a wrong code that had
+    absorbed a tilt of 3.5 spreads was certified there at 72 nats (bench/identify.py
+    --no-position, seed 2718281828), its tilt's chi^2 inside every check the answer met."""
+    reach = TILT_SCAN_RADIUS_STDS * imu.tilt_bias_std_rad + SCAN_CAPTURE_RAD
+    return math.hypot(float(tilt_rad[0]), float(tilt_rad[1])) <= reach
 
 
 def tilt_prior_nats(tilt_rad: np.ndarray, imu: ImuModel) -> float:

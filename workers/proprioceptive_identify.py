@@ -12,7 +12,7 @@ The answer is certified when both hold, as on the camera path (workers/identify)
 - it is **consistent**: its two lowest legs meet one ground in every frame within the
   height noise (support_rms, the camera path's statistic with the ground of each frame
   free, within SUPPORT_RMS_LIMIT), its body is not under its legs, and a fitted tilt lies
-  within its declared spread. A recording the model does not cover (an IMU tilted further than declared, a
+  where the scan searched (imu_tilt.within_scan: 2.7 spreads at 1 deg). A recording the model does not cover (an IMU tilted further than declared, a
   leg that is not the family's) fails here and is refused as `inconsistent`;
 - the evidence (**proprioception**) rules out the other codes: every code that differs
   from the answer in one side's leg scores at least PROPRIOCEPTIVE_MARGIN_NATS worse
@@ -37,7 +37,15 @@ from morphid.workers.consistency import BELOW_STDS, SUPPORT_LEGS, Consistency
 from morphid.workers.contact_scoring import height_noise_m, robot_heights
 from morphid.workers.identify import REPORTED_PER_LEG, Identification, LegCandidate
 from morphid.workers.imu_jitter import jitter_search, scorers
-from morphid.workers.imu_tilt import TiltSecant, fit_tilt, tilt_chi2, tilt_grid, tilt_prior_nats, untilted
+from morphid.workers.imu_tilt import (
+    TiltSecant,
+    fit_tilt,
+    tilt_chi2,
+    tilt_grid,
+    tilt_prior_nats,
+    untilted,
+    within_scan,
+)
 from morphid.workers.proprioceptive_search import (
     SIDES,
     Pair,
@@ -199,6 +207,7 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
     answer = result.answer.code
     consistency = posture_check(z_rows, joints, answer, sigma, chi2)
     consistent = consistency.consistent and consistency.support_rms <= SUPPORT_RMS_LIMIT
+    consistent = consistent and (tilt is None or within_scan(tilt, settings.imu))
     certified = consistent and margin >= PROPRIOCEPTIVE_MARGIN_NATS
     stopped = "certified" if certified else "inconsistent" if not consistent else "not_unique"
     return Identification(
