@@ -153,17 +153,20 @@ class _Pooled:
         return self.fine.score(legs)
 
 
+def _answer_responses(fine: JitterScorer, pair: Pair) -> tuple[np.ndarray, np.ndarray]:
+    return fine.responses(0, pair.legs[1]), fine.responses(1, pair.legs[0])
+
+
 def _settled(fine: JitterScorer, pair: Pair) -> tuple[Pair, tuple[np.ndarray, np.ndarray]]:
     """The pair climbed with exact responses until neither side's best response beats
-    it, and those responses."""
+    it (or MAX_SETTLES rounds), and its exact responses."""
+    responses = _answer_responses(fine, pair)
     for _ in range(MAX_SETTLES):
-        responses = (fine.responses(0, pair.legs[1]), fine.responses(1, pair.legs[0]))
         better = [s for s in range(SIDES) if responses[s].min() < pair.score]
         if not better:
             break
-        legs = list(pair.legs)
-        legs[better[0]] = int(np.argmin(responses[better[0]]))
-        pair = climb(fine, better[0], legs[better[0]])
+        pair = climb(fine, better[0], int(np.argmin(responses[better[0]])))
+        responses = _answer_responses(fine, pair)
     return pair, responses
 
 
@@ -190,7 +193,6 @@ def jitter_search(coarse: PairScorer, fine: JitterScorer) -> tuple[SearchResult,
     reached = {p.legs: p for p in (climb(pooled, side, start) for side, start in starts)}
     ranked = sorted(reached.values(), key=lambda p: p.score)
     answer, responses = _settled(fine, ranked[0])
-    rivals = [float(np.partition(r, 1)[1]) for r in responses]
-    rivals += [p.score for p in ranked if p.legs != answer.legs]
-    others = sorted((p for p in ranked if p.legs != answer.legs), key=lambda p: p.score)
+    others = [p for p in ranked if p.legs != answer.legs]
+    rivals = [float(np.partition(r, 1)[1]) for r in responses] + [p.score for p in others]
     return SearchResult(answer, [answer, *others], responses), min(rivals) - answer.score
