@@ -15,9 +15,9 @@ Gaussian prior instead, and leaves each leg only the encoders' and the floor's n
   the measured orientation where that is cheaper: each frame's tilt is its own, so the
   per-frame minimum is still a score of one explanation of the recording.
 
-Scoring every candidate so is about twelve of PairScorer's responses (0.25 s against 0.02), so the search runs
-in two stages (jitter_search): PairScorer's search and the best candidates against the
-body alone give the starts, and best responses over a pool (the candidates PairScorer
+Scoring every candidate so is about twelve of PairScorer's responses (0.25 s against
+0.02), so the search runs in two stages (jitter_search): PairScorer's search and the
+best candidates against the body alone give the starts, and best responses over a pool (the candidates PairScorer
 ranks best with the other side fixed, and the best alone) climb with this score. The
 answer's responses are then exact over all 10,368 candidates of each side; where one
 moves, the climb goes on with exact responses, so the margin is over every code that
