@@ -27,9 +27,8 @@ from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.world import ImuModel, SensorModel
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
-from morphid.workers.imu_jitter import scorers
 from morphid.workers.imu_tilt import code_score, fit_tilt
-from morphid.workers.proprioceptive_identify import white_noise_m
+from morphid.workers.proprioceptive_identify import jitter_scorers, white_noise_m
 from morphid.workers.proprioceptive_search import code_legs, level_rows
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
@@ -37,11 +36,8 @@ from morphid.workers.sim import PhysicsSession
 
 CAMERA = NoiseModel.camera_and_encoders()
 ENCODERS_RAD = math.radians(0.1)
-CHECKED_MARGINS_NATS = (
-    30.0,
-    45.0,
-    60.0,
-)  # what certification would be at other evidence margins, from the same answers
+# what certification would be at other evidence margins, from the same answers
+CHECKED_MARGINS_NATS = (30.0, 45.0, 60.0)
 UNCOVERED = "imu 0.5 deg, 3 deg tilt undeclared"  # identified as if the IMU were level: not in the model
 LEVELS = {
     "camera (positions)": SensorModel(noise=CAMERA),
@@ -66,8 +62,7 @@ def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: Ro
     joints = [np.asarray(trial.joint_positions, np.float32)]
     sigma = white_noise_m(settings)
     if settings.imu.is_perfect and settings.noise.orientation_std_rad > 0:
-        encoders = white_noise_m(settings, orientation=False)
-        _, fine = scorers(rows, joints, sigma, encoders, settings.noise.orientation_std_rad)
+        _, fine = jitter_scorers(rows, joints, settings)
         truth_score, answer_score = (fine.score(code_legs(code)) for code in (truth, answer))
     elif settings.imu.is_perfect:
         truth_score, answer_score = (code_score(rows, joints, code, sigma) for code in (truth, answer))

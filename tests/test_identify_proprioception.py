@@ -21,9 +21,13 @@ from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import identify
-from morphid.workers.imu_jitter import scorers
 from morphid.workers.imu_tilt import code_score, fit_tilt, untilted, within_scan
-from morphid.workers.proprioceptive_identify import PROPRIOCEPTIVE_MARGIN_NATS, SUPPORT_RMS_LIMIT, white_noise_m
+from morphid.workers.proprioceptive_identify import (
+    PROPRIOCEPTIVE_MARGIN_NATS,
+    SUPPORT_RMS_LIMIT,
+    jitter_scorers,
+    white_noise_m,
+)
 from morphid.workers.proprioceptive_search import FACE_OF, PairScorer, code_legs, level_rows, search
 from morphid.workers.replay import Trial
 from morphid.workers.sampling import take_accepted
@@ -91,8 +95,7 @@ def test_white_imu_noise_is_fitted_frame_by_frame_where_independent_legs_rank_a_
 
     result = identify(session, [seen], IdentifySettings(noise=JITTER))
     assert str(result.code) == str(code) and result.consistency.consistent
-    encoders = white_noise_m(IdentifySettings(noise=JITTER), orientation=False)
-    _, fine = scorers(z_rows, joints, sigma, encoders, JITTER.orientation_std_rad)
+    _, fine = jitter_scorers(z_rows, joints, IdentifySettings(noise=JITTER))
     assert fine.score(code_legs(code)) < fine.score(independent.legs)
 
 
@@ -101,10 +104,7 @@ def test_the_fine_responses_score_every_candidate_as_the_code_scores_do(robot):
     whole or over a pool, is each code's own score, the answer's to the last bit."""
     code, trial = robot
     z_rows, joints = _proprioception(_seen(trial, SensorModel(noise=JITTER)))
-    settings = IdentifySettings(noise=JITTER)
-    _, fine = scorers(
-        z_rows, joints, white_noise_m(settings), white_noise_m(settings, orientation=False), JITTER.orientation_std_rad
-    )
+    _, fine = jitter_scorers(z_rows, joints, IdentifySettings(noise=JITTER))
     legs = code_legs(code)
     for side in (0, 1):
         other = legs[1 - side]

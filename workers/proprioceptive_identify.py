@@ -36,7 +36,7 @@ from morphid.schemas.world import ImuModel
 from morphid.workers.consistency import BELOW_STDS, SUPPORT_LEGS, Consistency
 from morphid.workers.contact_scoring import height_noise_m, robot_heights
 from morphid.workers.identify import REPORTED_PER_LEG, Identification, LegCandidate
-from morphid.workers.imu_jitter import jitter_search, scorers
+from morphid.workers.imu_jitter import JitterScorer, jitter_search, scorers
 from morphid.workers.imu_tilt import (
     TiltSecant,
     fit_tilt,
@@ -82,6 +82,14 @@ def white_noise_m(settings: IdentifySettings, orientation: bool = True) -> float
         joint_std_rad=settings.noise.joint_std_rad,
     )
     return height_noise_m(noise, settings.encoder_offset_std_rad)
+
+
+def jitter_scorers(
+    z_rows: list[np.ndarray], joints: list[np.ndarray], settings: IdentifySettings
+) -> tuple[PairScorer, JitterScorer]:
+    """imu_jitter's coarse and fine scorers of a recording under the settings' noise."""
+    encoders = white_noise_m(settings, orientation=False)
+    return scorers(z_rows, joints, white_noise_m(settings), encoders, settings.noise.orientation_std_rad)
 
 
 def posture_check(
@@ -199,8 +207,7 @@ def identify_without_position(trials: list[Trial], settings: IdentifySettings) -
         z_rows = [untilted(z, tilt) for z in z_rows]
         chi2 = tilt_chi2(tilt, settings.imu)
     elif settings.noise.orientation_std_rad > 0:
-        encoders = white_noise_m(settings, orientation=False)
-        result, margin = jitter_search(*scorers(z_rows, joints, sigma, encoders, settings.noise.orientation_std_rad))
+        result, margin = jitter_search(*jitter_scorers(z_rows, joints, settings))
     else:
         result = search(PairScorer.measured(z_rows, joints, sigma))
         margin = margin_nats(result)
