@@ -48,8 +48,9 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.identification import features_prior
-from morphid.workers.identify import certify, kinematic_search, ranked_codes
-from morphid.workers.replay import Trial, replay_error
+from morphid.workers.identify import Trial, identify
+from morphid.workers.identify.camera_search import ranked_codes
+from morphid.workers.identify.replay import replay_error
 from morphid.workers.sim import PhysicsSession
 
 CAMERA = NoiseModel.camera_and_encoders()
@@ -99,7 +100,7 @@ def nearest_wrong_error(
 ) -> float:
     """Replay error of the best-ranked code that is not the truth: what the replay
     evidence must refuse."""
-    for code, ground in ranked_codes(*legs, None):
+    for code, ground in ranked_codes(legs, None):
         if str(code) != true_code:
             return replay_error(session, code, trial.lowered(ground), settings.replay_substeps, settings.noise)
     return float("inf")
@@ -146,14 +147,14 @@ def run_level(
     seconds, kinematic, true_errors, wrong_errors = [], [], [], []
     for robot, trial in zip(robots, noisy_trials(robots, level, ground is not None, seed)):
         start = time.process_time()
-        search = kinematic_search([trial], settings)
         prior = None if prior_model is None else features_prior(prior_model, _inputs(trial))
-        result = certify(session, search, settings, prior, time.process_time() - start)
+        prior_s = time.process_time() - start
+        result = identify(session, [trial], settings, prior)
         right = str(result.code) == robot.code
         exact += right
         certified += result.certified
         wrong_certified += result.certified and not right
-        seconds.append(result.seconds)
+        seconds.append(prior_s + result.seconds)
         kinematic.append(result.kinematic_s)
         fitted = result.legs[0][0].ground_m
         true_errors.append(
@@ -163,7 +164,7 @@ def run_level(
                 session, RobotCode.parse(robot.code), trial.lowered(fitted), settings.replay_substeps, noise
             )
         )
-        wrong_errors.append(nearest_wrong_error(session, trial, robot.code, search.legs, settings))
+        wrong_errors.append(nearest_wrong_error(session, trial, robot.code, result.search.legs, settings))
     n = len(robots)
     out = {
         "level": level,

@@ -26,11 +26,11 @@ from morphid.schemas.noise import NoiseModel
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.world import ImuModel, SensorModel
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.identify import identify
-from morphid.workers.imu_tilt import code_score, fit_tilt
-from morphid.workers.proprioceptive_identify import jitter_scorers, white_noise_m
-from morphid.workers.proprioceptive_search import code_legs, level_rows
-from morphid.workers.replay import Trial
+from morphid.workers.identify import Trial, identify
+from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.heights import Frames, code_legs
+from morphid.workers.identify.imu_mount_tilt import code_score, fit_tilt
+from morphid.workers.identify.imu_white_noise import scorers
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
@@ -58,16 +58,16 @@ def _miss(trial: Trial, settings: IdentifySettings, answer: RobotCode, truth: Ro
     """'search' when the true code scores better than the answer, else 'score': by the
     score the answer was searched with (with white IMU noise, each frame's tilt fitted;
     with a declared tilt, each code at a tilt fitted of its own)."""
-    rows = [level_rows(trial.base_orientation)]
-    joints = [np.asarray(trial.joint_positions, np.float32)]
-    sigma = white_noise_m(settings)
-    if settings.imu.is_perfect and settings.noise.orientation_std_rad > 0:
-        _, fine = jitter_scorers(rows, joints, settings)
+    frames, noise = Frames.relative([trial]), HeightNoise.of(settings)
+    if settings.imu.is_perfect and noise.jitter_rad > 0:
+        _, fine = scorers(frames, noise)
         truth_score, answer_score = (fine.score(code_legs(code)) for code in (truth, answer))
     elif settings.imu.is_perfect:
-        truth_score, answer_score = (code_score(rows, joints, code, sigma) for code in (truth, answer))
+        truth_score, answer_score = (code_score(frames, code, noise.relative_m) for code in (truth, answer))
     else:
-        truth_score, answer_score = (fit_tilt(rows, joints, code, sigma, settings.imu)[1] for code in (truth, answer))
+        truth_score, answer_score = (
+            fit_tilt(frames, code, noise.relative_m, settings.imu)[1] for code in (truth, answer)
+        )
     return "search" if truth_score < answer_score else "score"
 
 
@@ -99,7 +99,7 @@ def run(robots: int, seed: int, json_path: Path | None, names: list[str]) -> lis
                     np.asarray(seen.base_orientation, np.float64),
                     np.asarray(seen.joint_positions, np.float64),
                 )
-                settings = IdentifySettings(noise=sensors.noise, imu=ImuModel() if name == UNCOVERED else sensors.imu)
+                settings = IdentifySettings.declaring(sensors, **({"imu": ImuModel()} if name == UNCOVERED else {}))
                 answer = identify(session, [trial], settings)
                 exact = str(answer.code) == str(result.code)
                 rows.append(
@@ -108,11 +108,11 @@ def run(robots: int, seed: int, json_path: Path | None, names: list[str]) -> lis
                         "robot": str(result.code),
                         "exact": exact,
                         "certified": answer.certified,
-                        "stopped": answer.stopped,
+                        "stopped": str(answer.stopped),
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
                         "below_fraction": answer.consistency.below_fraction,
-                        "chi2": answer.consistency.offsets_chi2,
+                        "chi2": answer.consistency.imu_tilt_chi2,
                         "seconds": answer.seconds,
                         "miss": None if exact or positions else _miss(trial, settings, answer.code, result.code),
                     }

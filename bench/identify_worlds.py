@@ -23,8 +23,7 @@ from morphid.schemas.noise import NoiseModel
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.schemas.world import DynamicsRanges, FactorRange, SensorModel
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.identify import identify
-from morphid.workers.replay import Trial
+from morphid.workers.identify import Trial, identify
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 from scipy.spatial.transform import Rotation
@@ -171,7 +170,7 @@ def run_robot(job: Job) -> list[dict]:
                     "exact": str(result.code) == job.code,
                     "certified": result.certified,
                     "evidence": list(result.evidence),
-                    "stopped": result.stopped,
+                    "stopped": str(result.stopped),
                     "margin": result.margin_nats,
                     "support_rms": result.consistency.support_rms,
                     "below_fraction": result.consistency.below_fraction,

@@ -7,12 +7,12 @@ whether the ground's height is known.
 
 from __future__ import annotations
 
-from typing import Literal
+from enum import StrEnum
+from typing import Any, Literal
 
-from morphid.schemas.noise import NoiseModel
 from morphid.schemas.predict import RecordingIn
-from morphid.schemas.world import MAX_ENCODER_OFFSET_STD_RAD, MAX_POSE_DELAY_S, MAX_POSE_DRIFT_M, SUBSTEP_S, ImuModel
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from morphid.schemas.world import MAX_POSE_DELAY_S, SUBSTEP_S, SensorFields
+from pydantic import BaseModel, Field, model_validator
 
 MAX_REPLAYS = 64
 MAX_REPLAY_SUBSTEPS = 160
@@ -23,12 +23,21 @@ DEFAULT_MAX_TIME_OFFSET_S = 1.2 * SUBSTEP_S  # one sub-step either way, and a li
 Evidence = Literal["geometry", "replay", "proprioception"]
 
 
-class IdentifySettings(BaseModel):
-    """How to identify; shared by the endpoint, the CLI and identify jobs."""
+class Stopped(StrEnum):
+    """Why identify stopped where it did: certified, or the first reason it was not."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    CERTIFIED = "certified"
+    INCONSISTENT = "inconsistent"  # the answer does not fit the recording as the model says a true code must
+    NOISE_TOO_HIGH = "noise_too_high"  # more height noise than the evidence was measured sound at
+    OVER_THRESHOLD = "over_threshold"  # the answer's replay strays (dynamics "simulator")
+    NOT_UNIQUE = "not_unique"  # another code comes too close
 
-    noise: NoiseModel = Field(default_factory=NoiseModel, description="the recording's observation noise")
+
+class IdentifySettings(SensorFields):
+    """How to identify; shared by the endpoint, the CLI and identify jobs. The sensor terms
+    the recording may carry (noise, encoder offsets, drift, the IMU) are SensorFields',
+    declared once; the pose stream's lateness is time_offset_s, estimated unless given."""
+
     ground_height_m: float | None = Field(
         0.0,
         ge=-GROUND_LIMIT_M,
@@ -57,20 +66,6 @@ class IdentifySettings(BaseModel):
         le=MAX_POSE_DELAY_S,
         description="the largest offset between the two streams searched when time_offset_s is null, s",
     )
-    encoder_offset_std_rad: float = Field(
-        0.0,
-        ge=0.0,
-        le=MAX_ENCODER_OFFSET_STD_RAD,
-        description="constant calibration offsets the joint encoders may carry, std per joint, rad",
-    )
-    pose_drift_m: float = Field(
-        0.0, ge=0.0, le=MAX_POSE_DRIFT_M, description="how far the pose stream may drift over a trial, m"
-    )
-    imu: ImuModel = Field(
-        default_factory=ImuModel,
-        description="how far the orientation's roll and pitch may be tilted off the body's (an IMU mounted a "
-        "little off, drifting); fitted where the base position is not used",
-    )
     ignore_base_position: bool = Field(
         False,
         description="identify from orientation and joint angles alone, as for a robot with an IMU and no camera, "
@@ -81,6 +76,12 @@ class IdentifySettings(BaseModel):
         description="'differs': the robot's friction, masses and motors are not the simulator's, so only geometry "
         "certifies; 'simulator': they are, so a physics replay may certify too",
     )
+
+    @classmethod
+    def declaring(cls, sensors: SensorFields, **settings: Any) -> IdentifySettings:
+        """Settings that declare these sensors' terms (their shared fields), and `settings`
+        besides (which win over them)."""
+        return cls(**({name: getattr(sensors, name) for name in SensorFields.model_fields} | settings))
 
 
 class IdentifyRequest(RecordingIn, IdentifySettings):
@@ -117,7 +118,7 @@ class IdentifyResponse(BaseModel):
         "physics replay in the simulator's world), 'proprioception' (without a base position: its margin over "
         "every code the search scored); empty when not certified"
     )
-    stopped: str = Field(
+    stopped: Stopped = Field(
         description="'certified'; 'inconsistent' (the answer does not fit the recording as the model says it "
         "must: the recording departs from the model in a way it does not cover); 'noise_too_high' (more height "
         "noise than certificates were measured sound at, 8 mm); 'not_unique' (another code comes too close); with "

@@ -183,31 +183,42 @@ class ImuModel(BaseModel):
         return (Rotation.from_rotvec(frames * yaw) * body * Rotation.from_rotvec(bias + frames * drift)).as_quat()
 
 
-class SensorModel(BaseModel):
-    """What the sensors add to the physics' truth; the defaults are perfect sensors."""
+class SensorFields(BaseModel):
+    """The sensor terms a recording may carry beyond the physics, each declared once:
+    SensorModel draws them into a recording, schemas.identify.IdentifySettings declares
+    them so that identify fits what the model lets differ and refuses what it does not."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    noise: NoiseModel = Field(default_factory=NoiseModel, description="independent per-frame noise")
+    noise: NoiseModel = Field(default_factory=NoiseModel, description="independent per-frame noise of every stream")
+    encoder_offset_std_rad: float = Field(
+        0.0,
+        ge=0.0,
+        le=MAX_ENCODER_OFFSET_STD_RAD,
+        description="constant calibration offset of each joint encoder, N(0, std) per joint and recording, rad",
+    )
+    pose_drift_m: float = Field(
+        0.0,
+        ge=0.0,
+        le=MAX_POSE_DRIFT_M,
+        description="the pose's position drifts linearly, in a random direction, by up to this much over a trial, m",
+    )
+    imu: ImuModel = Field(
+        default_factory=ImuModel,
+        description="how the orientation's roll and pitch depart from the body's beyond the white noise: an IMU "
+        "mounted a little off (a constant tilt), and that tilt and the heading drifting over a trial",
+    )
+
+
+class SensorModel(SensorFields):
+    """What the sensors add to the physics' truth; the defaults are perfect sensors."""
+
     pose_delay_s: float = Field(
         0.0,
         ge=-MAX_POSE_DELAY_S,
         le=MAX_POSE_DELAY_S,
         description="the pose stream is this late against the joint stream (negative: early), s",
     )
-    encoder_offset_std_rad: float = Field(
-        0.0,
-        ge=0.0,
-        le=MAX_ENCODER_OFFSET_STD_RAD,
-        description="constant calibration offset of each joint encoder, drawn N(0, std) per recording, rad",
-    )
-    pose_drift_m: float = Field(
-        0.0,
-        ge=0.0,
-        le=MAX_POSE_DRIFT_M,
-        description="the pose's position drifts linearly, in a random direction, by this much over a trial, m",
-    )
-    imu: ImuModel = Field(default_factory=ImuModel, description="the orientation's tilt bias and drift")
 
     def observe(
         self,

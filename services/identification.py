@@ -6,55 +6,77 @@ a 422 naming the field rather than a failed task.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from morphid.schemas.constants import NUM_JOINTS
 from morphid.schemas.features import EULER_DIM, POSITION_DIM, QUATERNION_DIM, quaternion_from_euler
 from morphid.schemas.predict import RecordingIn
-from morphid.services.prediction import RecordingError, recording_array, recording_features
+from morphid.services.prediction import RecordingError, recording_array, recording_features, trials_features
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
-from morphid.workers.identify import Prior
-from morphid.workers.replay import Trial
+from morphid.workers.identify import Prior, Trial
 
 
-def _rows(name: str, value: list, rows: int, columns: int) -> np.ndarray:
-    array = recording_array(name, value, 2).astype(np.float64)
+def _rows(name: str, array: np.ndarray, rows: int, columns: int) -> np.ndarray:
     if array.shape != (rows, columns):
         raise RecordingError(f"{name} must have shape ({rows}, {columns}), got {array.shape}")
-    return array
+    if not np.isfinite(array).all():
+        raise RecordingError(f"{name} contains NaN or inf")
+    return array.astype(np.float64)
+
+
+def _trial(name: str, fields: Mapping[str, np.ndarray]) -> Trial:
+    """One trial of 2-d arrays by field name, checked; Euler orientations become quaternions.
+    Without base_position it has none (an IMU and encoders): identify goes without it."""
+    turn = "base_euler" if "base_euler" in fields else "base_orientation"  # the orientation, either way
+    missing = [n for n in ("targets", turn, "joint_positions") if n not in fields]
+    if missing:
+        raise RecordingError(f"{name} lacks {', '.join(missing)}")
+    targets = fields["targets"]
+    if targets.ndim != 2 or targets.shape[0] < 1 or targets.shape[1] != NUM_JOINTS:
+        raise RecordingError(f"{name}.targets must have shape (T >= 1, {NUM_JOINTS}), got {targets.shape}")
+    targets = _rows(f"{name}.targets", targets, *targets.shape)
+    rows = len(targets) + 1
+    position = fields.get("base_position")
+    if position is not None:
+        position = _rows(f"{name}.base_position", position, rows, POSITION_DIM)
+    if turn == "base_orientation":
+        orientation = _rows(f"{name}.base_orientation", fields[turn], rows, QUATERNION_DIM)
+        if np.any(np.linalg.norm(orientation, axis=1) == 0.0):
+            raise RecordingError(f"{name}.base_orientation contains a zero-length quaternion")
+    else:
+        orientation = quaternion_from_euler(_rows(f"{name}.base_euler", fields[turn], rows, EULER_DIM))
+    return Trial(
+        targets, position, orientation, _rows(f"{name}.joint_positions", fields["joint_positions"], rows, NUM_JOINTS)
+    )
 
 
 def recording_trials(recording: RecordingIn) -> list[Trial]:
-    """The request's trials as arrays; Euler orientations become quaternions. A trial
-    without base_position has none (an IMU and encoders): identify goes without it."""
+    """A JSON body's trials as arrays, checked."""
     if recording.trials is None:
         raise RecordingError("identify needs raw trials (base pose and joints), not feature windows")
-    trials = []
-    for i, trial in enumerate(recording.trials):
-        name = f"trials[{i}]"
-        targets = recording_array(f"{name}.targets", trial.targets, 2).astype(np.float64)
-        if targets.shape[0] < 1 or targets.shape[1] != NUM_JOINTS:
-            raise RecordingError(f"{name}.targets must have shape (T >= 1, {NUM_JOINTS}), got {targets.shape}")
-        rows = len(targets) + 1
-        position = (
-            None
-            if trial.base_position is None
-            else _rows(f"{name}.base_position", trial.base_position, rows, POSITION_DIM)
-        )
-        if trial.base_orientation is not None:
-            orientation = _rows(f"{name}.base_orientation", trial.base_orientation, rows, QUATERNION_DIM)
-            if np.any(np.linalg.norm(orientation, axis=1) == 0.0):
-                raise RecordingError(f"{name}.base_orientation contains a zero-length quaternion")
-        else:
-            orientation = quaternion_from_euler(_rows(f"{name}.base_euler", trial.base_euler, rows, EULER_DIM))
-        joints = _rows(f"{name}.joint_positions", trial.joint_positions, rows, NUM_JOINTS)
-        trials.append(Trial(targets, position, orientation, joints))
-    return trials
+    return [
+        _trial(f"trials[{i}]", {n: recording_array(f"trials[{i}].{n}", v, 2) for n, v in trial if v is not None})
+        for i, trial in enumerate(recording.trials)
+    ]
+
+
+def arrays_trials(arrays: Mapping[str, np.ndarray]) -> list[Trial]:
+    """An Arrow or Parquet body's trials, (K, rows, width) arrays by field name, as a JSON
+    body's are checked: straight from the arrays, no lists in between."""
+    count = len(next(iter(arrays.values())))
+    return [_trial(f"trials[{k}]", {name: array[k] for name, array in arrays.items()}) for k in range(count)]
 
 
 def model_prior(predictor: Predictor, recording: RecordingIn) -> Prior:
     """The classifier's per-head log-probabilities for this robot, trials combined."""
     return features_prior(predictor, recording_features(recording, predictor))
+
+
+def arrays_prior(predictor: Predictor, arrays: Mapping[str, np.ndarray]) -> Prior:
+    """model_prior of trials given as (K, rows, width) arrays by field name."""
+    return features_prior(predictor, trials_features(arrays, predictor))
 
 
 def features_prior(predictor: Predictor, features: np.ndarray) -> Prior:

@@ -38,29 +38,6 @@ from morphid.workers.tasks import TASK_RETRIES
 
 RESULTS_FILE = "results.parquet"
 METRICS_FILE = "metrics.json"
-RESULTS_SCHEMA = pa.schema(
-    [
-        pa.field("robot_index", pa.int64(), nullable=False),
-        pa.field("code", pa.string(), nullable=False),  # the true code
-        pa.field("identified_code", pa.string(), nullable=False),
-        pa.field("correct", pa.bool_(), nullable=False),
-        pa.field("certified", pa.bool_(), nullable=False),
-        pa.field("evidence", pa.list_(pa.string()), nullable=False),  # what certified it
-        pa.field("stopped", pa.string(), nullable=False),
-        pa.field("time_offset_s", pa.float64(), nullable=False),  # the pose stream's lateness, estimated or given
-        pa.field("margin_nats", pa.float64(), nullable=False),
-        pa.field("support_rms", pa.float64(), nullable=False),
-        pa.field("tilt_nats", pa.float64(), nullable=False),  # a tilted camera frame's gain: inconsistent above 15
-        pa.field("replay_error", pa.float64()),  # null unless the settings' dynamics are the simulator's
-        pa.field("threshold", pa.float64()),
-        pa.field("replays", pa.int32(), nullable=False),
-        pa.field("trials", pa.int32(), nullable=False),
-        pa.field("seconds", pa.float64(), nullable=False),  # CPU seconds, kinematic stage plus replays
-        pa.field("kinematic_s", pa.float64(), nullable=False),
-        pa.field("replay_s", pa.float64(), nullable=False),
-        pa.field("legs_top5", pa.string(), nullable=False),  # JSON: the best 5 candidates of legs 1 and 2
-    ]
-)
 
 
 class IdentifyPlanError(ValueError):
@@ -160,8 +137,7 @@ def identify_shard(
     version, if given); write their rows to `out_path` atomically and return what the
     coordinator records: file, robots, sha256, bytes, model_version."""
     from morphid.trainer.predict import Predictor
-    from morphid.workers.identify import identify
-    from morphid.workers.replay import Trial
+    from morphid.workers.identify import Trial, identify, results_schema
     from morphid.workers.tasks import worker_session
 
     dataset = Dataset.open(dataset_root)
@@ -183,34 +159,10 @@ def identify_shard(
         trials = [Trial(*(arrays[name][k] for name in RAW_COLUMNS)) for k in range(robot.num_rows)]
         prior = _prior(predictor, arrays) if predictor is not None else None
         result = identify(session, trials, spec.identify, prior)
-        true, found = robot.column("code")[0].as_py(), str(result.code)
-        legs = result.response(len(trials), spec.model).model_dump(mode="json")["legs"]
-        rows.append(
-            {
-                "robot_index": robot_index,
-                "code": true,
-                "identified_code": found,
-                "correct": found == true,
-                "certified": result.certified,
-                "evidence": list(result.evidence),
-                "stopped": result.stopped,
-                "time_offset_s": result.time_offset_s,
-                "margin_nats": result.margin_nats,
-                "support_rms": result.consistency.support_rms,
-                "tilt_nats": result.consistency.tilt_nats,
-                "replay_error": result.replay_error,
-                "threshold": result.threshold,
-                "replays": result.replays,
-                "trials": len(trials),
-                "seconds": result.seconds,
-                "kinematic_s": result.kinematic_s,
-                "replay_s": result.replay_s,
-                "legs_top5": json.dumps(legs),
-            }
-        )
+        rows.append(result.results_row(robot_index, robot.column("code")[0].as_py(), len(trials)))
         if board is not None:
             board.report.remote(shard.index, len(rows))
-    write_atomic(out_path, parquet_bytes(pa.Table.from_pylist(rows, schema=RESULTS_SCHEMA)))
+    write_atomic(out_path, parquet_bytes(pa.Table.from_pylist(rows, schema=results_schema())))
     return {
         "file": shard.name,
         "robots": len(rows),

@@ -16,10 +16,11 @@ from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_robot
-from morphid.workers.contact_scoring import STANCE_WEIGHT, SWING_RANGE_M, height_nll, height_noise_m
 from morphid.workers.gait import rest_from_targets
-from morphid.workers.identify import identify
-from morphid.workers.replay import Trial, certify_threshold, replay_error
+from morphid.workers.identify import Trial, identify
+from morphid.workers.identify.height_noise import height_noise_m
+from morphid.workers.identify.likelihood import STANCE_WEIGHT, SWING_RANGE_M, height_nll
+from morphid.workers.identify.replay import certify_threshold, replay_error
 from morphid.workers.sampling import take_accepted
 from morphid.workers.shard_writer import write_shard
 from scipy import special
@@ -197,7 +198,7 @@ def test_a_mirrored_recording_is_the_same_robot(robots):
     """The family's symmetry that the classifier's mirror augmentation relies on, checked
     against the geometry: the mirrored trial's best leg candidates are the robot's own."""
     from morphid.schemas.features import mirror_trial
-    from morphid.workers.identify import leg_scores
+    from morphid.workers.identify.grid_scores import leg_scores
 
     for code, trials, _ in robots:
         mirrored = [

@@ -107,8 +107,7 @@ def test_a_classifier_becomes_a_prior_the_identifier_accepts(server, dataset_id)
     from morphid.services.identify_task import RAW_COLUMNS, _prior
     from morphid.trainer.models import build_model
     from morphid.trainer.predict import Predictor
-    from morphid.workers.identify import identify
-    from morphid.workers.replay import Trial
+    from morphid.workers.identify import Trial, identify
     from morphid.workers.sim import PhysicsSession
 
     dataset = Dataset.open(server.home / "datasets" / dataset_id)

@@ -5,6 +5,7 @@ without base_position."""
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import httpx
@@ -20,16 +21,13 @@ from morphid.schemas.world import ImuModel, SensorModel
 from morphid.services.cli import main
 from morphid.services.recordings import recording_json
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.identify import identify
-from morphid.workers.imu_tilt import code_score, fit_tilt, untilted, within_scan
-from morphid.workers.proprioceptive_identify import (
-    PROPRIOCEPTIVE_MARGIN_NATS,
-    SUPPORT_RMS_LIMIT,
-    jitter_scorers,
-    white_noise_m,
-)
-from morphid.workers.proprioceptive_search import FACE_OF, PairScorer, code_legs, level_rows, search
-from morphid.workers.replay import Trial
+from morphid.workers.identify import Trial, identify
+from morphid.workers.identify.certificate import IMU_SUPPORT_RMS_LIMIT, PROPRIOCEPTIVE_MARGIN_NATS
+from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.heights import FACE_OF, Frames, code_legs
+from morphid.workers.identify.imu_mount_tilt import code_score, fit_tilt, untilted_frames, within_scan
+from morphid.workers.identify.imu_pair_search import PairScorer, search
+from morphid.workers.identify.imu_white_noise import scorers
 from morphid.workers.sampling import take_accepted
 from scipy.spatial.transform import Rotation
 
@@ -66,7 +64,7 @@ def test_a_recording_with_its_positions_removed_is_identified_and_certified(sess
     result = identify(session, [_seen(trial, SensorModel(noise=IMU))], IdentifySettings(noise=IMU))
     assert str(result.code) == str(code)
     assert result.certified and result.evidence == ("proprioception",) and result.stopped == "certified"
-    assert result.time_offset_s == 0.0 and result.replay_error is None and result.tilt_rad is None
+    assert result.time_offset_s == 0.0 and result.replay_error is None and result.imu_tilt_rad is None
     assert [str(c.leg) for c in result.legs[0][:1]] == [str(code.legs[0])] and len(result.legs[1]) == 5
 
 
@@ -76,10 +74,6 @@ def test_ignore_base_position_takes_the_proprioceptive_path_with_positions_there
     assert str(result.code) == str(code) and result.evidence == ("proprioception",)
 
 
-def _proprioception(trial: Trial) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    return [level_rows(trial.base_orientation)], [np.asarray(trial.joint_positions, np.float32)]
-
-
 def test_white_imu_noise_is_fitted_frame_by_frame_where_independent_legs_rank_a_wrong_code_first(session, robot):
     """The failing case first: at 1 deg of white IMU noise, the score that counts the
     orientation's share in each leg's noise as if the legs erred apart ranks a wrong code
@@ -87,15 +81,15 @@ def test_white_imu_noise_is_fitted_frame_by_frame_where_independent_legs_rank_a_
     orientation error tilts all legs as one plane; fitted so, the truth ranks first."""
     code, trial = robot
     seen = _seen(trial, SensorModel(noise=JITTER))
-    z_rows, joints = _proprioception(seen)
-    sigma = white_noise_m(IdentifySettings(noise=JITTER))
-    independent = search(PairScorer.measured(z_rows, joints, sigma)).answer
+    frames = Frames.relative([seen])
+    noise = HeightNoise.of(IdentifySettings(noise=JITTER))
+    independent = search(PairScorer.measured(frames, noise.relative_m)).answer
     assert str(independent.code) != str(code)
-    assert code_score(z_rows, joints, independent.code, sigma) < code_score(z_rows, joints, code, sigma)
+    assert code_score(frames, independent.code, noise.relative_m) < code_score(frames, code, noise.relative_m)
 
     result = identify(session, [seen], IdentifySettings(noise=JITTER))
     assert str(result.code) == str(code) and result.consistency.consistent
-    _, fine = jitter_scorers(z_rows, joints, IdentifySettings(noise=JITTER))
+    _, fine = scorers(frames, noise)
     assert fine.score(code_legs(code)) < fine.score(independent.legs)
 
 
@@ -103,8 +97,8 @@ def test_the_fine_responses_score_every_candidate_as_the_code_scores_do(robot):
     """The margin's claim that every code differing in one leg was scored: a response,
     whole or over a pool, is each code's own score, the answer's to the last bit."""
     code, trial = robot
-    z_rows, joints = _proprioception(_seen(trial, SensorModel(noise=JITTER)))
-    _, fine = jitter_scorers(z_rows, joints, IdentifySettings(noise=JITTER))
+    frames = Frames.relative([_seen(trial, SensorModel(noise=JITTER))])
+    _, fine = scorers(frames, HeightNoise.of(IdentifySettings(noise=JITTER)))
     legs = code_legs(code)
     for side in (0, 1):
         other = legs[1 - side]
@@ -133,7 +127,7 @@ def test_a_declared_imu_tilt_is_fitted(session, robot):
     tilted = _tilted_imu(_seen(trial, SensorModel(noise=IMU)), 1.0)
     result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
     assert str(result.code) == str(code) and result.consistency.consistent
-    assert result.tilt_rad is not None and len(result.tilt_rad) == 2
+    assert result.imu_tilt_rad is not None and len(result.imu_tilt_rad) == 2
 
 
 def test_a_tilt_a_wrong_code_absorbs_is_scanned_for_not_fitted_on_the_level_answer(session, robot):
@@ -143,16 +137,16 @@ def test_a_tilt_a_wrong_code_absorbs_is_scanned_for_not_fitted_on_the_level_answ
     code, trial = robot
     imu = ImuModel(tilt_bias_std_rad=math.radians(1.0))
     tilted = _tilted_imu(_seen(trial, SensorModel(noise=IMU)), 1.5)
-    z_rows, joints = [level_rows(tilted.base_orientation)], [np.asarray(tilted.joint_positions, np.float32)]
-    sigma = white_noise_m(IdentifySettings(noise=IMU))
-    level = search(PairScorer.measured(z_rows, joints, sigma)).answer
-    tilt, _ = fit_tilt(z_rows, joints, level.code, sigma, imu)
-    refitted = search(PairScorer.measured([untilted(z_rows[0], tilt)], joints, sigma)).answer
+    frames = Frames.relative([tilted])
+    sigma = HeightNoise.of(IdentifySettings(noise=IMU)).relative_m
+    level = search(PairScorer.measured(frames, sigma)).answer
+    tilt, _ = fit_tilt(frames, level.code, sigma, imu)
+    refitted = search(PairScorer.measured(untilted_frames(frames, tilt), sigma)).answer
     assert str(level.code) != str(code) and str(refitted.code) != str(code)
 
     result = identify(session, [tilted], IdentifySettings(noise=IMU, imu=imu))
     assert str(result.code) == str(code) and result.certified
-    assert abs(math.degrees(result.tilt_rad[0]) - 1.5) < 0.3 and abs(math.degrees(result.tilt_rad[1])) < 0.3
+    assert abs(math.degrees(result.imu_tilt_rad[0]) - 1.5) < 0.3 and abs(math.degrees(result.imu_tilt_rad[1])) < 0.3
 
 
 def test_a_wrong_code_that_absorbed_a_tilt_beyond_the_scan_is_not_certified(session):
@@ -166,8 +160,9 @@ def test_a_wrong_code_that_absorbed_a_tilt_beyond_the_scan_is_not_certified(sess
     settings = IdentifySettings(noise=IMU, imu=ImuModel(tilt_bias_std_rad=math.radians(1.0)))
     result = identify(session, [trial], settings)
     assert str(result.code) != str(saved["code"]) and result.margin_nats >= PROPRIOCEPTIVE_MARGIN_NATS
-    assert result.consistency.consistent and result.consistency.support_rms <= SUPPORT_RMS_LIMIT
-    assert not within_scan(np.array(result.tilt_rad), settings.imu)
+    assert result.consistency.support_rms <= IMU_SUPPORT_RMS_LIMIT
+    assert replace(result.consistency, imu_tilt_within_scan=True).consistent  # every other check passes
+    assert not within_scan(np.array(result.imu_tilt_rad), settings.imu) and not result.consistency.consistent
     assert not result.certified and result.stopped == "inconsistent" and result.evidence == ()
 
 

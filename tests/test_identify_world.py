@@ -12,9 +12,15 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.noise import NoiseModel
 from morphid.schemas.world import SUBSTEP_S, Dynamics, SensorModel
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.consistency import OFFSETS_CHI2_LIMIT, SUPPORT_RMS_LIMIT, TILT_NATS_LIMIT, Consistency
-from morphid.workers.identify import identify
-from morphid.workers.replay import Trial
+from morphid.workers.identify import Trial, identify
+from morphid.workers.identify.certificate import (
+    CAMERA_SUPPORT_RMS_LIMIT,
+    IMU_LIMITS,
+    IMU_TILT_CHI2_LIMIT,
+    OFFSETS_CHI2_LIMIT,
+    TILT_NATS_LIMIT,
+    Consistency,
+)
 from morphid.workers.sampling import take_accepted
 from scipy.spatial.transform import Rotation
 
@@ -115,7 +121,7 @@ def test_a_slope_the_offsets_can_follow_is_refused_by_the_tilt_test(session, rob
     result = identify(session, [_tilted(trial, 1.0)], settings)
     assert level.certified and level.consistency.tilt_nats < TILT_NATS_LIMIT
     fitted = result.consistency
-    assert fitted.offsets_chi2 <= OFFSETS_CHI2_LIMIT and fitted.support_rms <= SUPPORT_RMS_LIMIT
+    assert fitted.offsets_chi2 <= OFFSETS_CHI2_LIMIT and fitted.support_rms <= CAMERA_SUPPORT_RMS_LIMIT
     assert fitted.tilt_nats > TILT_NATS_LIMIT
     assert not result.certified and result.stopped == "inconsistent"
 
@@ -134,11 +140,14 @@ def test_noise_beyond_what_certificates_were_measured_at_certifies_nothing(sessi
 
 
 def test_each_statistic_beyond_its_limit_is_inconsistent():
-    fitting = Consistency(support_rms=0.5, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1, tilt_nats=1.0)
+    fitting = Consistency(support_rms=0.8, below_fraction=0.0, offsets_chi2=OFFSETS_CHI2_LIMIT - 1, tilt_nats=1.0)
     assert fitting.consistent
     for departure in (
         {"offsets_chi2": OFFSETS_CHI2_LIMIT + 1},
         {"tilt_nats": TILT_NATS_LIMIT + 1},
-        {"support_rms": SUPPORT_RMS_LIMIT + 0.1},
+        {"support_rms": CAMERA_SUPPORT_RMS_LIMIT + 0.1},
+        {"imu_tilt_chi2": IMU_TILT_CHI2_LIMIT + 1},
+        {"imu_tilt_within_scan": False},
+        {"limits": IMU_LIMITS},  # 0.5 is inside the camera path's support limit, not the IMU path's
     ):
         assert not replace(fitting, **departure).consistent, departure

@@ -24,10 +24,9 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import DynamicsRanges, robot_dynamics
 from morphid.workers.babbling import babble_robot
-from morphid.workers.identify import Identification, Prior, identify
+from morphid.workers.identify import Identification, Prior, Trial, identify
 from morphid.workers.posture import FilterResult
 from morphid.workers.render import standing_png
-from morphid.workers.replay import Trial
 from morphid.workers.sampling import accepted_draws, take_accepted
 from morphid.workers.shard_writer import write_shard
 from morphid.workers.sim import PhysicsSession

@@ -8,20 +8,24 @@ bounded queue; past it a request gets 503 with Retry-After before its body is pa
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
-from morphid.schemas.identify import IdentifyRequest, IdentifyResponse
+from morphid.schemas.identify import IdentifyRequest, IdentifyResponse, IdentifySettings
 from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow
 from morphid.services.api.deps import errors, field_error, require_token
 from morphid.services.api.recording_body import JSON, PARQUET, json_body, media_type, openapi_body, parquet_table
-from morphid.services.identification import model_prior, recording_trials
+from morphid.services.identification import arrays_prior, arrays_trials, model_prior, recording_trials
 from morphid.services.limits import WorkLimit
 from morphid.services.metrics import PREDICT_SECONDS, PREDICTIONS
 from morphid.services.prediction import ModelCache, RecordingError
 from morphid.services.recordings import robots_of_rows
+from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelNotFoundError
+from morphid.workers.identify import Prior, Trial
 from morphid.workers.tasks import identify_task
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -45,12 +49,32 @@ def limit(request: Request) -> WorkLimit:
     return request.app.state.identify_limit
 
 
-def _request(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> IdentifyRequest:
-    """The body as an IdentifyRequest, whichever of the three encodings it comes in."""
+@dataclass(frozen=True)
+class _Body:
+    """A request body read: how to identify, the trials, and how to make the prior."""
+
+    settings: IdentifySettings
+    model: str | None
+    version: int | None
+    trials: list[Trial]
+    prior: Callable[[Predictor], Prior]
+
+
+def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Body:
+    """The body, whichever of the three encodings it comes in; an Arrow or Parquet body's
+    arrays become trials as they are, with no lists in between."""
     if kind == JSON:
         if query:
             raise field_error("", "a JSON body carries its options as fields, not query parameters", where="query")
-        return json_body(body, IdentifyRequest)
+        request = json_body(body, IdentifyRequest)
+        trials = recording_trials(request)
+        return _Body(
+            request.settings(),
+            request.model,
+            request.version,
+            trials,
+            lambda predictor: model_prior(predictor, request),
+        )
     if kind == ARROW_STREAM:
         arrays = trials_from_arrow(body, None)
     else:
@@ -59,9 +83,13 @@ def _request(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> I
             shown = ", ".join(list(robots)[:3]) + (", ..." if len(robots) > 3 else "")
             raise ValueError(f"the Parquet rows hold {len(robots)} robots ({shown}); send one robot's rows")
         arrays = next(iter(robots.values()))
-    count = len(next(iter(arrays.values())))
-    trials = [{name: array[k].tolist() for name, array in arrays.items()} for k in range(count)]
-    return IdentifyRequest(trials=trials, **options.model_dump())
+    return _Body(
+        IdentifySettings(),
+        options.model,
+        options.version,
+        arrays_trials(arrays),
+        lambda predictor: arrays_prior(predictor, arrays),
+    )
 
 
 @router.post(
@@ -86,18 +114,17 @@ async def identify_robot(
     kind = media_type(request, (JSON, ARROW_STREAM, PARQUET))
     async with identifications.place() as place:
         try:
-            body = await run_in_threadpool(_request, kind, await request.body(), options, bool(request.query_params))
-            trials = await run_in_threadpool(recording_trials, body)
+            body = await run_in_threadpool(_read, kind, await request.body(), options, bool(request.query_params))
             prior = None
             if body.model is not None:
                 _, predictor = await run_in_threadpool(models.get, body.model, body.version)
-                prior = await run_in_threadpool(model_prior, predictor, body)
+                prior = await run_in_threadpool(body.prior, predictor)
         except ModelNotFoundError as e:
             raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None
         except (RecordingError, ValueError) as e:  # ArrowBodyError too; a JSON body's 422 passes as it is
             raise field_error("", str(e)) from None
         async with place.turn():
-            result = await asyncio.wrap_future(identify_task.remote(trials, body.settings(), prior).future())
+            result = await asyncio.wrap_future(identify_task.remote(body.trials, body.settings, prior).future())
     PREDICTIONS.labels("identify", body.model or "").inc()
     PREDICT_SECONDS.labels("identify").observe(result.seconds)
-    return result.response(len(trials), body.model)
+    return result.response(len(body.trials), body.model)

@@ -1,4 +1,4 @@
-"""Is the recording's frame level? A test the consistency check asks of the answer.
+"""Is the camera's frame level? A test the consistency check asks of the answer.
 
 A tracking camera whose frame is turned about a horizontal axis puts the ground on a
 slope in the recording, which the world model does not cover. Fitted encoder offsets can
@@ -18,9 +18,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from morphid.schemas.morphology import RobotCode
-from morphid.workers.contact_scoring import base_rows, leg_height
-from morphid.workers.encoder_offsets import drift_columns, fit_sides, leg_side
-from morphid.workers.replay import Trial
+from morphid.workers.identify.encoder_offsets import TermPriors, drift_columns, fit_leg, fit_legs
+from morphid.workers.identify.heights import Frames, base_rows, leg_height
+from morphid.workers.identify.recording import Trial
 
 TILT_STEP_RAD = 1e-3
 TILT_PRIOR_STD_RAD = math.radians(10.0)  # wide: any way a camera could be mounted
@@ -45,18 +45,15 @@ def _tilt_columns(rows: list[np.ndarray], trials: list[Trial], leg: int, code: R
     return np.concatenate(columns).astype(np.float64)
 
 
-def tilt_test(
-    trials: list[Trial], code: RobotCode, sigma_m: float, ground_m: float | None, spread_rad: float, drift_m: float
-) -> TiltTest:
+def tilt_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> TiltTest:
     """The answer's four legs fitted level and tilted; trials on the joints' clock."""
     rows = [base_rows(t.base_position, t.base_orientation) for t in trials]
-    z_rows = [r[2] for r in rows]
-    joints = [t.joint_positions for t in trials]
-    ramps = drift_columns([len(z) for z in z_rows], drift_m)
-    level = [leg_side(z_rows, joints, k, leg, ramps) for k, leg in enumerate(code.legs)]
+    frames = Frames([r[2] for r in rows], [t.joint_positions for t in trials])
+    ramps = drift_columns(frames, priors.drift_m)
+    level = [fit_leg(frames, k, leg, ramps) for k, leg in enumerate(code.legs)]
     tilted = [replace(s, shared=np.hstack([ramps, _tilt_columns(rows, trials, k, code)])) for k, s in enumerate(level)]
     drift_prior = np.ones(ramps.shape[1])
     tilt_prior = np.concatenate([drift_prior, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2)])
-    flat = fit_sides(level, drift_prior, sigma_m, ground_m, spread_rad)
-    turned = fit_sides(tilted, tilt_prior, sigma_m, ground_m, spread_rad)
+    flat = fit_legs(level, drift_prior, priors)
+    turned = fit_legs(tilted, tilt_prior, priors)
     return TiltTest(flat.nll - turned.nll, float(np.hypot(*turned.shared[-2:])))

@@ -1,10 +1,12 @@
-"""The identifier's replay stage: does a candidate code reproduce the recording in physics?
+"""The replay evidence: does a candidate code reproduce the recording in physics?
 
 A trial starts from a state the robot holds at rest (zero velocities), and the commanded
 targets are in the recording, so the true robot, reset to the first recorded state and
 driven by the recorded targets, retraces the recording almost exactly (RMS 1e-7 .. 8e-5
 over the first gait cycles, float32 storage), while a code one joint step away strays by
 1.7e-2 or more. The error is measured in units of what the recording's noise explains.
+A replay only holds in the simulator's own world (settings' dynamics "simulator"), and
+replays are short (DEFAULT_REPLAY_SUBSTEPS) because contact events make them chaotic.
 """
 
 from __future__ import annotations
@@ -15,10 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 from morphid.schemas.constants import PHYSICS_STEPS_PER_SUBSTEP, TARGET_SCALE_RAD
 from morphid.schemas.features import euler_from_quaternion, wrap_angle
+from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
-from morphid.schemas.world import SUBSTEP_S, delayed_pose, delayed_stream
 from morphid.workers.gait import rest_from_targets
+from morphid.workers.identify.camera_search import ranked_codes
+from morphid.workers.identify.prior import Prior
+from morphid.workers.identify.recording import Trial
+from morphid.workers.identify.search_result import SearchResult
 from morphid.workers.sim import PhysicsSession
 
 REPLAY_FLOOR_M = 1e-3  # the error a noise-free replay is measured against, m (and rad below)
@@ -28,57 +34,8 @@ CERTIFY_THRESHOLD = (
 )
 NOISE_THRESHOLD = 3.0  # ... when the recording is noisy: its noise alone scores ~1
 SETTLE_STEPS = 240  # physics steps (1 s) a noisy start pose is given to come to rest
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One recorded trial (spec 3.2): T targets, T + 1 state rows."""
-
-    targets: np.ndarray  # (T, 12)
-    base_position: np.ndarray | None  # (T + 1, 3) m; None: not recorded (an IMU and encoders only)
-    base_orientation: np.ndarray  # (T + 1, 4) quaternion x y z w
-    joint_positions: np.ndarray  # (T + 1, 12) rad
-
-    @property
-    def substeps(self) -> int:
-        return len(self.targets)
-
-    def aligned(self, offset_s: float) -> Trial:
-        """The trial's two streams paired on one clock, for a pose stream `offset_s` late:
-        frame i pairs the pose recorded at t_i with the joint angles of t_i - offset
-        (interpolated). The joints move, not the pose: the pose is the noisy stream, and
-        interpolating it averages its noise over neighbouring frames, which made offsets
-        between frames fit better than the true one (a true offset of 0 came out 8 ms off
-        at the median and 43 ms at p95, bench/identify.py --world). Frames whose angles
-        would come after the recording ends are dropped; before it starts, the robot
-        stood at rest, so the first angles are held."""
-        if offset_s == 0.0:
-            return self
-        joints = delayed_stream(self.joint_positions, offset_s)
-        frames = len(joints) - math.ceil(max(-offset_s, 0.0) / SUBSTEP_S - 1e-9)
-        return Trial(
-            self.targets[: frames - 1], self.base_position[:frames], self.base_orientation[:frames], joints[:frames]
-        )
-
-    def pose_on_joint_clock(self, offset_s: float) -> Trial:
-        """The streams paired the other way: the pose moved onto the joints' clock
-        (interpolated positions, slerp orientations). What a replay compares against, as
-        the targets drive the joints on their own clock; frames whose pose would come
-        after the recording ends are dropped, and before it starts the first is held."""
-        if offset_s == 0.0:
-            return self
-        position, orientation = delayed_pose(self.base_position, self.base_orientation, -offset_s)
-        frames = len(position) - math.ceil(max(offset_s, 0.0) / SUBSTEP_S - 1e-9)
-        return Trial(self.targets[: frames - 1], position[:frames], orientation[:frames], self.joint_positions[:frames])
-
-    def lowered(self, height_m: float) -> Trial:
-        """The same trial in a frame whose ground is at z = 0 (the simulator's)."""
-        return Trial(
-            self.targets,
-            self.base_position - np.array([0.0, 0.0, height_m]),
-            self.base_orientation,
-            self.joint_positions,
-        )
+CERTIFY_MARGIN = 1.5  # the next codes' replay error over the answer's, at least ...
+CERTIFY_GAP = 1.0  # ... and this much more, in noise units: under heavy noise every code replays at ~1
 
 
 def certify_threshold(noise: NoiseModel) -> float:
@@ -147,3 +104,56 @@ def replay_error(session: PhysicsSession, code: RobotCode, trial: Trial, substep
     )
     residual = np.concatenate([position, orientation, joints], axis=1)
     return float(np.sqrt(np.mean(residual**2)))
+
+
+@dataclass(frozen=True)
+class ReplayEvidence:
+    certified: bool
+    error: float  # the answer's replay error, noise units
+    threshold: float
+    count: int  # replays run
+
+    @property
+    def strayed(self) -> bool:
+        """The answer's own replay strays beyond the threshold."""
+        return self.error > self.threshold
+
+
+def replay_evidence(
+    session: PhysicsSession,
+    recorded: list[Trial],
+    result: SearchResult,
+    settings: IdentifySettings,
+    certifiable: bool,
+    prior: Prior | None,
+) -> ReplayEvidence:
+    """The best-ranked code replays within the threshold and is unique, the next-ranked
+    codes (settings.max_replays in all) straying CERTIFY_MARGIN times as far and
+    CERTIFY_GAP further or more. Under noise a wrong code can replay within the
+    threshold, and a chaotic replay can push the true one out of it, so the geometry
+    must rank the code first too. Nothing is replayed past the first where the noise is
+    beyond what the evidence is sound at (not `certifiable`)."""
+    threshold = certify_threshold(settings.noise)
+    trial = recorded[0].pose_on_joint_clock(result.terms.time_offset_s)
+    errors: list[float] = []
+    for code, ground_m in ranked_codes(result.legs, prior):
+        errors.append(replay_error(session, code, trial.lowered(ground_m), settings.replay_substeps, settings.noise))
+        if (
+            not certifiable
+            or errors[0] > threshold
+            or len(errors) >= settings.max_replays
+            or (len(errors) > 1 and not _far(errors[-1], errors[0]))
+        ):
+            break
+    certified = (
+        certifiable
+        and len(errors) == settings.max_replays
+        and errors[0] <= threshold
+        and all(_far(e, errors[0]) for e in errors[1:])
+    )
+    return ReplayEvidence(certified, errors[0], threshold, len(errors))
+
+
+def _far(other: float, answer: float) -> bool:
+    """Another code's replay error is clearly worse than the answer's."""
+    return other >= CERTIFY_MARGIN * answer and other >= answer + CERTIFY_GAP

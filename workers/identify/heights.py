@@ -1,52 +1,31 @@
-"""The identifier's kinematic stage: how well each candidate leg meets the ground.
+"""Every candidate leg placed in the recording's frames: the heights of its lowest points.
 
 A right leg (1 or 2) has 6 faces x 12^3 joint codes = 10,368 candidates, and its mirror leg
-(4 or 3) follows from it. For every recorded frame, every candidate is placed in the world
-with the recorded base pose and that leg's recorded joint angles, and the height of the
-lowest point of its collision shapes (leg_shapes) is computed; only the third row of each
-transform is needed for that, so the whole candidate grid is a few array products.
-
-A true leg stands on the ground in part of the frames and never goes through it; a wrong
-one floats or sinks. The score is a noise-aware likelihood of the heights: each frame is a
-stance frame (height at the ground, Gaussian with the height noise) or a swing frame
-(anywhere above it), so extreme frames of noisy data cost no more than the noise explains.
+(4 or 3) follows from it. For every recorded frame, every candidate is placed in the frame
+with the recorded base pose (or, without a position, the base at height 0) and that leg's
+recorded joint angles, and the height of the lowest point of its collision shapes
+(leg_shapes) is computed; only the third row of each transform is needed for that, so the
+whole candidate grid is a few array products. One code's heights (leg_height,
+robot_heights) are the grid's per-code twin, for checking an answer.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import FACE_MIRROR, NUM_JOINT_CODES, RIGHT_FACES
 from morphid.schemas.morphology import LegCode, RobotCode
-from morphid.schemas.noise import NoiseModel
+from morphid.workers.body_mesh import body_mesh
+from morphid.workers.identify.recording import Trial
 from morphid.workers.kinematics import joint1_origin, leg_frames, mount_transform, twist_origin
 from morphid.workers.leg_shapes import LEG_LINKS, LEG_SHAPES, lowest_height
-from morphid.workers.replay import Trial
-from scipy import special
 
 CODE_SHAPE = (len(RIGHT_FACES), NUM_JOINT_CODES, NUM_JOINT_CODES, NUM_JOINT_CODES)  # a right leg's candidates
 CANDIDATES_PER_LEG = len(RIGHT_FACES) * NUM_JOINT_CODES**3  # 10,368
-HEIGHT_FLOOR_M = 0.002  # contact penetration and float32 storage: the spread of a true stance
-ORIENTATION_LEVER_M = 0.3  # distance from the body centre at which a tilt error moves a foot
-JOINT_LEVER_M = 0.2  # distance from a joint at which its angle error moves the foot
-SWING_RANGE_M = 0.15  # heights a leg in the air spreads over
-STANCE_WEIGHT = 0.5  # prior share of frames a leg stands
-NLL_TABLE_SPAN_STDS = 40.0  # the mixture's table covers heights this many noise stds either side of the ground
-NLL_TABLE_STEP_STDS = 1 / 128
-GROUND_FRACTION = 0.2  # an unknown ground is the median of a candidate's lowest fifth of frames
+FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGHT_FACES))  # each candidate's face
 _MIRROR_CODE = (NUM_JOINT_CODES - np.arange(NUM_JOINT_CODES)) % NUM_JOINT_CODES
-
-
-@dataclass(frozen=True)
-class LegScores:
-    """Negative log-likelihood per candidate (lower is better), indexed [face, c1, c2, c3]
-    with faces in RIGHT_FACES order, and the ground height each candidate was scored at."""
-
-    nll: np.ndarray  # (6, 12, 12, 12)
-    ground_m: np.ndarray  # (6, 12, 12, 12)
 
 
 def base_rows(base_position: np.ndarray, base_orientation: np.ndarray) -> np.ndarray:
@@ -123,76 +102,6 @@ def leg_heights(z_rows: np.ndarray, angles: np.ndarray, faces: tuple[int, ...]) 
     return np.minimum(low[..., None], _lowest(link, "link"))
 
 
-def height_noise_m(noise: NoiseModel, encoder_offset_std_rad: float = 0.0) -> float:
-    """Standard deviation of a leg point's recorded height, floor included; constant
-    encoder offsets, counted as if they were per-frame noise of the same size, widen it."""
-    return math.sqrt(
-        HEIGHT_FLOOR_M**2
-        + noise.position_std_m**2
-        + (ORIENTATION_LEVER_M * noise.orientation_std_rad) ** 2
-        + 3 * JOINT_LEVER_M**2 * (noise.joint_std_rad**2 + encoder_offset_std_rad**2)
-    )
-
-
-def _mixture_logs(u: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """log densities of a height u noise stds above the ground: stance, swing."""
-    log_stance = math.log(STANCE_WEIGHT / (sigma * math.sqrt(2 * math.pi))) - 0.5 * u * u
-    return log_stance, math.log((1 - STANCE_WEIGHT) / SWING_RANGE_M) + special.log_ndtr(u)
-
-
-def stance_responsibility(u: np.ndarray, sigma: float) -> np.ndarray:
-    """Each height's posterior probability of being a stance frame."""
-    log_stance, log_swing = _mixture_logs(u, sigma)
-    return np.exp(log_stance - np.logaddexp(log_stance, log_swing))
-
-
-@functools.cache
-def _mixture_table(sigma: float) -> np.ndarray:
-    """The mixture's -log less its Gaussian growth under the ground, 0.5 min(u, 0)^2, on a
-    grid of u: what is left is bounded and smooth, so linear interpolation holds it within
-    float32 rounding (3e-4 nats a frame), and it is constant past NLL_TABLE_SPAN_STDS
-    either side."""
-    u = np.arange(-NLL_TABLE_SPAN_STDS, NLL_TABLE_SPAN_STDS + NLL_TABLE_STEP_STDS, NLL_TABLE_STEP_STDS)
-    return (-np.logaddexp(*_mixture_logs(u, sigma)) - 0.5 * np.minimum(u, 0.0) ** 2).astype(np.float32)
-
-
-def height_nll(heights: np.ndarray, ground: np.ndarray | float, sigma: float) -> np.ndarray:
-    """Summed over frames (axis 0): -log of the stance/swing mixture of each height.
-
-    Stance: N(ground, sigma). Swing: uniform over SWING_RANGE_M above the ground, seen
-    through the same noise, so a frame below the ground costs its Gaussian tail. Read
-    from a table (_mixture_table): the log of the normal CDF, element by element, was
-    most of identify's CPU.
-    """
-    table = _mixture_table(float(sigma))
-    u = (heights - ground) * np.float32(1.0 / sigma)
-    position = (np.clip(u, -NLL_TABLE_SPAN_STDS, NLL_TABLE_SPAN_STDS) + np.float32(NLL_TABLE_SPAN_STDS)) * np.float32(
-        1.0 / NLL_TABLE_STEP_STDS
-    )
-    index = np.minimum(position.astype(np.int32), len(table) - 2)
-    low = table[index]
-    below = np.minimum(u, np.float32(0.0))
-    value = low + (position - index) * (table[index + 1] - low) + np.float32(0.5) * below * below
-    return value.sum(axis=0, dtype=np.float64)
-
-
-def fitted_ground(heights: np.ndarray) -> np.ndarray:
-    """Per candidate, where its stance frames cluster: the median of its lowest fifth.
-
-    A true leg stands in more than a fifth of the frames, so that median is the ground
-    seen through the noise; refining it on a grid of +-2 noise stds changed no ranking
-    (50 legs at camera noise) for 6x the cost.
-    """
-    low_count = max(1, int(heights.shape[0] * GROUND_FRACTION))
-    return np.median(np.partition(heights, low_count - 1, axis=0)[:low_count], axis=0)
-
-
-def score_heights(heights: np.ndarray, sigma: float, ground_m: float | None) -> LegScores:
-    """Scores of (T, ...) heights against a known ground, or one fitted per candidate."""
-    ground = np.full(heights.shape[1:], ground_m, np.float32) if ground_m is not None else fitted_ground(heights)
-    return LegScores(height_nll(heights, ground, sigma), ground)
-
-
 def mirrored_faces() -> tuple[int, ...]:
     return tuple(FACE_MIRROR[f] for f in RIGHT_FACES)
 
@@ -237,13 +146,70 @@ def right_leg_height(z_rows: np.ndarray, joints: np.ndarray, leg: int, code: Leg
     )
 
 
-def leg_scores(trials: list[Trial], sigma_m: float, ground_m: float | None) -> tuple[LegScores, LegScores]:
-    """The kinematic stage for legs 1 and 2, each pooled with its mirror and every trial."""
-    z_rows = [base_z_rows(t.base_position, t.base_orientation) for t in trials]
-    scores = []
-    for leg in (0, 1):
-        heights = np.concatenate(
-            [right_leg_heights(z, t.joint_positions, leg).reshape(-1, *CODE_SHAPE) for z, t in zip(z_rows, trials)]
+def level_rows(base_orientation: np.ndarray) -> np.ndarray:
+    """(T, 4) third rows of the base's transform with the base at height 0, from
+    quaternions x y z w: heights relative to the base."""
+    return base_z_rows(np.zeros((len(base_orientation), 3)), base_orientation)
+
+
+@functools.cache
+def _body_vertices() -> np.ndarray:
+    return np.asarray(body_mesh().vertices, np.float32)
+
+
+def body_heights(z_rows: np.ndarray) -> np.ndarray:
+    """(T,) height of the body's lowest vertex relative to the base."""
+    return (z_rows[:, :3] @ _body_vertices().T).min(axis=1) + z_rows[:, 3]
+
+
+def candidate_leg(index: int) -> LegCode:
+    """A right leg's candidate by its flat index into CODE_SHAPE."""
+    f, c1, c2, c3 = np.unravel_index(int(index), CODE_SHAPE)
+    return LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3))
+
+
+def code_legs(code: RobotCode) -> tuple[int, int]:
+    """A code's candidate indices of legs 1 and 2 (candidate_leg's inverse)."""
+    leg1, leg2 = (
+        int(np.ravel_multi_index((RIGHT_FACES.index(leg.face), *leg.joints), CODE_SHAPE)) for leg in code.legs[:2]
+    )
+    return leg1, leg2
+
+
+@dataclass(frozen=True)
+class Frames:
+    """A recording's trials as heights read them: per trial, the base transform's third
+    rows (T, 4) and the joint angles (T, 12). With the camera's pose the rows place the
+    base in the world; without a position (Frames.relative) at height 0, so every height
+    is relative to the base."""
+
+    z_rows: list[np.ndarray]
+    joints: list[np.ndarray]
+
+    @classmethod
+    def placed(cls, trials: list[Trial]) -> Frames:
+        """In the recording's world, from its base positions and orientations."""
+        return cls(
+            [base_z_rows(t.base_position, t.base_orientation) for t in trials], [t.joint_positions for t in trials]
         )
-        scores.append(score_heights(heights, sigma_m, ground_m))
-    return scores[0], scores[1]
+
+    @classmethod
+    def relative(cls, trials: list[Trial]) -> Frames:
+        """Relative to the base, from the orientations alone (yaw moves nothing vertically)."""
+        return cls(
+            [level_rows(t.base_orientation) for t in trials],
+            [np.asarray(t.joint_positions, np.float32) for t in trials],
+        )
+
+    def strided(self, stride: int) -> Frames:
+        """Every stride-th frame of each trial."""
+        return Frames([z[::stride] for z in self.z_rows], [q[::stride] for q in self.joints])
+
+    def with_rows(self, z_rows: list[np.ndarray]) -> Frames:
+        """The same angles under other base rows (an orientation corrected, say)."""
+        return Frames(z_rows, self.joints)
+
+    @property
+    def count(self) -> int:
+        """Frames over every trial."""
+        return sum(len(z) for z in self.z_rows)

@@ -1,4 +1,4 @@
-"""The kinematic stage without a base position: legs 1 and 2 searched together.
+"""The IMU path's pair search: without a base position, legs 1 and 2 searched together.
 
 With no position, every candidate is placed with the base at height 0 from the measured
 roll, pitch and joint angles (yaw moves nothing vertically), and the ground of a frame is
@@ -13,7 +13,7 @@ array), and the sides take turns until neither moves. It starts from a few seeds
 agree). The answer is the best fixed point found; bench/identify.py --no-position counts
 how often the true code scores better than it (a search miss).
 
-The score is the kinematic stage's stance/swing likelihood (contact_scoring.height_nll)
+The score is the stance/swing likelihood (likelihood.height_nll)
 of each leg's height above the frame's ground, for all four legs. The lowest point is at
 the ground by construction, so a true code, whose robot stands on three or four legs,
 earns the stance likelihood for all of them, where a wrong code placed at the measured
@@ -22,66 +22,19 @@ tilt usually earns it for one.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
-from morphid.schemas.constants import RIGHT_FACES
-from morphid.schemas.morphology import LegCode, RobotCode
-from morphid.workers.body_mesh import body_mesh
-from morphid.workers.contact_scoring import (
-    CANDIDATES_PER_LEG,
-    CODE_SHAPE,
-    base_z_rows,
-    height_nll,
-    right_leg_heights,
-)
+from morphid.schemas.morphology import RobotCode
+from morphid.workers.identify.heights import FACE_OF, Frames, body_heights, candidate_leg, right_leg_heights
+from morphid.workers.identify.likelihood import TABLE_STEPS_PER_STD, nll_table
 
-TABLE_STEPS_PER_STD = 32  # the likelihood is tabulated on heights this fine, in noise stds ...
-TABLE_SPAN_STDS = 12.0  # ... up to this far above the ground; beyond, a leg is in the air
 SEEDS_PER_SIDE = 512  # each side's best candidates against the body alone, paired with the other side
 PARTNERS = 64  # each seed's nearest curves of the other side, in least squares ...
 AGREE_STEPS = 2 * TABLE_STEPS_PER_STD  # ... among which agreeing frames (within 2 noise stds) are counted
 CLIMBS_PER_SIDE = 3  # each side's candidates in the best-scoring of those pairs start best-response climbs
 MAX_ROUNDS = 8  # best responses per side before a search stops, fixed point or not
 SIDES = 2  # side 0: legs 1 and 4 (leg 1's candidates); side 1: legs 2 and 3 (leg 2's)
-FACE_OF = np.repeat(np.arange(len(RIGHT_FACES)), CANDIDATES_PER_LEG // len(RIGHT_FACES))  # each candidate's face
-
-
-def level_rows(base_orientation: np.ndarray) -> np.ndarray:
-    """(T, 4) third rows of the base's transform with the base at height 0, from
-    quaternions x y z w: heights relative to the base."""
-    return base_z_rows(np.zeros((len(base_orientation), 3)), base_orientation)
-
-
-@functools.cache
-def _body_vertices() -> np.ndarray:
-    return np.asarray(body_mesh().vertices, np.float32)
-
-
-def body_heights(z_rows: np.ndarray) -> np.ndarray:
-    """(T,) height of the body's lowest vertex relative to the base."""
-    return (z_rows[:, :3] @ _body_vertices().T).min(axis=1) + z_rows[:, 3]
-
-
-def candidate_leg(index: int) -> LegCode:
-    f, c1, c2, c3 = np.unravel_index(int(index), CODE_SHAPE)
-    return LegCode(RIGHT_FACES[f], int(c1), int(c2), int(c3))
-
-
-def code_legs(code: RobotCode) -> tuple[int, int]:
-    """A code's candidate indices of legs 1 and 2 (candidate_leg's inverse)."""
-    leg1, leg2 = (
-        int(np.ravel_multi_index((RIGHT_FACES.index(leg.face), *leg.joints), CODE_SHAPE)) for leg in code.legs[:2]
-    )
-    return leg1, leg2
-
-
-def nll_table(sigma_m: float) -> np.ndarray:
-    """-log of the stance/swing mixture at heights 0, 1/TABLE_STEPS_PER_STD, ... noise stds
-    above the ground."""
-    u = np.arange(0.0, TABLE_SPAN_STDS + 0.5 / TABLE_STEPS_PER_STD, 1.0 / TABLE_STEPS_PER_STD)
-    return height_nll(sigma_m * u[None, :], 0.0, sigma_m).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -96,18 +49,16 @@ class Pair:
         return RobotCode.from_right_legs(candidate_leg(self.legs[0]), candidate_leg(self.legs[1]))
 
 
-def scaled_heights(
-    z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float
-) -> tuple[list[np.ndarray], np.ndarray]:
+def scaled_heights(frames: Frames, sigma_m: float) -> tuple[list[np.ndarray], np.ndarray]:
     """Every candidate's heights (PairScorer.heights) and the body's lowest point over
-    trials' z-rows (level_rows) and joint angles, frames concatenated, in table steps."""
+    the frames (relative to the base), trials concatenated, in table steps."""
     scale = np.float32(TABLE_STEPS_PER_STD / sigma_m)
+    pairs = list(zip(frames.z_rows, frames.joints))
     heights = [
-        np.concatenate([right_leg_heights(z, q, side).reshape(2, len(z), -1) for z, q in zip(z_rows, joints)], axis=1)
-        * scale
+        np.concatenate([right_leg_heights(z, q, side).reshape(2, len(z), -1) for z, q in pairs], axis=1) * scale
         for side in range(SIDES)
     ]
-    return heights, np.concatenate([body_heights(z) for z in z_rows]) * scale
+    return heights, np.concatenate([body_heights(z) for z in frames.z_rows]) * scale
 
 
 class PairScorer:
@@ -130,9 +81,9 @@ class PairScorer:
         self._table = np.concatenate([table, np.full(max(0, highest - lowest + 1 - len(table)), table[-1])])
 
     @classmethod
-    def measured(cls, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> PairScorer:
-        """The scorer of trials' z-rows (level_rows) and joint angles, frames concatenated."""
-        return cls(*scaled_heights(z_rows, joints, sigma_m), sigma_m)
+    def measured(cls, frames: Frames, sigma_m: float) -> PairScorer:
+        """The scorer of the frames (relative to the base), trials concatenated."""
+        return cls(*scaled_heights(frames, sigma_m), sigma_m)
 
     def _nll(self, above: np.ndarray) -> np.ndarray:
         """Summed over frames: the likelihood cost of heights (T, ...) above the ground,
@@ -179,7 +130,7 @@ class PairScorer:
 
 
 @dataclass(frozen=True)
-class SearchResult:
+class PairSearch:
     answer: Pair
     optima: list[Pair]  # every distinct fixed point (or last pair) the seeds reached, best first
     responses: tuple[np.ndarray, np.ndarray]  # each side's scores with the answer's other side fixed
@@ -236,9 +187,9 @@ def fixed_points(
     return sorted({p.legs: p for p in climbs}.values(), key=lambda p: p.score)
 
 
-def search(scorer: PairScorer) -> SearchResult:
+def search(scorer: PairScorer) -> PairSearch:
     """The best code the best-response climbs from the seeds reach."""
     ranked = fixed_points(scorer)
     answer = ranked[0]
     responses = (scorer.responses(0, answer.legs[1]), scorer.responses(1, answer.legs[0]))
-    return SearchResult(answer, ranked, responses)
+    return PairSearch(answer, ranked, responses)

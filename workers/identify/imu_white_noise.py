@@ -10,13 +10,13 @@ Gaussian prior instead, and leaves each leg only the encoders' and the floor's n
 
 - the tilt and the ground of a frame are one weighted least-squares step on the legs
   that stand (within STANCE_STDS of the lowest at the measured orientation), linear in
-  each height's slopes (imu_tilt.TiltSecant's);
+  each height's slopes (imu_mount_tilt.TiltSecant's);
 - the frame costs the stance/swing likelihood at that tilt plus the tilt's prior, or at
   the measured orientation where that is cheaper: each frame's tilt is its own, so the
   per-frame minimum is still a score of one explanation of the recording.
 
 Scoring every candidate so is about twelve of PairScorer's responses (0.25 s against
-0.02), so the search runs in two stages (jitter_search): PairScorer's search and the
+0.02), so the search runs in two stages (white_noise_search): PairScorer's search and the
 best candidates against the body alone give the starts, and best responses over a pool (the candidates PairScorer
 ranks best with the other side fixed, and the best alone) climb with this score. The
 answer's responses are then exact over all 10,368 candidates of each side; where one
@@ -27,18 +27,11 @@ differs from the answer in one side's leg.
 from __future__ import annotations
 
 import numpy as np
-from morphid.workers.imu_tilt import TiltSecant
-from morphid.workers.proprioceptive_search import (
-    FACE_OF,
-    SIDES,
-    TABLE_STEPS_PER_STD,
-    Pair,
-    PairScorer,
-    SearchResult,
-    climb,
-    fixed_points,
-    nll_table,
-)
+from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.heights import FACE_OF, Frames
+from morphid.workers.identify.imu_mount_tilt import TiltSecant
+from morphid.workers.identify.imu_pair_search import SIDES, Pair, PairScorer, PairSearch, climb, fixed_points
+from morphid.workers.identify.likelihood import TABLE_STEPS_PER_STD, nll_table
 
 STANCE_STDS = 2.5  # a leg within this many of the coarse score's noise stds of the lowest stands, for the fit
 COARSE_STARTS = 3  # PairScorer's best fixed points, each a start for the fine climbs ...
@@ -49,7 +42,7 @@ MAX_SETTLES = 4  # exact response rounds after the pooled climbs, before the ans
 Leg = tuple[np.ndarray, np.ndarray, np.ndarray]  # heights and their slopes about the body's x and y, table steps
 
 
-class JitterScorer:
+class WhiteNoiseScorer:
     """Every candidate's heights and slopes (from a TiltSecant at the encoders' noise
     sigma_m), scored with each frame's tilt fitted under the white noise's prior,
     jitter_rad per axis. stance_steps: the fit's stance threshold, in table steps."""
@@ -139,10 +132,10 @@ class JitterScorer:
 
 
 class _Pooled:
-    """JitterScorer's responses over a pool, in the shape climb() reads: the coarse
+    """WhiteNoiseScorer's responses over a pool, in the shape climb() reads: the coarse
     scorer's POOL best with the other side fixed, and each side's best alone."""
 
-    def __init__(self, fine: JitterScorer, coarse: PairScorer, alone_best: list[np.ndarray]) -> None:
+    def __init__(self, fine: WhiteNoiseScorer, coarse: PairScorer, alone_best: list[np.ndarray]) -> None:
         self.fine, self.coarse, self.alone_best = fine, coarse, alone_best
 
     def responses(self, side: int, other: int) -> np.ndarray:
@@ -153,11 +146,11 @@ class _Pooled:
         return self.fine.score(legs)
 
 
-def _answer_responses(fine: JitterScorer, pair: Pair) -> tuple[np.ndarray, np.ndarray]:
+def _answer_responses(fine: WhiteNoiseScorer, pair: Pair) -> tuple[np.ndarray, np.ndarray]:
     return fine.responses(0, pair.legs[1]), fine.responses(1, pair.legs[0])
 
 
-def _settled(fine: JitterScorer, pair: Pair) -> tuple[Pair, tuple[np.ndarray, np.ndarray]]:
+def _settled(fine: WhiteNoiseScorer, pair: Pair) -> tuple[Pair, tuple[np.ndarray, np.ndarray]]:
     """The pair climbed with exact responses until neither side's best response beats
     it (or MAX_SETTLES rounds), and its exact responses."""
     responses = _answer_responses(fine, pair)
@@ -170,19 +163,16 @@ def _settled(fine: JitterScorer, pair: Pair) -> tuple[Pair, tuple[np.ndarray, np
     return pair, responses
 
 
-def scorers(
-    z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float, encoder_sigma_m: float, jitter_rad: float
-) -> tuple[PairScorer, JitterScorer]:
-    """The coarse and the fine scorer of trials' z-rows (level_rows) and joint angles.
-    sigma_m: a leg's height noise with the orientation's share in it (the coarse
-    score's); encoder_sigma_m: without it (the fine score's); jitter_rad: the
-    orientation's white noise per axis."""
-    secant = TiltSecant.measured(z_rows, joints, encoder_sigma_m)
-    stance_steps = STANCE_STDS * sigma_m / encoder_sigma_m * TABLE_STEPS_PER_STD
-    return secant.level_scorer(sigma_m), JitterScorer(secant, jitter_rad, stance_steps)
+def scorers(frames: Frames, noise: HeightNoise) -> tuple[PairScorer, WhiteNoiseScorer]:
+    """The coarse and the fine scorer of the frames (relative to the base): the coarse at
+    a leg's height noise with the orientation's share in it, the fine at the encoders'
+    alone, with the orientation's white noise fitted frame by frame."""
+    secant = TiltSecant.measured(frames, noise.encoders_m)
+    stance_steps = STANCE_STDS * noise.relative_m / noise.encoders_m * TABLE_STEPS_PER_STD
+    return secant.level_scorer(noise.relative_m), WhiteNoiseScorer(secant, noise.jitter_rad, stance_steps)
 
 
-def jitter_search(coarse: PairScorer, fine: JitterScorer) -> tuple[SearchResult, float]:
+def white_noise_search(coarse: PairScorer, fine: WhiteNoiseScorer) -> tuple[PairSearch, float]:
     """The best code the fine climbs reach, with the margin of every other code the
     search saw over it: each side's exact runner-up and the other fixed points."""
     starts = [(0, p.legs[0]) for p in fixed_points(coarse)[:COARSE_STARTS]]
@@ -195,4 +185,4 @@ def jitter_search(coarse: PairScorer, fine: JitterScorer) -> tuple[SearchResult,
     answer, responses = _settled(fine, ranked[0])
     others = [p for p in ranked if p.legs != answer.legs]
     rivals = [float(np.partition(r, 1)[1]) for r in responses] + [p.score for p in others]
-    return SearchResult(answer, [answer, *others], responses), min(rivals) - answer.score
+    return PairSearch(answer, [answer, *others], responses), min(rivals) - answer.score

@@ -1,4 +1,4 @@
-"""An IMU's tilt against the body, fitted on one code (schemas.world.ImuModel).
+"""The IMU's mount tilt against the body: scanned for, and fitted on one code (schemas.world.ImuModel).
 
 An IMU mounted a degree off reads every frame's roll and pitch a degree off, which tilts
 every candidate's legs the same way: the true code's legs no longer meet one ground, and
@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import ImuModel
-from morphid.workers.contact_scoring import height_nll, robot_heights
-from morphid.workers.proprioceptive_search import PairScorer, body_heights, scaled_heights
+from morphid.workers.identify.heights import Frames, body_heights, robot_heights
+from morphid.workers.identify.imu_pair_search import PairScorer, scaled_heights
+from morphid.workers.identify.likelihood import height_nll
 from scipy import optimize
 from scipy.spatial.transform import Rotation
 
@@ -55,6 +56,11 @@ def untilted(z_rows: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
     return np.column_stack([rows, z_rows[:, 3]]).astype(np.float32)
 
 
+def untilted_frames(frames: Frames, tilt_rad: np.ndarray) -> Frames:
+    """The frames of an IMU tilted by tilt_rad (untilted's), corrected to the body's."""
+    return frames.with_rows([untilted(z, tilt_rad) for z in frames.z_rows])
+
+
 Heights = tuple[list[np.ndarray], np.ndarray]  # each side's (2, T, 10,368) and the body's (T,), table steps
 
 
@@ -71,12 +77,12 @@ class TiltSecant:
     sigma_m: float
 
     @classmethod
-    def measured(cls, z_rows: list[np.ndarray], joints: list[np.ndarray], sigma_m: float) -> TiltSecant:
-        """The secants of trials' z-rows (level_rows) and joint angles, frames concatenated."""
-        level = scaled_heights(z_rows, joints, sigma_m)
+    def measured(cls, frames: Frames, sigma_m: float) -> TiltSecant:
+        """The secants of the frames (relative to the base), trials concatenated."""
+        level = scaled_heights(frames, sigma_m)
         slopes = []
         for axis in np.eye(2):
-            heights, body = scaled_heights([untilted(z, SECANT_STEP_RAD * axis) for z in z_rows], joints, sigma_m)
+            heights, body = scaled_heights(untilted_frames(frames, SECANT_STEP_RAD * axis), sigma_m)
             step = np.float32(SECANT_STEP_RAD)
             slopes.append(([(a - b) / step for a, b in zip(heights, level[0])], (body - level[1]) / step))
         return cls(level, slopes, sigma_m)
@@ -133,9 +139,9 @@ def _score_heights(heights: np.ndarray, sigma_m: float) -> float:
     return float(height_nll((heights[:, :4] - ground[:, None]).T, 0.0, sigma_m).sum())
 
 
-def code_score(z_rows: list[np.ndarray], joints: list[np.ndarray], code: RobotCode, sigma_m: float) -> float:
-    """The pair score of one code (proprioceptive_search.PairScorer's, untabulated)."""
-    return sum(_score_heights(_code_heights(z, q, code), sigma_m) for z, q in zip(z_rows, joints))
+def code_score(frames: Frames, code: RobotCode, sigma_m: float) -> float:
+    """The pair score of one code (imu_pair_search.PairScorer's, untabulated)."""
+    return sum(_score_heights(_code_heights(z, q, code), sigma_m) for z, q in zip(frames.z_rows, frames.joints))
 
 
 def _spread(imu: ImuModel) -> np.ndarray:
@@ -144,8 +150,7 @@ def _spread(imu: ImuModel) -> np.ndarray:
 
 
 def fit_tilt(
-    z_rows: list[np.ndarray],
-    joints: list[np.ndarray],
+    frames: Frames,
     code: RobotCode,
     sigma_m: float,
     imu: ImuModel,
@@ -158,10 +163,10 @@ def fit_tilt(
     kinematics passes instead of one an evaluation), then is polished, and scored, on the
     exact heights from a simplex POLISH_SIMPLEX of the spread across."""
     spread = np.maximum(_spread(imu), 1e-9)
-    level = [_code_heights(z, q, code) for z, q in zip(z_rows, joints)]
+    level = [_code_heights(z, q, code) for z, q in zip(frames.z_rows, frames.joints)]
     slopes = [
         [(_code_heights(untilted(z, SECANT_STEP_RAD * axis), q, code) - h) / SECANT_STEP_RAD for axis in np.eye(2)]
-        for z, q, h in zip(z_rows, joints, level)
+        for z, q, h in zip(frames.z_rows, frames.joints, level)
     ]
 
     def secant_cost(tilt: np.ndarray) -> float:
@@ -172,8 +177,7 @@ def fit_tilt(
         return cost
 
     def cost(tilt: np.ndarray) -> float:
-        rows = [untilted(z, tilt) for z in z_rows]
-        return code_score(rows, joints, code, sigma_m) + tilt_prior_nats(tilt, imu)
+        return code_score(untilted_frames(frames, tilt), code, sigma_m) + tilt_prior_nats(tilt, imu)
 
     start = np.zeros(len(spread))
     if start_rad is not None:

@@ -22,8 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import NUM_JOINT_CODES
+from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import LegCode
-from morphid.workers.contact_scoring import fitted_ground, height_nll, leg_height, stance_responsibility
+from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.heights import Frames, leg_height
+from morphid.workers.identify.likelihood import fitted_ground, height_nll, stance_responsibility
 
 REFIT_MIN_PER_LEG = 12  # the grid's best this many of each leg are always refitted ...
 REFIT_GAP_NATS_PER_FRAME = 1.0  # ... and every one within this (times the frames) of the grid's best ...
@@ -33,9 +36,24 @@ JACOBIAN_STEP_RAD = 1e-3
 
 
 @dataclass(frozen=True)
-class Side:
+class TermPriors:
+    """What the camera path's sensor terms are fitted under: the height noise, the ground
+    (None: fitted), and the declared spreads, which are the terms' Gaussian priors."""
+
+    sigma_m: float
+    ground_m: float | None
+    offset_std_rad: float  # each encoder's constant offset
+    drift_m: float  # the pose's drift over a trial
+
+    @classmethod
+    def of(cls, settings: IdentifySettings, noise: HeightNoise) -> TermPriors:
+        return cls(noise.frame_m, settings.ground_height_m, settings.encoder_offset_std_rad, settings.pose_drift_m)
+
+
+@dataclass(frozen=True)
+class FitLeg:
     """One leg over every frame: its heights and their derivatives by its own three
-    encoder offsets and by the parameters every side of a fit shares (drift, a tilt)."""
+    encoder offsets and by the parameters every leg of a fit shares (drift, a tilt)."""
 
     heights: np.ndarray  # (F,) m
     own: np.ndarray  # (F, 3) m/rad
@@ -46,7 +64,7 @@ class Side:
 class Refit:
     nll: float  # profile negative log-likelihood: the fitted heights' plus the parameters' prior
     ground_m: float
-    offsets_rad: np.ndarray  # (sides, 3): for a right leg's candidate, the leg's, then its mirror leg's
+    offsets_rad: np.ndarray  # (legs, 3): for a right leg's candidate, the leg's, then its mirror leg's
     shared: np.ndarray  # (k,) the shared parameters
 
 
@@ -71,28 +89,27 @@ def _leg_block(z_rows: np.ndarray, angles: np.ndarray, leg: LegCode) -> tuple[np
     return heights, (np.stack(steps, axis=1) - heights[:, None]) / JACOBIAN_STEP_RAD
 
 
-def leg_side(z_rows: list[np.ndarray], joints: list[np.ndarray], leg: int, code: LegCode, shared: np.ndarray) -> Side:
+def fit_leg(frames: Frames, leg: int, code: LegCode, shared: np.ndarray) -> FitLeg:
     """Leg `leg` (0..3, code order) as `code` over every trial's frames."""
-    blocks = [_leg_block(z, q[:, 3 * leg : 3 * leg + 3], code) for z, q in zip(z_rows, joints)]
-    return Side(np.concatenate([h for h, _ in blocks]), np.concatenate([j for _, j in blocks]), shared)
+    blocks = [_leg_block(z, q[:, 3 * leg : 3 * leg + 3], code) for z, q in zip(frames.z_rows, frames.joints)]
+    return FitLeg(np.concatenate([h for h, _ in blocks]), np.concatenate([j for _, j in blocks]), shared)
 
 
-def fit_sides(
-    sides: list[Side], shared_prior: np.ndarray, sigma_m: float, ground_m: float | None, spread_rad: float
-) -> Refit:
-    """Every side's encoder offsets (none when spread_rad is 0) and the shared parameters
+def fit_legs(legs: list[FitLeg], shared_prior: np.ndarray, priors: TermPriors) -> Refit:
+    """Every leg's encoder offsets (none when none are declared) and the shared parameters
     at once, with Gaussian priors (the declared spread; shared_prior the shared ones'
     precisions in their columns' units), by EM on the stance/swing mixture."""
+    sigma_m, ground_m, spread_rad = priors.sigma_m, priors.ground_m, priors.offset_std_rad
     own = 3 if spread_rad > 0.0 else 0
-    design = np.zeros((sum(len(s.heights) for s in sides), own * len(sides) + len(shared_prior)))
+    design = np.zeros((sum(len(leg.heights) for leg in legs), own * len(legs) + len(shared_prior)))
     row = 0
-    for i, side in enumerate(sides):
-        rows = slice(row, row + len(side.heights))
-        design[rows, own * i : own * (i + 1)] = side.own[:, :own]
-        design[rows, own * len(sides) :] = side.shared
+    for i, leg in enumerate(legs):
+        rows = slice(row, row + len(leg.heights))
+        design[rows, own * i : own * (i + 1)] = leg.own[:, :own]
+        design[rows, own * len(legs) :] = leg.shared
         row = rows.stop
-    heights = np.concatenate([s.heights for s in sides])
-    prior = np.concatenate([np.full(own * len(sides), 1.0 / spread_rad**2 if own else 0.0), shared_prior])
+    heights = np.concatenate([leg.heights for leg in legs])
+    prior = np.concatenate([np.full(own * len(legs), 1.0 / spread_rad**2 if own else 0.0), shared_prior])
     params = np.zeros(design.shape[1])
     ground = ground_m
     for _ in range(EM_ROUNDS):
@@ -103,39 +120,31 @@ def fit_sides(
         params = np.linalg.solve(a.T @ a + sigma_m**2 * np.diag(prior), a.T @ ((ground - heights) * weight))
     corrected = heights + design @ params
     penalty = 0.5 * float(np.sum(params**2 * prior))
-    offsets = params[: own * len(sides)].reshape(len(sides), own) if own else np.zeros((len(sides), 3))
+    offsets = params[: own * len(legs)].reshape(len(legs), own) if own else np.zeros((len(legs), 3))
     return Refit(
-        float(height_nll(corrected, ground, sigma_m)) + penalty, float(ground), offsets, params[own * len(sides) :]
+        float(height_nll(corrected, ground, sigma_m)) + penalty, float(ground), offsets, params[own * len(legs) :]
     )
 
 
-def refit(
-    z_rows: list[np.ndarray],
-    joints: list[np.ndarray],
-    leg: int,
-    code: LegCode,
-    sigma_m: float,
-    ground_m: float | None,
-    spread_rad: float,
-    drift_m: float = 0.0,
-) -> Refit:
+def refit(frames: Frames, leg: int, code: LegCode, priors: TermPriors) -> Refit:
     """Right leg `leg` (0 or 1) as `code`, with its mirror leg, over every trial's frames.
     With a drifting pose, each trial's ground also drifts (a line in time from its start,
     its change per trial fitted with the declared drift as its prior), so that the
     offsets do not absorb the drift."""
-    ramps = drift_columns([len(z) for z in z_rows], drift_m)
-    sides = [leg_side(z_rows, joints, k, c, ramps) for k, c in ((leg, code), (3 - leg, code.mirrored()))]
-    return fit_sides(sides, np.ones(ramps.shape[1]), sigma_m, ground_m, spread_rad)
+    ramps = drift_columns(frames, priors.drift_m)
+    sides = [fit_leg(frames, k, c, ramps) for k, c in ((leg, code), (3 - leg, code.mirrored()))]
+    return fit_legs(sides, np.ones(ramps.shape[1]), priors)
 
 
-def drift_columns(frames: list[int], drift_m: float) -> np.ndarray:
+def drift_columns(frames: Frames, drift_m: float) -> np.ndarray:
     """(sum frames, trials) per trial a ramp from 0 at its start to drift_m at its end
     (zero columns without drift): the ground's drift, one unit-prior factor per trial."""
+    counts = [len(z) for z in frames.z_rows]
     if drift_m == 0.0:
-        return np.zeros((sum(frames), 0))
-    columns = np.zeros((sum(frames), len(frames)))
+        return np.zeros((sum(counts), 0))
+    columns = np.zeros((sum(counts), len(counts)))
     start = 0
-    for i, n in enumerate(frames):
+    for i, n in enumerate(counts):
         columns[start : start + n, i] = np.linspace(0.0, -drift_m, n)
         start += n
     return columns

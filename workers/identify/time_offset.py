@@ -19,8 +19,9 @@ import math
 import numpy as np
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import SUBSTEP_S
-from morphid.workers.contact_scoring import base_z_rows, leg_scores, right_leg_height, score_heights
-from morphid.workers.replay import Trial
+from morphid.workers.identify.grid_scores import leg_scores, score_heights
+from morphid.workers.identify.heights import base_z_rows, right_leg_height
+from morphid.workers.identify.recording import Trial
 
 COARSE_STEP_S = SUBSTEP_S / 2
 COARSE_FRAMES = 20  # frames of each trial the coarse pass reads, evenly spaced (every 8th of 161)

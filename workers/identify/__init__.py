@@ -1,0 +1,14 @@
+"""identify: a robot's exact configuration from its recording, with no trained model.
+
+The public API: `identify()` runs every stage on one robot's trials (`Trial`), optionally
+with a classifier's `Prior`, and returns its `Identification`, from which the API's
+response and an identify job's results row (`results_schema`) are derived. The modules
+and what each owns are mapped in docs/architecture.md.
+"""
+
+from morphid.workers.identify.answer import Identification, results_schema
+from morphid.workers.identify.pipeline import identify
+from morphid.workers.identify.prior import Prior
+from morphid.workers.identify.recording import Trial
+
+__all__ = ["Identification", "Prior", "Trial", "identify", "results_schema"]

@@ -1,0 +1,93 @@
+"""identify, stage by stage: the recording searched, the answer certified, the answer made.
+
+Which path a recording takes depends on what it holds: with the camera's base position
+the candidates are ranked in the world (camera_search), without it (an IMU and
+encoders) relative to the base (imu_search). Both searches return a SearchResult, both
+are checked for consistency by the certificate, and one verdict (certificate.verdict)
+says what the evidence certifies:
+
+- camera: **geometry**, the margin over every other code of a complete refitted set,
+  which needs no dynamics; or, when the settings say the world is the simulator's, a
+  physics **replay** that reproduces the recording while the next-ranked codes' stray.
+  Neither is sound above MAX_CERTIFIED_HEIGHT_NOISE_M;
+- IMU: **proprioception**, the margin over every rival the search scored.
+
+The settings' noise is read once, into a HeightNoise every stage asks.
+"""
+
+from __future__ import annotations
+
+import time
+
+from morphid.schemas.identify import IdentifySettings
+from morphid.workers.identify import camera_search, imu_search
+from morphid.workers.identify.answer import Identification
+from morphid.workers.identify.certificate import (
+    GEOMETRY_MARGIN_NATS,
+    PROPRIOCEPTIVE_MARGIN_NATS,
+    camera_consistency,
+    imu_consistency,
+    verdict,
+)
+from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.prior import Prior
+from morphid.workers.identify.recording import Trial
+from morphid.workers.identify.replay import replay_evidence
+from morphid.workers.identify.search_result import SearchResult
+from morphid.workers.sim import PhysicsSession
+
+
+def identify(
+    session: PhysicsSession,
+    trials: list[Trial],
+    settings: IdentifySettings = IdentifySettings(),
+    prior: Prior | None = None,
+) -> Identification:
+    """The configuration that best explains `trials` (one robot), and whether it is
+    certified; from orientation and joints alone where the trials hold no base position
+    or the settings say to ignore it (a prior then orders nothing: it reorders the
+    camera path's combined codes)."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    noise = HeightNoise.of(settings)
+    start = time.process_time()
+    if settings.ignore_base_position or any(t.base_position is None for t in trials):
+        return _without_position(imu_search.search(trials, settings, noise), settings, noise, start)
+    result = camera_search.search(trials, settings, noise, prior)
+    return _with_position(session, trials, result, settings, noise, prior, start)
+
+
+def _with_position(
+    session: PhysicsSession,
+    recorded: list[Trial],
+    result: SearchResult,
+    settings: IdentifySettings,
+    noise: HeightNoise,
+    prior: Prior | None,
+    start_s: float,
+) -> Identification:
+    """The camera path's answer certified: consistent, and its margin (geometry) or, in
+    the simulator's world, its replay rules out the rest. start_s: the process time the
+    search began at."""
+    consistency = camera_consistency(result, settings, noise)
+    kinematic_s = time.process_time() - start_s
+    certifiable = noise.camera_certifiable
+    replay = None
+    if settings.dynamics == "simulator":
+        replay = replay_evidence(session, recorded, result, settings, certifiable, prior)
+    evidence = (
+        ("geometry", result.margin_nats >= GEOMETRY_MARGIN_NATS and result.complete),
+        ("replay", replay is not None and replay.certified),
+    )
+    said = verdict(consistency, certifiable, evidence, replay is not None and replay.strayed)
+    return Identification(result, consistency, said, replay, kinematic_s, time.process_time() - start_s - kinematic_s)
+
+
+def _without_position(
+    result: SearchResult, settings: IdentifySettings, noise: HeightNoise, start_s: float
+) -> Identification:
+    """The IMU path's answer certified: consistent, and its margin rules out every rival."""
+    consistency = imu_consistency(result, settings, noise)
+    evidence = (("proprioception", result.margin_nats >= PROPRIOCEPTIVE_MARGIN_NATS),)
+    said = verdict(consistency, True, evidence, False)
+    return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0)
