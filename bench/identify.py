@@ -43,8 +43,8 @@ import pyarrow.parquet as pq
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
-from morphid.schemas.features import trial_inputs
 from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.model_inputs import trial_inputs
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel, add_noise
 from morphid.services.identification import features_prior

@@ -20,7 +20,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from morphid.schemas.features import mirror_inputs
+from morphid.schemas.model_inputs import mirror_inputs
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import evaluate
 from morphid.trainer.metrics import Metrics

@@ -18,7 +18,7 @@ from morphid.schemas.constants import (
     NUM_LEGS,
     TARGET_SCALE_RAD,
 )
-from morphid.schemas.features import JOINT_NAMES
+from morphid.schemas.model_inputs import JOINT_NAMES
 from morphid.schemas.morphology import HEAD_NAMES
 from morphid.schemas.world import LEG_MASS_LINKS
 from pydantic import BaseModel, ConfigDict

@@ -32,11 +32,13 @@ from morphid.schemas.constants import (
     SUBSTEPS_PER_STEP,
 )
 from morphid.schemas.dataset_features import Feature, column_description, world_column_description
-from morphid.schemas.features import POSITION_DIM, QUATERNION_DIM, as_finite, trial_features, trial_inputs
+from morphid.schemas.finite import as_finite
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.model_inputs import trial_features, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.schemas.recording_codec import decode_joint_positions, decode_orientation
+from morphid.schemas.rotations import POSITION_DIM, QUATERNION_DIM
 from morphid.schemas.world import NUM_MASS_LINKS, Dynamics
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
 

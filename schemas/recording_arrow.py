@@ -24,8 +24,8 @@ import numpy as np
 import pyarrow as pa
 from morphid.schemas.constants import NUM_JOINTS
 from morphid.schemas.dataset_format import SHAPE_KEY
-from morphid.schemas.features import EULER_DIM, POSITION_DIM, QUATERNION_DIM
 from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST
+from morphid.schemas.rotations import EULER_DIM, POSITION_DIM, QUATERNION_DIM
 
 ARROW_STREAM = "application/vnd.apache.arrow.stream"
 ORIENTATIONS = {"base_orientation": QUATERNION_DIM, "base_euler": EULER_DIM}  # one of them per body

@@ -29,7 +29,7 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     TIME_STEP_S,
 )
-from morphid.schemas.features import as_finite
+from morphid.schemas.finite import as_finite
 
 MAX_JOINT_MOVE_RAD = np.float32(MOTOR_MAX_VELOCITY_RAD_S * PHYSICS_STEPS_PER_SUBSTEP * TIME_STEP_S)  # in a sub-step
 _TARGET_SCALE = np.float32(TARGET_SCALE_RAD)

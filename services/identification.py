@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 from morphid.schemas.constants import NUM_JOINTS
-from morphid.schemas.features import EULER_DIM, POSITION_DIM, QUATERNION_DIM, quaternion_from_euler
 from morphid.schemas.predict import RecordingIn
+from morphid.schemas.rotations import EULER_DIM, POSITION_DIM, QUATERNION_DIM, quaternion_from_euler
 from morphid.services.prediction import RecordingError, recording_array, recording_features
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor

@@ -25,9 +25,9 @@ import ray
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, parquet_bytes
 from morphid.schemas.dataset_layout import file_sha256
-from morphid.schemas.features import trial_inputs
 from morphid.schemas.files import write_atomic
 from morphid.schemas.jobs import IdentifyJob
+from morphid.schemas.model_inputs import trial_inputs
 from morphid.schemas.morphology import RobotCode
 from morphid.services.identification import features_prior
 from morphid.services.world_buckets import world_metrics

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from morphid.schemas.constants import NUM_FEATURES
-from morphid.schemas.features import trial_inputs, trial_inputs_from_euler, widen_features
+from morphid.schemas.model_inputs import trial_inputs, trial_inputs_from_euler, widen_features
 from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, InvalidCodeError, Labels, RobotCode
 from morphid.schemas.predict import (
     Alternative,

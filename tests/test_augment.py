@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from morphid.schemas.features import INPUT_NAMES, trial_inputs
+from morphid.schemas.model_inputs import INPUT_NAMES, trial_inputs
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.trainer.augment import rename_half, rename_legs
 

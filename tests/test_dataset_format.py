@@ -46,8 +46,8 @@ from morphid.schemas.dataset_layout import (
     ShardIntegrityError,
     shard_path,
 )
-from morphid.schemas.features import NUM_INPUTS
 from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.model_inputs import NUM_INPUTS
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.schemas.seeding import Purpose, rng_for
 from morphid.trainer.dataset import Dataset

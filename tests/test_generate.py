@@ -10,8 +10,8 @@ import pytest
 import ray.data
 from morphid.schemas.dataset_format import column_array, field_shape
 from morphid.schemas.dataset_layout import DATA_DIR
-from morphid.schemas.features import NUM_INPUTS, trial_features, trial_inputs
 from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.model_inputs import NUM_INPUTS, trial_features, trial_inputs
 from morphid.services.cli import main
 from morphid.trainer.dataset import Dataset
 from morphid.workers.generate import DatasetExistsError, run_generation

@@ -196,7 +196,7 @@ def test_cli_reads_parquet_rows_and_json_and_refuses_bad_input(robots, tmp_path,
 def test_a_mirrored_recording_is_the_same_robot(robots):
     """The family's symmetry that the classifier's mirror augmentation relies on, checked
     against the geometry: the mirrored trial's best leg candidates are the robot's own."""
-    from morphid.schemas.features import mirror_trial
+    from morphid.schemas.model_inputs import mirror_trial
     from morphid.workers.identify import leg_scores
 
     for code, trials, _ in robots:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 from morphid.schemas.constants import NUM_JOINT_CODES, NUM_LEG_CLASSES, RELEASE_WIDTH
-from morphid.schemas.features import NUM_INPUTS, XYZ_COLUMNS
+from morphid.schemas.model_inputs import NUM_INPUTS, XYZ_COLUMNS
 from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, build_model
 from morphid.trainer.steps import morphology_loss, train_epoch, validate_epoch
 
@@ -115,7 +115,7 @@ def test_single_window_batches_are_skipped():
 
 
 def test_mirror_augmentation_mirrors_about_half_of_a_batch_in_training_only():
-    from morphid.schemas.features import mirror_inputs
+    from morphid.schemas.model_inputs import mirror_inputs
 
     model = build_model("om-pose", 16, 32, MEAN_INPUTS, STD_INPUTS, mirror=True)
     x = torch.randn(400, 32, NUM_INPUTS)

@@ -8,8 +8,8 @@ import math
 import httpx
 import numpy as np
 import pytest
-from morphid.schemas.features import euler_from_quaternion
 from morphid.schemas.generation import GenerateSpec
+from morphid.schemas.rotations import euler_from_quaternion
 from morphid.services.cli import main
 from morphid.services.recordings import recording_json, robot_trials
 from morphid.trainer.config import TrainConfig

@@ -7,7 +7,7 @@ from datetime import UTC, datetime
 import numpy as np
 import pytest
 import torch
-from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
+from morphid.schemas.model_inputs import FEATURE_NAMES, NUM_INPUTS
 from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS, RobotCode
 from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, build_model
 from morphid.trainer.predict import Predictor, save_weights

@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 from morphid.schemas.constants import TARGET_SCALE_RAD
-from morphid.schemas.features import NUM_INPUTS
+from morphid.schemas.model_inputs import NUM_INPUTS
 from morphid.trainer.models import build_model
 from morphid.trainer.statistics import MOMENT_DIM, POSITIONS, STATISTICS_DIM, TARGETS, MotionStatistics
 

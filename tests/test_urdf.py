@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import yourdfpy
-from morphid.schemas.features import JOINT_NAMES
+from morphid.schemas.model_inputs import JOINT_NAMES
 from morphid.schemas.morphology import RobotCode, sample_code
 from morphid.workers.urdf import write_urdf
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import torch
 from morphid.schemas.constants import NUM_JOINT_HEADS
-from morphid.schemas.features import LEG_RENAME_PERMUTATION
+from morphid.schemas.model_inputs import LEG_RENAME_PERMUTATION
 from morphid.schemas.morphology import RENAMED_LEG_CLASS
 
 _JOINTS_PER_LEG = NUM_JOINT_HEADS // 2

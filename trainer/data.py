@@ -1,6 +1,6 @@
 """The training data path: Parquet shards -> Ray Data -> one window (trial) per row.
 
-A window is one trial, (T, 33) model inputs (schemas.features.INPUT_NAMES) with its 7 labels; T = steps x 16 (160 for the
+A window is one trial, (T, 33) model inputs (schemas.model_inputs.INPUT_NAMES) with its 7 labels; T = steps x 16 (160 for the
 paper's protocol). By default features are computed once per split in Ray tasks and the
 result is materialised in the object store (spilling to disk when it is full), because
 every epoch reads each window again and recomputing the features each time would cost more
@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.features import NUM_INPUTS
+from morphid.schemas.model_inputs import NUM_INPUTS
 from morphid.schemas.world import SensorModel
 from morphid.trainer.dataset import MODEL_COLUMNS, Dataset, model_arrays
 from morphid.trainer.registry import NormalisationCard

@@ -1,6 +1,6 @@
 """The classifiers of spec 5: an encoder, a 2-layer MLP to the latent z, seven linear heads.
 
-Every architecture takes model inputs (B, T, 33: schemas.features.INPUT_NAMES) and returns 7 logits tensors, (B, 30) for
+Every architecture takes model inputs (B, T, 33: schemas.model_inputs.INPUT_NAMES) and returns 7 logits tensors, (B, 30) for
 the leg pattern and (B, 12) for each joint head. Standardisation (and the column selection
 of OM-rm_xyz) is the model's first layer, with the training split's statistics as buffers,
 so a saved state dict is all a predictor needs. Encoders pool over time, so any T works
@@ -26,7 +26,7 @@ from morphid.schemas.constants import (
     NUM_LEG_CLASSES,
     SE_REDUCTION,
 )
-from morphid.schemas.features import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
+from morphid.schemas.model_inputs import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
 from morphid.schemas.training import ArchitectureName
 from morphid.trainer.statistics import MotionStatistics
 from torch import nn

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from morphid.schemas.features import NUM_INPUTS, POSE_COLUMNS, trial_inputs
+from morphid.schemas.model_inputs import NUM_INPUTS, POSE_COLUMNS, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, MorphologyClassifier, build_model

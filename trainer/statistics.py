@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
-from morphid.schemas.features import EULER_DIM, POSE_COLUMNS
+from morphid.schemas.model_inputs import POSE_COLUMNS
+from morphid.schemas.rotations import EULER_DIM
 from torch import nn
 
 TARGETS = slice(0, NUM_JOINTS)

@@ -33,7 +33,7 @@ import numpy as np
 import ray
 import torch
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
-from morphid.schemas.features import FEATURE_NAMES, NUM_INPUTS
+from morphid.schemas.model_inputs import FEATURE_NAMES, NUM_INPUTS
 from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, UNORDERED_LEG_PAIRS
 from morphid.schemas.ray_connection import connect_ray
 from morphid.schemas.seeding import Purpose, rng_for

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import PHYSICS_STEPS_PER_SUBSTEP, TARGET_SCALE_RAD
-from morphid.schemas.features import euler_from_quaternion, wrap_angle
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
+from morphid.schemas.rotations import euler_from_quaternion, wrap_angle
 from morphid.schemas.world import SUBSTEP_S, delayed_pose, delayed_stream
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.sim import PhysicsSession

@@ -21,7 +21,7 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     TIME_STEP_S,
 )
-from morphid.schemas.features import JOINT_NAMES
+from morphid.schemas.model_inputs import JOINT_NAMES
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import NOMINAL, Dynamics
 from morphid.workers.bullet import BulletClient, pybullet, pybullet_data, quiet_stdout

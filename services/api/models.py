@@ -12,7 +12,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from morphid.schemas.dataset_format import DatasetId
-from morphid.schemas.features import FEATURE_NAMES
+from morphid.schemas.model_inputs import FEATURE_NAMES
 from morphid.schemas.predict import PredictOptions, PredictRequest, PredictResponse, VerifyRequest, VerifyResponse
 from morphid.schemas.recording_arrow import trials_from_arrow
 from morphid.services.api.deps import errors, field_error, require_token

@@ -19,7 +19,7 @@ def _code(text: str) -> RobotCode:
 
 
 def _posture_json(result) -> dict:
-    from morphid.schemas.features import JOINT_NAMES
+    from morphid.schemas.model_inputs import JOINT_NAMES
 
     out = {
         "code": str(result.code),

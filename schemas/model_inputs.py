@@ -2,17 +2,16 @@
 
 One pure numpy function serves every room (the trainer, the predict service, the
 identifier), so a model always sees the features it was trained on. The per-sub-step
-changes it feeds are invariant to where the robot stands and which way it faces.
+changes it feeds are invariant to where the robot stands and which way it faces. The
+rotation maths they use lives in schemas.rotations.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from morphid.schemas.constants import NUM_FEATURES, NUM_JOINTS, NUM_LEGS
-
-POSITION_DIM = 3  # x, y, z
-QUATERNION_DIM = 4  # x, y, z, w (PyBullet order)
-EULER_DIM = 3  # roll, pitch, yaw
+from morphid.schemas.finite import as_finite
+from morphid.schemas.rotations import EULER_DIM, POSITION_DIM, QUATERNION_DIM, euler_from_quaternion, wrap_angle
 
 # The 12 joints in the order of every 12-vector in morphid (leg-major, joints 1..3).
 JOINT_NAMES: tuple[str, ...] = tuple(
@@ -31,45 +30,6 @@ FEATURE_NAMES: tuple[str, ...] = (
 XYZ_COLUMNS = tuple(range(NUM_JOINTS, NUM_JOINTS + POSITION_DIM))  # dropped by OM-rm_xyz
 if len(FEATURE_NAMES) != NUM_FEATURES:  # the layout below must add up to the spec's count
     raise AssertionError(f"{len(FEATURE_NAMES)} feature names for {NUM_FEATURES} features")
-
-
-def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (..., 3) of quaternions (..., 4) in x y z w order.
-
-    Same convention as PyBullet's getEulerFromQuaternion, so features computed here from a
-    stored quaternion equal those from the Euler angles PyBullet reports. Quaternions are
-    normalised first: float32 storage leaves them slightly off unit length.
-    """
-    q = as_finite("quaternion", q)
-    if q.shape[-1:] != (QUATERNION_DIM,):
-        raise ValueError(f"quaternion must have shape (..., {QUATERNION_DIM}), got {q.shape}")
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(norm == 0.0):
-        raise ValueError("quaternion contains a zero-length quaternion")
-    x, y, z, w = np.moveaxis(q / norm, -1, 0)
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def quaternion_from_euler(euler: np.ndarray) -> np.ndarray:
-    """Quaternions (..., 4) x y z w of roll, pitch, yaw (..., 3): the inverse of
-    euler_from_quaternion (PyBullet's getQuaternionFromEuler)."""
-    euler = as_finite("euler", euler)
-    if euler.shape[-1:] != (EULER_DIM,):
-        raise ValueError(f"euler must have shape (..., {EULER_DIM}), got {euler.shape}")
-    cr, cp, cy = np.moveaxis(np.cos(euler / 2), -1, 0)
-    sr, sp, sy = np.moveaxis(np.sin(euler / 2), -1, 0)
-    return np.stack(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ],
-        axis=-1,
-    )
 
 
 def trial_features(
@@ -120,12 +80,6 @@ def trial_features_from_euler(
     return np.concatenate(columns, axis=-1).astype(np.float32)
 
 
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi], so a turn across the +-pi seam stays small."""
-    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
-    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)  # float rounding at -pi
-
-
 def _trial_shape(targets: np.ndarray) -> tuple[tuple[int, ...], int]:
     """(batch dims, T) from the targets array, which fixes the shape of all the others."""
     shape = np.shape(targets)
@@ -139,17 +93,6 @@ def _check_shape(name: str, array: np.ndarray, expected: tuple[int, ...]) -> Non
         raise ValueError(
             f"{name} must have shape {expected} (batch dims and T+1 rows taken from targets), got {np.shape(array)}"
         )
-
-
-def as_finite(name: str, array: np.ndarray, dtype: type = np.float64) -> np.ndarray:
-    """The input as `dtype` (float64: a copy); ValueError naming `name` and the first bad
-    index for NaN or inf, which would silently poison every statistic."""
-    values = np.asarray(array, dtype=dtype)
-    bad = ~np.isfinite(values)
-    if bad.any():
-        index = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"{name} contains NaN or inf (first at index {index})")
-    return values
 
 
 # --- Model inputs: the spec's 30 features, then the base's absolute pose ---------------------

@@ -7,14 +7,13 @@ import math
 import numpy as np
 import pytest
 from morphid.schemas.constants import NUM_FEATURES, NUM_JOINTS
-from morphid.schemas.features import (
+from morphid.schemas.model_inputs import (
     FEATURE_NAMES,
     XYZ_COLUMNS,
-    euler_from_quaternion,
     trial_features,
     trial_features_from_euler,
-    wrap_angle,
 )
+from morphid.schemas.rotations import euler_from_quaternion, wrap_angle
 
 
 def yaw_quaternion(yaw: float) -> list[float]:
@@ -156,7 +155,7 @@ def test_nan_and_inf_are_rejected() -> None:
 
 
 def test_model_inputs_are_the_features_then_the_absolute_pose():
-    from morphid.schemas.features import NUM_INPUTS, trial_inputs
+    from morphid.schemas.model_inputs import NUM_INPUTS, trial_inputs
 
     rng = np.random.default_rng(3)
     targets, position, joints = rng.normal(size=(2, 5, 12)), rng.normal(size=(2, 6, 3)), rng.normal(size=(2, 6, 12))
@@ -169,7 +168,7 @@ def test_model_inputs_are_the_features_then_the_absolute_pose():
 
 
 def test_mirroring_in_input_space_equals_mirroring_the_raw_recording():
-    from morphid.schemas.features import mirror_inputs, mirror_trial, trial_inputs
+    from morphid.schemas.model_inputs import mirror_inputs, mirror_trial, trial_inputs
 
     rng = np.random.default_rng(4)
     raw = (
