@@ -19,7 +19,8 @@ import pyarrow as pa
 import ray
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_JOINTS, TARGET_SCALE_RAD
-from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, RobotRow, shard_name, trial_schema
+from morphid.schemas.dataset_format import RobotRow, shard_name, trial_schema
+from morphid.schemas.dataset_info import DatasetCounts, DatasetInfo
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.generation import GenerateSpec, ShardPlan
 from morphid.schemas.morphology import RobotCode, sample_code

@@ -1,12 +1,13 @@
-"""The dataset's contents: Arrow schemas, Parquet options, meta/info.json and the records.
+"""The dataset's contents in the current format: names, Arrow schemas, Parquet options
+and the records.
 
-Where each file lives is schemas.dataset_layout's. Arrays are FixedSizeList<float32> (or
-int8) columns whose field metadata holds their shape as JSON (for example
-{"shape": "[161, 3]"}), and meta/info.json's `features` name every column's dimensions and
-unit, so pandas, DuckDB, Ray Data or plain pyarrow read the recording and the commanded
-targets as the numbers they are, without morphid. Shards of formats 1-3 stored some
-columns in a form a reader turns back into them (DERIVED_COLUMNS); format 4 stores every
-column as it is read.
+Where each file lives is schemas.dataset_layout's, and meta/info.json
+schemas.dataset_info's. Arrays are FixedSizeList<float32> (or int8) columns whose field
+metadata holds their shape as JSON (for example {"shape": "[161, 3]"}), and
+meta/info.json's `features` name every column's dimensions and unit, so pandas, DuckDB,
+Ray Data or plain pyarrow read the recording and the commanded targets as the numbers
+they are, without morphid. Shards of formats 1-3 stored some columns in a form a reader
+turns back into them (DERIVED_COLUMNS); format 4 stores every column as it is read.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import re
 import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import datetime
 from functools import cached_property
 from typing import Annotated, Any
 
@@ -31,21 +31,18 @@ from morphid.schemas.constants import (
     NUM_JOINTS,
     SUBSTEPS_PER_STEP,
 )
-from morphid.schemas.dataset_features import Feature, column_description, world_column_description
 from morphid.schemas.finite import as_finite
 from morphid.schemas.gait import trial_targets
-from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.model_inputs import trial_features, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.schemas.recording_codec import decode_joint_positions, decode_orientation
 from morphid.schemas.rotations import POSITION_DIM, QUATERNION_DIM
 from morphid.schemas.world import NUM_MASS_LINKS, Dynamics
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator, model_validator
+from pydantic import StringConstraints
 
 # 2: targets recomputed; 3: also joints and orientation's w predicted (DERIVED_COLUMNS);
 # 4: every column stored as it is read, the recording and the targets plain float32
 FORMAT_VERSION = 4
-READABLE_FORMAT_VERSIONS = (1, 2, 3, 4)
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
 # is followed by another character or ends the name). One regex for the API's patterns too.
@@ -54,7 +51,6 @@ NAME_MAX_LENGTH = 64  # characters
 DATASET_ID_PATTERN = re.compile(NAME_REGEX)  # fullmatch: a trailing "\n" is no match
 DatasetId = Annotated[str, StringConstraints(pattern=NAME_REGEX, max_length=NAME_MAX_LENGTH)]
 SHARD_NAME_PATTERN = re.compile(r"shard-\d{5,}\.parquet")
-SHA256_PATTERN = r"^[0-9a-f]{64}$"
 
 
 # --- Names and places --------------------------------------------------------------------
@@ -130,23 +126,6 @@ def trial_schema(steps: int = DEFAULT_STEPS) -> pa.Schema:
     )
 
 
-def trial_features_listing(steps: int = DEFAULT_STEPS) -> dict[str, Feature]:
-    """meta/info.json's `features`: every column of trial_schema(steps) with its dtype,
-    shape, unit and dimension names, the way LeRobot's info.json describes its columns."""
-    return {
-        field.name: Feature(
-            dtype=_dtype_name(field.type.value_type if field_shape(field) else field.type),
-            shape=list(field_shape(field)),
-            **column_description(field.name),
-        )
-        for field in trial_schema(steps)
-    }
-
-
-def _dtype_name(value_type: pa.DataType) -> str:
-    return "string" if pa.types.is_string(value_type) else value_type.to_pandas_dtype().__name__
-
-
 @dataclass(frozen=True)
 class Column:
     """How a record's attribute is stored: its Arrow type, and for an array the shape of
@@ -216,15 +195,6 @@ def robots_schema(randomised: bool = False) -> pa.Schema:
     """meta/robots.parquet: one row per robot (RobotRow), with its drawn world
     (WorldRobotRow) when the job randomised the physics."""
     return record_schema(WorldRobotRow if randomised else RobotRow)
-
-
-def robot_world_features() -> dict[str, Feature]:
-    """meta/info.json's `robot_features` of a randomised dataset: robots.parquet's world columns."""
-    schema = robots_schema(randomised=True)
-    return {
-        name: Feature(dtype="float64", shape=list(field_shape(schema.field(name))), **world_column_description(name))
-        for name in WORLD_COLUMNS
-    }
 
 
 def field_shape(field: pa.Field) -> tuple[int, ...]:
@@ -454,75 +424,3 @@ class TrialRecord:
     @property
     def joint_codes(self) -> tuple[int, ...]:
         return self.labels.joints
-
-
-# --- meta/info.json ------------------ --------------------------------------------------
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class DatasetCounts(_Model):
-    robots: int = Field(ge=0)  # in the dataset (rows of meta/robots.parquet)
-    trials: int = Field(ge=0)  # rows over all shards
-    rejected: dict[str, int] = Field(default_factory=dict)  # configurations, by filter reason
-    dropped_for_falls: int = Field(0, ge=0)  # accepted robots that kept falling in babbling
-
-
-class ShardInfo(_Model):
-    name: str  # file name inside data/
-    rows: int = Field(ge=0)
-    robots: int = Field(ge=0)
-    sha256: str = Field(pattern=SHA256_PATTERN)
-    bytes: int = Field(ge=0)
-
-    @field_validator("name")
-    @classmethod
-    def _name(cls, name: str) -> str:
-        return validate_shard_name(name)
-
-
-class DatasetInfo(_Model):
-    """meta/info.json. Written last at commit: a dataset exists once this file does."""
-
-    format_version: int = FORMAT_VERSION
-    generator_version: str
-    created_at: datetime
-    dataset_id: str
-    physics: dict[str, Any]
-    generation: GenerateSpec  # the job as submitted: robots, seed, shard size, babbling
-    counts: DatasetCounts
-    shards: list[ShardInfo] = Field(default_factory=list)
-    splits: dict[str, list[int]] = Field(default_factory=dict)  # name -> robot_index; trainer's
-    features: dict[str, Feature] = Field(default_factory=dict)  # column -> what it holds; from format 4
-    robot_features: dict[str, Feature] = Field(default_factory=dict)  # robots.parquet's world columns, if randomised
-
-    @field_validator("dataset_id")
-    @classmethod
-    def _dataset_id(cls, dataset_id: str) -> str:
-        return validate_dataset_id(dataset_id)
-
-    @field_validator("format_version")
-    @classmethod
-    def _format_version(cls, version: int) -> int:
-        if version not in READABLE_FORMAT_VERSIONS:
-            raise ValueError(f"format_version {version} is not one this morphid reads {READABLE_FORMAT_VERSIONS}")
-        return version
-
-    @model_validator(mode="after")
-    def _describe_features(self) -> DatasetInfo:
-        """A format 4 dataset's shards hold trial_schema's columns, so their listing follows
-        from the babbling settings; an older info.json has none and keeps none."""
-        if self.format_version == FORMAT_VERSION and not self.features:
-            self.features = trial_features_listing(self.generation.babbling.steps)
-        if self.generation.randomised and not self.robot_features:
-            self.robot_features = robot_world_features()
-        return self
-
-    @model_validator(mode="after")
-    def _unique_shards(self) -> DatasetInfo:
-        names = [s.name for s in self.shards]
-        if len(set(names)) != len(names):
-            raise ValueError(f"shard names must be unique, got {names}")
-        return self

@@ -24,13 +24,8 @@ from dataclasses import dataclass
 import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
-from morphid.schemas.dataset_format import (
-    DatasetInfo,
-    ShardInfo,
-    parquet_bytes,
-    read_trials,
-    validate_shard_name,
-)
+from morphid.schemas.dataset_format import parquet_bytes, read_trials, validate_shard_name
+from morphid.schemas.dataset_info import DatasetInfo, ShardInfo
 from morphid.schemas.files import write_atomic
 from pydantic import ValidationError
 

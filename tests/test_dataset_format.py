@@ -21,10 +21,7 @@ import pytest
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.constants import NUM_FEATURES, SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import (
-    DatasetCounts,
-    DatasetInfo,
     RobotRow,
-    ShardInfo,
     TrialRecord,
     column_array,
     leaf_path,
@@ -34,10 +31,10 @@ from morphid.schemas.dataset_format import (
     shard_name,
     table_features,
     table_inputs,
-    trial_features_listing,
     trial_schema,
     validate_dataset_id,
 )
+from morphid.schemas.dataset_info import DatasetCounts, DatasetInfo, ShardInfo, trial_features_listing
 from morphid.schemas.dataset_layout import (
     INFO_PATH,
     ROBOTS_PATH,

@@ -14,7 +14,8 @@ from datetime import UTC, datetime
 
 import ray
 from morphid.schemas import constants as C
-from morphid.schemas.dataset_format import DatasetCounts, DatasetInfo, robots_schema
+from morphid.schemas.dataset_format import robots_schema
+from morphid.schemas.dataset_info import DatasetCounts, DatasetInfo
 from morphid.schemas.dataset_layout import DatasetLayout
 from morphid.schemas.generation import GenerateSpec, ShardPlan, plan_shards
 from morphid.schemas.ray_connection import connect_ray

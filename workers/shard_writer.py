@@ -16,8 +16,6 @@ import pyarrow.compute as pc
 import pyarrow.fs as pafs
 from morphid.schemas.constants import SUBSTEPS_PER_STEP
 from morphid.schemas.dataset_format import (
-    DatasetInfo,
-    ShardInfo,
     TrialRecord,
     column_array,
     field_shape,
@@ -26,6 +24,7 @@ from morphid.schemas.dataset_format import (
     stored_trials,
     trial_schema,
 )
+from morphid.schemas.dataset_info import DatasetInfo, ShardInfo
 from morphid.schemas.dataset_layout import DatasetLayout
 
 _ROBOT_COLUMNS = ["robot_index", "code"]

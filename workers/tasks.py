@@ -18,7 +18,8 @@ from typing import Annotated
 
 import ray
 from morphid.schemas.babbling import BabblingSettings
-from morphid.schemas.dataset_format import RobotRow, ShardInfo, TrialRecord, WorldRobotRow, shard_name
+from morphid.schemas.dataset_format import RobotRow, TrialRecord, WorldRobotRow, shard_name
+from morphid.schemas.dataset_info import ShardInfo
 from morphid.schemas.generation import ShardPlan
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode

@@ -6,7 +6,8 @@ from datetime import datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, status
-from morphid.schemas.dataset_format import DatasetId, DatasetInfo
+from morphid.schemas.dataset_format import DatasetId
+from morphid.schemas.dataset_info import DatasetInfo
 from morphid.schemas.dataset_layout import NotADatasetError
 from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST, RecordingIn
 from morphid.services.api.deps import errors, settings
