@@ -42,7 +42,8 @@ import numpy as np
 import pyarrow.parquet as pq
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array
+from morphid.schemas.dataset_legacy import with_derived_columns
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.model_inputs import trial_inputs
 from morphid.schemas.morphology import RobotCode

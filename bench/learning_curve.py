@@ -56,9 +56,9 @@ from morphid.schemas.constants import (
     TARGET_SCALE_RAD,
     WEIGHT_DECAY,
 )
-from morphid.schemas.dataset_format import RobotRow, column_array, field_shape, read_trials, robots_schema, shard_name
+from morphid.schemas.dataset_format import RobotRow, column_array, field_shape, robots_schema, shard_name
 from morphid.schemas.dataset_info import DatasetCounts, DatasetInfo, ShardInfo
-from morphid.schemas.dataset_layout import DatasetLayout, file_sha256
+from morphid.schemas.dataset_layout import DatasetLayout, file_sha256, read_trials
 from morphid.schemas.generation import GenerateSpec
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel

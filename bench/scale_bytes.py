@@ -21,15 +21,15 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from morphid.schemas.dataset_format import (
-    ENCODED_COLUMNS,
     array_field,
     column_array,
     leaf_path,
     parquet_write_options,
-    read_trials,
     stored_trials,
     trial_schema,
 )
+from morphid.schemas.dataset_layout import read_trials
+from morphid.schemas.dataset_legacy import ENCODED_COLUMNS
 from morphid.schemas.recording_codec import encode_joint_positions, encode_orientation
 from morphid.workers.gait import rest_from_targets
 

@@ -6,8 +6,8 @@ schemas.dataset_info's. Arrays are FixedSizeList<float32> (or int8) columns whos
 metadata holds their shape as JSON (for example {"shape": "[161, 3]"}), and
 meta/info.json's `features` name every column's dimensions and unit, so pandas, DuckDB,
 Ray Data or plain pyarrow read the recording and the commanded targets as the numbers
-they are, without morphid. Shards of formats 1-3 stored some columns in a form a reader
-turns back into them (DERIVED_COLUMNS); format 4 stores every column as it is read.
+they are, without morphid. Format 4 stores every column as it is read; shards of formats
+1-3 stored some in a form a reader turns back into them (schemas.dataset_legacy).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import dataclasses
 import json
 import re
 import typing
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Annotated, Any
@@ -35,13 +34,12 @@ from morphid.schemas.finite import as_finite
 from morphid.schemas.gait import trial_targets
 from morphid.schemas.model_inputs import trial_features, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
-from morphid.schemas.recording_codec import decode_joint_positions, decode_orientation
 from morphid.schemas.rotations import POSITION_DIM, QUATERNION_DIM
 from morphid.schemas.world import NUM_MASS_LINKS, Dynamics
 from pydantic import StringConstraints
 
-# 2: targets recomputed; 3: also joints and orientation's w predicted (DERIVED_COLUMNS);
-# 4: every column stored as it is read, the recording and the targets plain float32
+# 4: every column stored as it is read, the recording and the targets plain float32 (the
+# formats before it, still read, are schemas.dataset_legacy's)
 FORMAT_VERSION = 4
 SHAPE_KEY = "shape"
 # Dataset ids and model names are folder names: a-z, 0-9, '.', '_', '-', no '..' (each dot
@@ -215,72 +213,7 @@ def column_array(table: pa.Table, name: str) -> np.ndarray:
     return column.to_numpy(zero_copy_only=False).reshape(table.num_rows, *field_shape(field))
 
 
-# Columns a reader computes instead of reading when a shard of an older format lacks
-# them, from the stored columns named here: the commanded targets from the trial's rest
-# posture and gait parameters (schemas.gait; formats 2 and 3), the joint angles and the
-# orientation from their residuals (schemas.recording_codec; format 3). Formats 1 and 4
-# store all three, and a column a file holds is read as it is.
-DERIVED_COLUMNS = {
-    "targets": ("rest_targets", "gait_parameters"),
-    "base_orientation": ("base_orientation_xyz", "base_orientation_w_residuals"),
-    "joint_positions": ("joint_position_residuals", "rest_targets", "gait_parameters"),
-}
-ENCODED_COLUMNS = ("base_orientation_xyz", "base_orientation_w_residuals", "joint_position_residuals")  # format 3's
 RAW_COLUMNS = ("targets", "base_position", "base_orientation", "joint_positions")  # what features read
-_READ_ORDER = {name: k for k, name in enumerate(trial_schema().names)}  # of a whole read
-
-
-def derived_to_compute(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
-    """The derived columns a read of `columns` (None: all) from a file that stores `stored`
-    must compute: those asked for that the file lacks."""
-    return [d for d in DERIVED_COLUMNS if d not in stored and (columns is None or d in columns)]
-
-
-def columns_to_read(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
-    """The columns to read from a file that stores `stored` to give `columns` (None: all of
-    them and every derived one): a derived column the file lacks is read as its inputs."""
-    computed = derived_to_compute(columns, stored)
-    wanted = list(stored) + computed if columns is None else list(columns)
-    read: list[str] = []
-    for name in wanted:
-        read.extend(n for n in (DERIVED_COLUMNS[name] if name in computed else (name,)) if n not in read)
-    return read
-
-
-def _decoded(table: pa.Table, name: str, targets: np.ndarray | None) -> np.ndarray:
-    if name == "base_orientation":
-        return decode_orientation(
-            column_array(table, "base_orientation_xyz"), column_array(table, "base_orientation_w_residuals")
-        )
-    rest = column_array(table, "rest_targets")
-    targets = trial_targets(rest, column_array(table, "gait_parameters")) if targets is None else targets
-    return (
-        targets
-        if name == "targets"
-        else decode_joint_positions(column_array(table, "joint_position_residuals"), targets, rest)
-    )
-
-
-def with_derived_columns(table: pa.Table, columns: Sequence[str] | None = None) -> pa.Table:
-    """`table` (as read with columns_to_read) with the derived columns of `columns` (None:
-    all, and the coded columns they replace dropped) computed where it lacks them and holds
-    their inputs; only `columns`, in their order, when given. A format 4 table holds every
-    column already and comes back as it is (or selected)."""
-    present = table.column_names
-    targets = None
-    for name in derived_to_compute(columns, present):
-        if not set(DERIVED_COLUMNS[name]) <= set(present):
-            continue
-        values = _decoded(table, name, targets)
-        targets = values if name == "targets" else targets
-        field = array_field(name, pa.float32(), values.shape[1:])
-        table = table.append_column(
-            field, pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=field.type)
-        )
-    if columns is None:
-        decoded = [c for c in table.column_names if c not in ENCODED_COLUMNS]
-        return table.select(sorted(decoded, key=lambda c: _READ_ORDER.get(c, len(_READ_ORDER))))
-    return table.select(list(columns))
 
 
 def stored_trials(table: pa.Table) -> pa.Table:
@@ -299,20 +232,13 @@ def stored_trials(table: pa.Table) -> pa.Table:
     return table
 
 
-def read_trials(parquet: pq.ParquetFile, columns: Sequence[str] | None = None) -> pa.Table:
-    """A shard's trials (all columns or `columns`), derived ones computed from what the
-    file stores."""
-    table = parquet.read(columns=columns_to_read(columns, parquet.schema_arrow.names))
-    return with_derived_columns(table, columns)
-
-
 def _raw(table: pa.Table) -> tuple[np.ndarray, ...]:
-    table = with_derived_columns(table)
     return tuple(column_array(table, name) for name in RAW_COLUMNS)
 
 
 def table_features(table: pa.Table) -> np.ndarray:
-    """The spec's features (rows, T, 30) float32 of a table of trials (trial_schema columns)."""
+    """The spec's features (rows, T, 30) float32 of a table of trials in format 4's columns
+    (as a reader gives them, schemas.dataset_legacy's decoding done)."""
     return trial_features(*_raw(table))
 
 

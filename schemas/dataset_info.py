@@ -21,10 +21,11 @@ from morphid.schemas.dataset_format import (
     validate_dataset_id,
     validate_shard_name,
 )
+from morphid.schemas.dataset_legacy import LEGACY_FORMAT_VERSIONS
 from morphid.schemas.generation import GenerateSpec
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-READABLE_FORMAT_VERSIONS = (1, 2, 3, 4)
+READABLE_FORMAT_VERSIONS = (*LEGACY_FORMAT_VERSIONS, FORMAT_VERSION)
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
 
 

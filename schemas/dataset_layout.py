@@ -19,13 +19,15 @@ from __future__ import annotations
 import hashlib
 import os
 import posixpath
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
-from morphid.schemas.dataset_format import parquet_bytes, read_trials, validate_shard_name
+from morphid.schemas.dataset_format import parquet_bytes, validate_shard_name
 from morphid.schemas.dataset_info import DatasetInfo, ShardInfo
+from morphid.schemas.dataset_legacy import columns_to_read, with_derived_columns
 from morphid.schemas.files import write_atomic
 from pydantic import ValidationError
 
@@ -66,6 +68,13 @@ def file_sha256(filesystem: pafs.FileSystem, path: str) -> str:
         while chunk := stream.read(_HASH_CHUNK_BYTES):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+def read_trials(parquet: pq.ParquetFile, columns: Sequence[str] | None = None) -> pa.Table:
+    """A shard's trials (all columns or `columns`) in format 4's columns, whatever format
+    the file is of (schemas.dataset_legacy)."""
+    table = parquet.read(columns=columns_to_read(columns, parquet.schema_arrow.names))
+    return with_derived_columns(table, columns)
 
 
 @dataclass(frozen=True)

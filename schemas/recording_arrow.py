@@ -4,7 +4,7 @@ Its columns are the JSON recording's trial fields (`targets`, `base_position` (i
 goes without it), one of
 `base_orientation` or `base_euler`, `joint_positions`), each a fixed-size list of floats
 holding one trial's (rows, width) array flattened row by row: the layout of a dataset's
-trial columns as morphid reads them (schemas.dataset_format.read_trials), so a read
+trial columns as morphid reads them (schemas.dataset_layout.read_trials), so a read
 shard's recording columns can be sent as they are. Numbers travel
 as IEEE floats, so the server copies buffers instead of parsing ~5,000 decimal numbers
 per trial.

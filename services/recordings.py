@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-from morphid.schemas.dataset_format import RAW_COLUMNS, column_array, with_derived_columns
+from morphid.schemas.dataset_format import RAW_COLUMNS, column_array
+from morphid.schemas.dataset_legacy import with_derived_columns
 from morphid.trainer.dataset import Dataset
 
 OPTIONAL_COLUMN = "base_position"  # of RAW_COLUMNS: a robot without a tracking camera records none

@@ -12,15 +12,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
-from morphid.schemas.dataset_format import (
-    column_array,
-    columns_to_read,
-    derived_to_compute,
-    table_inputs,
-    with_derived_columns,
-)
+from morphid.schemas.dataset_format import column_array, table_inputs
 from morphid.schemas.dataset_info import DatasetInfo
 from morphid.schemas.dataset_layout import DatasetLayout
+from morphid.schemas.dataset_legacy import columns_to_read, derived_to_compute, with_derived_columns
 from morphid.schemas.sensed_trials import sensed_trials
 from morphid.schemas.world import SensorModel
 
