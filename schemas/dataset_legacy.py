@@ -39,8 +39,8 @@ _READ_ORDER = {name: k for k, name in enumerate(trial_schema().names)}  # of a w
 
 def derived_to_compute(columns: Sequence[str] | None, stored: Sequence[str]) -> list[str]:
     """The derived columns a read of `columns` (None: all) from a file that stores `stored`
-    must compute: those asked for that the file lacks. None (format 4 and 1, or only
-    columns the file stores) means with_derived_columns has nothing to do."""
+    must compute: those asked for that the file lacks. Empty (a file of format 4 or 1,
+    or a read of columns the file stores): with_derived_columns has nothing to do."""
     return [d for d in DERIVED_COLUMNS if d not in stored and (columns is None or d in columns)]
 
 

@@ -122,9 +122,9 @@ class Dataset:
 
 
 def model_arrays(table: pa.Table, sensors: SensorModel | None = None, seed: int = 0) -> dict[str, Any]:
-    """The model's view of a table of trials (MODEL_COLUMNS at least), as in `arrays()`;
-    with `sensors`, their artefacts are drawn from the dataset's `seed` before the
-    features are computed (schemas.sensed_trials)."""
+    """The model's view of a table of trials (MODEL_COLUMNS at least, in format 4's columns
+    as every reader gives them), as in `arrays()`; with `sensors`, their artefacts are
+    drawn from the dataset's `seed` before the features are computed (schemas.sensed_trials)."""
     if sensors is not None:
         table = sensed_trials(table, sensors, seed)
     leg_class = column_array(table, "leg_class")[:, None]
