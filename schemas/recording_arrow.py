@@ -4,7 +4,7 @@ Its columns are the JSON recording's trial fields (`targets`, `base_position` (i
 goes without it), one of
 `base_orientation` or `base_euler`, `joint_positions`), each a fixed-size list of floats
 holding one trial's (rows, width) array flattened row by row: the layout of a dataset's
-trial columns as morphid reads them (schemas.dataset_format.read_trials), so a read
+trial columns as morphid reads them (schemas.dataset_layout.read_trials), so a read
 shard's recording columns can be sent as they are. Numbers travel
 as IEEE floats, so the server copies buffers instead of parsing ~5,000 decimal numbers
 per trial.
@@ -24,8 +24,8 @@ import numpy as np
 import pyarrow as pa
 from morphid.schemas.constants import NUM_JOINTS
 from morphid.schemas.dataset_format import SHAPE_KEY
-from morphid.schemas.features import EULER_DIM, POSITION_DIM, QUATERNION_DIM
 from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST
+from morphid.schemas.rotations import EULER_DIM, POSITION_DIM, QUATERNION_DIM
 
 ARROW_STREAM = "application/vnd.apache.arrow.stream"
 ORIENTATIONS = {"base_orientation": QUATERNION_DIM, "base_euler": EULER_DIM}  # one of them per body

@@ -12,15 +12,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
-from morphid.schemas.dataset_format import (
-    DatasetInfo,
-    column_array,
-    columns_to_read,
-    derived_to_compute,
-    table_inputs,
-    with_derived_columns,
-)
+from morphid.schemas.dataset_format import column_array, table_inputs
+from morphid.schemas.dataset_info import DatasetInfo
 from morphid.schemas.dataset_layout import DatasetLayout
+from morphid.schemas.dataset_legacy import columns_to_read, derived_to_compute, with_derived_columns
 from morphid.schemas.sensed_trials import sensed_trials
 from morphid.schemas.world import SensorModel
 
@@ -127,9 +122,9 @@ class Dataset:
 
 
 def model_arrays(table: pa.Table, sensors: SensorModel | None = None, seed: int = 0) -> dict[str, Any]:
-    """The model's view of a table of trials (MODEL_COLUMNS at least), as in `arrays()`;
-    with `sensors`, their artefacts are drawn from the dataset's `seed` before the
-    features are computed (schemas.sensed_trials)."""
+    """The model's view of a table of trials (MODEL_COLUMNS at least, in format 4's columns
+    as every reader gives them), as in `arrays()`; with `sensors`, their artefacts are
+    drawn from the dataset's `seed` before the features are computed (schemas.sensed_trials)."""
     if sensors is not None:
         table = sensed_trials(table, sensors, seed)
     leg_class = column_array(table, "leg_class")[:, None]

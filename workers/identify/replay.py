@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.constants import PHYSICS_STEPS_PER_SUBSTEP, TARGET_SCALE_RAD
-from morphid.schemas.features import euler_from_quaternion, wrap_angle
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.noise import NoiseModel
+from morphid.schemas.rotations import euler_from_quaternion, wrap_angle
 from morphid.workers.gait import rest_from_targets
 from morphid.workers.identify.camera_search import ranked_codes
 from morphid.workers.identify.prior import Prior
