@@ -74,6 +74,20 @@ class Identification:
         return self.search.legs[0][:REPORTED_PER_LEG], self.search.legs[1][:REPORTED_PER_LEG]
 
     @property
+    def replay_error(self) -> float | None:
+        """The answer's replay error in noise units; None where nothing was replayed."""
+        return None if self.replay is None else self.replay.error
+
+    @property
+    def threshold(self) -> float | None:
+        """The replay error the replay evidence certifies at or below."""
+        return None if self.replay is None else self.replay.threshold
+
+    @property
+    def replays(self) -> int:
+        return 0 if self.replay is None else self.replay.count
+
+    @property
     def seconds(self) -> float:
         return self.kinematic_s + self.replay_s
 
@@ -89,9 +103,9 @@ class Identification:
             support_rms=self.consistency.support_rms,
             below_fraction=self.consistency.below_fraction,
             tilt_nats=self.consistency.tilt_nats,
-            replay_error=None if self.replay is None else self.replay.error,
-            threshold=None if self.replay is None else self.replay.threshold,
-            replays=0 if self.replay is None else self.replay.count,
+            replay_error=self.replay_error,
+            threshold=self.threshold,
+            replays=self.replays,
             legs=[
                 [LegCandidateOut(face=c.leg.face, c1=c.leg.c1, c2=c.leg.c2, c3=c.leg.c3, score=c.score) for c in leg]
                 for leg in self.legs
