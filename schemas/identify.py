@@ -107,6 +107,19 @@ class LegCandidateOut(BaseModel):
     score: float = Field(description="negative log-likelihood of the kinematic stage; lower is better")
 
 
+class StreamReportOut(BaseModel):
+    """A timed recording's stream, as logged and as used (schemas.streams.StreamReport)."""
+
+    name: str
+    samples: int
+    rate_hz: float
+    jitter_ms: float = Field(description="the spacings' standard deviation, gaps left out")
+    gaps_bridged: int = Field(description="gaps bridged by interpolation (at most 0.25 s each)")
+    longest_gap_s: float = Field(description="the longest spacing within the span used")
+    first_s: float
+    last_s: float
+
+
 class IdentifyResponse(BaseModel):
     code: str
     certified: bool = Field(
@@ -155,5 +168,8 @@ class IdentifyResponse(BaseModel):
         None,
         description="without a base position and with a declared IMU tilt: the tilt fitted about the body's x and "
         "y, then (with a declared drift) its change over the trial, rad",
+    )
+    streams: list[list[StreamReportOut]] | None = Field(
+        None, description="a timed recording: each trial's streams, their rates, jitter and gaps"
     )
     model: str | None = None

@@ -46,15 +46,16 @@ class BodyLimit:
     chunked body would surface as its 400 "error parsing the body". What is held is at
     most the limit, once per request."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
-        self.app, self.max_bytes = app, max_bytes
+    def __init__(self, app: ASGIApp, max_bytes: int, by_path: dict[str, int] | None = None) -> None:
+        self.app, self.max_bytes, self.by_path = app, max_bytes, by_path or {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        limit = self.by_path.get(scope.get("path", ""), self.max_bytes)
         declared = dict(scope.get("headers", [])).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
-            return await self._too_large(send)
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            return await self._too_large(send, limit)
         chunks, seen, more = [], 0, True
         while more:
             message = await receive()
@@ -62,8 +63,8 @@ class BodyLimit:
                 return
             chunks.append(message.get("body", b""))
             seen += len(chunks[-1])
-            if seen > self.max_bytes:
-                return await self._too_large(send)
+            if seen > limit:
+                return await self._too_large(send, limit)
             more = message.get("more_body", False)
         replayed = False
 
@@ -76,9 +77,9 @@ class BodyLimit:
 
         await self.app(scope, replay, send)
 
-    async def _too_large(self, send: Send) -> None:
+    async def _too_large(self, send: Send, limit: int) -> None:
         response = JSONResponse(
-            {"detail": f"request body is over this server's limit of {self.max_bytes} bytes"}, status_code=413
+            {"detail": f"request body is over this server's limit of {limit} bytes"}, status_code=413
         )
         await response({"type": "http"}, _empty_receive, send)
 
@@ -196,6 +197,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(Busy, _busy)
-    app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    app.add_middleware(
+        BodyLimit,
+        max_bytes=settings.max_request_bytes,
+        by_path={"/v1/identify": settings.max_identify_request_bytes},
+    )
     app.add_middleware(RequestMetrics)
     return app

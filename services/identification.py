@@ -12,7 +12,8 @@ import numpy as np
 from morphid.schemas.constants import NUM_JOINTS
 from morphid.schemas.predict import RecordingIn
 from morphid.schemas.rotations import EULER_DIM, POSITION_DIM, QUATERNION_DIM, quaternion_from_euler
-from morphid.services.prediction import RecordingError, recording_array, recording_features, trials_features
+from morphid.schemas.streams import StreamReport
+from morphid.services.prediction import RecordingError, recording_features, trial_arrays, trials_features
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
 from morphid.workers.identify import Prior, Trial
@@ -28,15 +29,23 @@ def _rows(name: str, array: np.ndarray, rows: int, columns: int) -> np.ndarray:
 
 def _trial(name: str, fields: Mapping[str, np.ndarray]) -> Trial:
     """One trial of 2-d arrays by field name, checked; Euler orientations become quaternions.
-    Without base_position it has none (an IMU and encoders): identify goes without it."""
+    Without base_position it has none (an IMU and encoders): identify goes without it.
+    Without targets (a timed recording of a robot that logged no commands) they are NaN:
+    the geometry reads none, a replay refuses them."""
     turn = "base_euler" if "base_euler" in fields else "base_orientation"  # the orientation, either way
-    missing = [n for n in ("targets", turn, "joint_positions") if n not in fields]
+    missing = [n for n in (turn, "joint_positions") if n not in fields]
     if missing:
         raise RecordingError(f"{name} lacks {', '.join(missing)}")
-    targets = fields["targets"]
-    if targets.ndim != 2 or targets.shape[0] < 1 or targets.shape[1] != NUM_JOINTS:
-        raise RecordingError(f"{name}.targets must have shape (T >= 1, {NUM_JOINTS}), got {targets.shape}")
-    targets = _rows(f"{name}.targets", targets, *targets.shape)
+    joints = fields["joint_positions"]
+    if "targets" in fields:
+        targets = fields["targets"]
+        if targets.ndim != 2 or targets.shape[0] < 1 or targets.shape[1] != NUM_JOINTS:
+            raise RecordingError(f"{name}.targets must have shape (T >= 1, {NUM_JOINTS}), got {targets.shape}")
+        targets = _rows(f"{name}.targets", targets, *targets.shape)
+    elif joints.ndim == 2 and len(joints) >= 2:
+        targets = np.full((len(joints) - 1, NUM_JOINTS), np.nan)
+    else:
+        raise RecordingError(f"{name}.joint_positions must have shape (T + 1 >= 2, {NUM_JOINTS}), got {joints.shape}")
     rows = len(targets) + 1
     position = fields.get("base_position")
     if position is not None:
@@ -47,19 +56,20 @@ def _trial(name: str, fields: Mapping[str, np.ndarray]) -> Trial:
             raise RecordingError(f"{name}.base_orientation contains a zero-length quaternion")
     else:
         orientation = quaternion_from_euler(_rows(f"{name}.base_euler", fields[turn], rows, EULER_DIM))
-    return Trial(
-        targets, position, orientation, _rows(f"{name}.joint_positions", fields["joint_positions"], rows, NUM_JOINTS)
-    )
+    return Trial(targets, position, orientation, _rows(f"{name}.joint_positions", joints, rows, NUM_JOINTS))
 
 
-def recording_trials(recording: RecordingIn) -> list[Trial]:
-    """A JSON body's trials as arrays, checked."""
+def recording_trials(recording: RecordingIn) -> tuple[list[Trial], list[list[StreamReport]] | None]:
+    """A JSON body's trials as arrays on the sub-step clock, checked, and for a timed
+    recording each trial's stream reports (None for one without times)."""
     if recording.trials is None:
         raise RecordingError("identify needs raw trials (base pose and joints), not feature windows")
-    return [
-        _trial(f"trials[{i}]", {n: recording_array(f"trials[{i}].{n}", v, 2) for n, v in trial if v is not None})
-        for i, trial in enumerate(recording.trials)
-    ]
+    trials, reports = [], []
+    for i, trial in enumerate(recording.trials):
+        arrays, streams = trial_arrays(f"trials[{i}]", trial)
+        trials.append(_trial(f"trials[{i}]", arrays))
+        reports.append(streams)
+    return trials, None if all(r is None for r in reports) else [r or [] for r in reports]
 
 
 def arrays_trials(arrays: Mapping[str, np.ndarray]) -> list[Trial]:

@@ -22,14 +22,18 @@ from morphid.schemas.predict import (
     PredictRequest,
     PredictResponse,
     RecordingIn,
+    TrialIn,
     VerifyRequest,
     VerifyResponse,
 )
+from morphid.schemas.rotations import quaternion_from_euler
+from morphid.schemas.streams import Stream, StreamError, StreamReport, on_substep_clock
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
 
 CACHED_MODELS = 4
+RECORDED_FIELDS = ("targets", "base_position", "base_orientation", "base_euler", "joint_positions")  # a trial's arrays
 
 
 class RecordingError(ValueError):
@@ -86,9 +90,8 @@ def recording_features(recording: RecordingIn, predictor: Predictor) -> np.ndarr
         return _model_inputs(widen_features(features), predictor)
     windows = []
     for i, trial in enumerate(recording.trials):
-        fields = {name: value for name, value in trial if value is not None}
         try:
-            windows.append(_trial_inputs({n: recording_array(f"trials[{i}].{n}", v, 2) for n, v in fields.items()}))
+            windows.append(_trial_inputs(trial_arrays(f"trials[{i}]", trial)[0]))
         except ValueError as e:
             raise RecordingError(f"trials[{i}]: {e}") from None
     if len({w.shape for w in windows}) > 1:
@@ -105,8 +108,37 @@ def trials_features(trials: Mapping[str, np.ndarray], predictor: Predictor) -> n
         raise RecordingError(str(e)) from None
 
 
+def trial_arrays(name: str, trial: TrialIn) -> tuple[dict[str, np.ndarray], list[StreamReport] | None]:
+    """A JSON trial's streams as arrays by field name, one row per sub-step: as they are,
+    or, for a timed trial, put onto the sub-step clock (schemas.streams) with each
+    stream's report. RecordingError names a field that is not an array of numbers."""
+    fields = {n: recording_array(f"{name}.{n}", v, 2) for n, v in trial if v is not None and n in RECORDED_FIELDS}
+    if not trial.timed:
+        return fields, None
+    if "base_euler" in fields:
+        fields["base_orientation"] = quaternion_from_euler(fields.pop("base_euler").astype(np.float64))
+    streams = {
+        n: Stream(_times(f"{name}.{n}_times_s", getattr(trial, f"{n}_times_s")), values) for n, values in fields.items()
+    }
+    try:
+        resampled = on_substep_clock(streams, trial.start_s)
+    except StreamError as e:
+        raise RecordingError(f"{name}.{e}") from None
+    return {n: a.astype(np.float32) for n, a in resampled.arrays.items()}, resampled.reports
+
+
+def _times(name: str, value: list[float]) -> np.ndarray:
+    """A stream's times in float64: a clock's seconds since its epoch need all 53 bits."""
+    times = np.asarray(value, dtype=np.float64)
+    if not np.isfinite(times).all():
+        raise RecordingError(f"{name} contains NaN or inf")
+    return times
+
+
 def _trial_inputs(arrays: Mapping[str, np.ndarray]) -> np.ndarray:
     """Model inputs of trials recorded with either orientation (a quaternion or Euler angles)."""
+    if "targets" not in arrays:
+        raise RecordingError("targets are missing: the classifier reads the commanded targets")
     if "base_position" not in arrays:
         raise RecordingError(
             "base_position is missing: the classifier reads the base's motion (identify takes a recording without it)"

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-from morphid.schemas.dataset_format import RAW_COLUMNS, column_array
+from morphid.schemas.dataset_format import RAW_COLUMNS, array_field, column_array, parquet_bytes
 from morphid.schemas.dataset_legacy import with_derived_columns
+from morphid.schemas.files import write_atomic
 from morphid.trainer.dataset import Dataset
 
 OPTIONAL_COLUMN = "base_position"  # of RAW_COLUMNS: a robot without a tracking camera records none
@@ -45,8 +47,9 @@ def robots_of_rows(table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
 
 def recording_json(trials: dict[str, np.ndarray]) -> dict[str, Any]:
     """The predict request body holding these trials (orientation as quaternions; no
-    base_position where they hold none)."""
-    names = [name for name in RAW_COLUMNS if name in trials]
+    base_position where they hold none, no targets where they are not finite: a robot's
+    log without commands)."""
+    names = [name for name in RAW_COLUMNS if name in trials and np.isfinite(trials[name]).all()]
     count = len(trials[names[0]])
     return {"trials": [{name: trials[name][k].tolist() for name in names} for k in range(count)]}
 
@@ -62,3 +65,20 @@ def recording_arrays(body: dict[str, Any]) -> dict[str, np.ndarray]:
         return {name: np.asarray([trial[name] for trial in trials], dtype=np.float32) for name in names}
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"the trials do not all hold the same fields {names} with arrays of the same shape") from None
+
+
+def write_trial_rows(path: Path, trials: dict[str, np.ndarray], code: str) -> None:
+    """Trials (K, rows, width) by field name as Parquet trial rows of one robot (a shard's
+    columns; `code` its code where known), written atomically; ValueError where the trials
+    hold no targets, which Parquet trial rows must."""
+    if "targets" not in trials or not np.isfinite(trials["targets"]).all():
+        raise ValueError("Parquet trial rows need the commanded targets, and the log holds none: write JSON")
+    count = len(trials["joint_positions"])
+    columns = {"code": pa.array([code] * count), "trial": pa.array(range(count), pa.int32())}
+    fields = [pa.field("code", pa.string()), pa.field("trial", pa.int32())]
+    for name in (n for n in RAW_COLUMNS if n in trials):
+        array = np.asarray(trials[name], np.float32)
+        fields.append(array_field(name, pa.float32(), array.shape[1:]))
+        columns[name] = pa.FixedSizeListArray.from_arrays(pa.array(array.reshape(-1)), type=fields[-1].type)
+    table = pa.Table.from_arrays(list(columns.values()), schema=pa.schema(fields))
+    write_atomic(path, parquet_bytes(table))

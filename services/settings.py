@@ -28,6 +28,12 @@ class Settings(BaseSettings):
     max_trials_per_robot: int = Field(100, ge=1)
     max_steps_per_trial: int = Field(100, ge=1)
     max_request_bytes: int = Field(1_000_000, ge=1024)
+    max_identify_request_bytes: int = Field(
+        32 * 2**20,
+        ge=1024,
+        description="POST /v1/identify's body limit: a robot's timed log is megabytes (a minute at 100 and 200 Hz "
+        "~5 MB of JSON, against ~100 kB on the sub-step clock)",
+    )
     max_shards_in_flight: int | None = Field(None, ge=1, description="default: the CPUs Ray has")
     max_shard_attempts: int = Field(3, ge=1)
     dispatch_interval_s: float = Field(0.5, gt=0)

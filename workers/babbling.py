@@ -8,6 +8,7 @@ paper's algorithm, the fall test is made after each gait cycle.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +36,11 @@ class RobotRecording:
 
 
 def babble_trial(
-    robot: SimRobot, posture: RestPosture, settings: BabblingSettings, rng: np.random.Generator
+    robot: SimRobot,
+    posture: RestPosture,
+    settings: BabblingSettings,
+    rng: np.random.Generator,
+    on_physics_step: Callable[[], None] | None = None,
 ) -> tuple[np.ndarray, ...] | None:
     """One trial from the settled rest posture, the arrays of a TrialRecord in its field
     order (gait parameters, rest targets, base position, base orientation, joint
@@ -64,6 +69,7 @@ def babble_trial(
             robot,
             targets[first : first + SUBSTEPS_PER_STEP],
             on_substep=lambda sub, first=first: record(first + sub + 1),
+            on_physics_step=on_physics_step,
         )
         if has_fallen(robot):
             return None

@@ -18,12 +18,18 @@ def has_fallen(robot: SimRobot) -> bool:
     return bool(np.any(np.abs(robot.base_pose().euler[:2]) > FALL_LIMIT_RAD))
 
 
-def walk_cycle(robot: SimRobot, cycle: np.ndarray, on_substep=None) -> None:
+def walk_cycle(robot: SimRobot, cycle: np.ndarray, on_substep=None, on_physics_step=None) -> None:
     """Command one gait cycle's targets (16, 12), 30 physics steps each (schemas.gait
-    computes them); on_substep(i) is called after each sub-step, e.g. to record the state."""
+    computes them); on_substep(i) is called after each sub-step, e.g. to record the state,
+    and on_physics_step() after each physics step (the same physics, stepped one by one)."""
     for sub, target in enumerate(cycle):
         robot.command(target)
-        robot.step(PHYSICS_STEPS_PER_SUBSTEP)
+        if on_physics_step is None:
+            robot.step(PHYSICS_STEPS_PER_SUBSTEP)
+        else:
+            for _ in range(PHYSICS_STEPS_PER_SUBSTEP):
+                robot.step(1)
+                on_physics_step()
         if on_substep is not None:
             on_substep(sub)
 

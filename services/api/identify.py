@@ -16,6 +16,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from morphid.schemas.identify import IdentifyRequest, IdentifyResponse, IdentifySettings
 from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow
+from morphid.schemas.streams import StreamReport
 from morphid.services.api.deps import errors, field_error, require_token
 from morphid.services.api.recording_body import JSON, PARQUET, json_body, media_type, openapi_body, parquet_table
 from morphid.services.identification import arrays_prior, arrays_trials, model_prior, recording_trials
@@ -25,9 +26,9 @@ from morphid.services.prediction import ModelCache, RecordingError
 from morphid.services.recordings import robots_of_rows
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelNotFoundError
-from morphid.workers.identify import Prior, Trial
+from morphid.workers.identify import Prior, Trial, check_trials
 from morphid.workers.tasks import identify_task
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 router = APIRouter(prefix="/v1", tags=["identify"])
 
@@ -39,6 +40,22 @@ class IdentifyOptions(BaseModel):
 
     model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
     version: int | None = Field(None, ge=1, description="of `model`; default: its latest")
+    settings: str | None = Field(
+        None,
+        description="how to identify, the JSON body's settings as one JSON object (noise, ground_height_m, "
+        'encoder_offset_std_rad, imu, ...; e.g. {"noise": {"position_std_m": 0.002}}); default: an exact recording',
+    )
+
+    def identify_settings(self) -> IdentifySettings:
+        """The settings the query declares; a 422 naming the setting that is wrong."""
+        if self.settings is None:
+            return IdentifySettings()
+        try:
+            return IdentifySettings.model_validate_json(self.settings)
+        except ValidationError as e:
+            first = e.errors(include_url=False)[0]
+            where = ".".join(str(part) for part in first["loc"])
+            raise field_error(f"settings.{where}".rstrip("."), first["msg"], where="query") from None
 
 
 def cache(request: Request) -> ModelCache:
@@ -58,6 +75,7 @@ class _Body:
     version: int | None
     trials: list[Trial]
     prior: Callable[[Predictor], Prior]
+    streams: list[list[StreamReport]] | None = None  # a timed recording's, per trial
 
 
 def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Body:
@@ -67,13 +85,14 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
         if query:
             raise field_error("", "a JSON body carries its options as fields, not query parameters", where="query")
         request = json_body(body, IdentifyRequest)
-        trials = recording_trials(request)
+        trials, streams = recording_trials(request)
         return _Body(
             request.settings(),
             request.model,
             request.version,
             trials,
             lambda predictor: model_prior(predictor, request),
+            streams,
         )
     if kind == ARROW_STREAM:
         arrays = trials_from_arrow(body, None)
@@ -84,7 +103,7 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
             raise ValueError(f"the Parquet rows hold {len(robots)} robots ({shown}); send one robot's rows")
         arrays = next(iter(robots.values()))
     return _Body(
-        IdentifySettings(),
+        options.identify_settings(),
         options.model,
         options.version,
         arrays_trials(arrays),
@@ -115,6 +134,7 @@ async def identify_robot(
     async with identifications.place() as place:
         try:
             body = await run_in_threadpool(_read, kind, await request.body(), options, bool(request.query_params))
+            check_trials(body.trials, body.settings)
             prior = None
             if body.model is not None:
                 _, predictor = await run_in_threadpool(models.get, body.model, body.version)
@@ -127,4 +147,4 @@ async def identify_robot(
             result = await asyncio.wrap_future(identify_task.remote(body.trials, body.settings, prior).future())
     PREDICTIONS.labels("identify", body.model or "").inc()
     PREDICT_SECONDS.labels("identify").observe(result.seconds)
-    return result.response(len(body.trials), body.model)
+    return result.response(len(body.trials), body.model, body.streams)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_MAX_TIME_OFFSET_S, DEFAULT_REPLAY_SUBSTEPS
 from morphid.services.cli.errors import UsageError, validation_message
+from morphid.services.cli.logs import log_request
 from morphid.services.cli.predict import recording_requests
 
 
@@ -61,30 +62,34 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from morphid.services.prediction import ModelCache, RecordingError
     from morphid.services.settings import Settings
     from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
-    from morphid.workers.identify import identify
+    from morphid.workers.identify import check_trials, identify
     from morphid.workers.sim import PhysicsSession
     from pydantic import ValidationError
 
     try:
-        robots = recording_requests(args.recording)
+        robots = (
+            [(None, log_request(args.recording, args.streams))] if args.streams else recording_requests(args.recording)
+        )
         requests = [(true_code, _request(body, args)) for true_code, body in robots]
         predictor = None
         if args.model:
             name, _, version = args.model.partition(":")
             cache = ModelCache(ModelRegistry((args.home or Settings().home) / "models"))
             _, predictor = cache.get(name, int(version) if version else None)
-        work = [(true_code, request, recording_trials(request)) for true_code, request in requests]
-        priors = [model_prior(predictor, request) if predictor else None for _, request, _ in work]
+        work = [(true_code, request, *recording_trials(request)) for true_code, request in requests]
+        for _, request, trials, _ in work:
+            check_trials(trials, request.settings())
+        priors = [model_prior(predictor, request) if predictor else None for _, request, _, _ in work]
     except (ModelNotFoundError, RecordingError, ValueError) as e:
         message = validation_message(e) if isinstance(e, ValidationError) else str(e).strip("'\"")
         raise UsageError(message) from None
     with PhysicsSession() as session:
-        for (true_code, request, trials), prior in progress_bar(
+        for (true_code, request, trials, streams), prior in progress_bar(
             len(work), "robots", "identify", zip(work, priors), disable=len(work) < 2
         ):
             out = (
                 identify(session, trials, request.settings(), prior)
-                .response(len(trials), args.model)
+                .response(len(trials), args.model, streams)
                 .model_dump(exclude_none=True)
             )
             if true_code is not None:
@@ -98,8 +103,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         "identify", help="the exact configuration from a recording, no trained model (JSON or Parquet)"
     )
     p.add_argument(
-        "recording", type=Path, help="a predict request body (.json) or Parquet trial rows with a code column"
+        "recording",
+        type=Path,
+        help="a predict request body (.json), Parquet trial rows with a code column, or with --streams a robot's "
+        "log (a ROS 1 or ROS 2 bag, or a folder of CSV files)",
     )
+    p.add_argument("--streams", type=Path, help="the stream map (YAML) of a log: topics, joint names, mounts")
     p.add_argument(
         "--position-noise-m", type=float, default=0.0, help="std of the recorded base position, m (default 0)"
     )

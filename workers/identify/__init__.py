@@ -7,8 +7,8 @@ and what each owns are mapped in docs/architecture.md.
 """
 
 from morphid.workers.identify.answer import Identification, results_schema
-from morphid.workers.identify.pipeline import identify
+from morphid.workers.identify.pipeline import check_trials, identify
 from morphid.workers.identify.prior import Prior
 from morphid.workers.identify.recording import Trial
 
-__all__ = ["Identification", "Prior", "Trial", "identify", "results_schema"]
+__all__ = ["Identification", "Prior", "Trial", "check_trials", "identify", "results_schema"]

@@ -10,20 +10,21 @@ from __future__ import annotations
 import json
 import types
 import typing
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any
 
 import pyarrow as pa
-from morphid.schemas.identify import Evidence, IdentifyResponse, LegCandidateOut, Stopped
+from morphid.schemas.identify import Evidence, IdentifyResponse, LegCandidateOut, Stopped, StreamReportOut
 from morphid.schemas.morphology import RobotCode
+from morphid.schemas.streams import StreamReport
 from morphid.workers.identify.certificate import Consistency, Verdict
 from morphid.workers.identify.replay import ReplayEvidence
 from morphid.workers.identify.search_result import REPORTED_PER_LEG, LegCandidate, SearchResult
 
 RESULTS_KEYS = ("robot_index", "code", "identified_code", "correct")  # a results row's first columns
 _RESULTS_RENAMED = {"code": "identified_code", "legs": "legs_top5"}  # response field -> results column
-_RESULTS_LEFT_OUT = ("model",)  # the job's summary names it once
+_RESULTS_LEFT_OUT = ("model", "streams")  # the job's summary names the model; a dataset's trials have no times
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,10 @@ class Identification:
     def seconds(self) -> float:
         return self.kinematic_s + self.replay_s
 
-    def response(self, trials: int, model: str | None = None) -> IdentifyResponse:
+    def response(
+        self, trials: int, model: str | None = None, streams: list[list[StreamReport]] | None = None
+    ) -> IdentifyResponse:
+        """The API's answer; `streams`, a timed recording's stream reports, per trial."""
         return IdentifyResponse(
             code=str(self.code),
             certified=self.certified,
@@ -115,6 +119,7 @@ class Identification:
             kinematic_s=self.kinematic_s,
             replay_s=self.replay_s,
             imu_tilt_rad=None if self.imu_tilt_rad is None else list(self.imu_tilt_rad),
+            streams=None if streams is None else [[StreamReportOut(**asdict(r)) for r in trial] for trial in streams],
             model=model,
         )
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from morphid.schemas.identify import IdentifySettings
 from morphid.workers.identify import camera_search, imu_search
 from morphid.workers.identify.answer import Identification
@@ -47,14 +48,21 @@ def identify(
     certified; from orientation and joints alone where the trials hold no base position
     or the settings say to ignore it (a prior then orders nothing: it reorders the
     camera path's combined codes)."""
-    if not trials:
-        raise ValueError("identify needs at least one trial")
+    check_trials(trials, settings)
     noise = HeightNoise.of(settings)
     start = time.process_time()
     if settings.ignore_base_position or any(t.base_position is None for t in trials):
         return _without_position(imu_search.search(trials, settings, noise), settings, noise, start)
     result = camera_search.search(trials, settings, noise, prior)
     return _with_position(session, trials, result, settings, noise, prior, start)
+
+
+def check_trials(trials: list[Trial], settings: IdentifySettings) -> None:
+    """ValueError naming what the trials lack for these settings, before any work."""
+    if not trials:
+        raise ValueError("identify needs at least one trial")
+    if settings.dynamics == "simulator" and not all(np.isfinite(t.targets).all() for t in trials):
+        raise ValueError("dynamics 'simulator' replays the commanded targets, and the recording holds none")
 
 
 def _with_position(
