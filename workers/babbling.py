@@ -35,6 +35,18 @@ class RobotRecording:
         return not self.trials
 
 
+def trial_plan(
+    rest_normalised: np.ndarray, settings: BabblingSettings, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One trial's gait parameters (steps, 10), its rest posture (12,) and its commanded
+    targets (T, 12), normalised: what the motors are told, drawn from `rng`. The first two
+    are rounded to float32, what a shard stores, before the targets are computed from them
+    (schemas.gait), so the targets follow from the two bit for bit."""
+    parameters = draw_gait_parameters(rng, settings.gait_ranges, settings.steps).astype(np.float32)
+    rest = np.asarray(rest_normalised).astype(np.float32)
+    return parameters, rest, trial_targets(rest, parameters)
+
+
 def babble_trial(
     robot: SimRobot,
     posture: RestPosture,
@@ -54,9 +66,7 @@ def babble_trial(
     T = settings.substeps
     positions, orientations = np.empty((T + 1, 3), np.float32), np.empty((T + 1, 4), np.float32)
     joints = np.empty((T + 1, NUM_JOINTS), np.float32)
-    parameters = draw_gait_parameters(rng, settings.gait_ranges, settings.steps).astype(np.float32)
-    rest = posture.normalised.astype(np.float32)
-    targets = trial_targets(rest, parameters)
+    parameters, rest, targets = trial_plan(posture.normalised, settings, rng)
 
     def record(row: int) -> None:
         pose = robot.base_pose()

@@ -10,10 +10,10 @@ import sys
 from collections.abc import Callable, Sequence
 
 from morphid.schemas.version import __version__
-from morphid.services.cli import demo, generate, identify, jobs, logs, predict, robot, train
+from morphid.services.cli import babble, demo, generate, identify, jobs, logs, predict, robot, train
 from morphid.services.cli.errors import UsageError
 
-COMMAND_GROUPS = (robot, generate, jobs, train, predict, identify, logs, demo)
+COMMAND_GROUPS = (robot, babble, generate, jobs, train, predict, identify, logs, demo)
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

@@ -11,7 +11,7 @@ from morphid.schemas.morphology import InvalidCodeError, RobotCode
 from morphid.services.cli.errors import UsageError
 
 
-def _code(text: str) -> RobotCode:
+def parse_code(text: str) -> RobotCode:
     try:
         return RobotCode.parse(text)
     except InvalidCodeError as e:
@@ -38,11 +38,11 @@ def _posture_json(result) -> dict:
 def cmd_robot_urdf(args: argparse.Namespace) -> int:
     from morphid.workers.urdf import write_urdf
 
-    print(write_urdf(_code(args.code), args.out))
+    print(write_urdf(parse_code(args.code), args.out))
     return 0
 
 
-def _check(code: RobotCode, seed: int):
+def posture_check(code: RobotCode, seed: int):
     from morphid.schemas.seeding import Purpose, rng_for
     from morphid.workers.posture import find_rest_posture
     from morphid.workers.sim import PhysicsSession
@@ -52,8 +52,8 @@ def _check(code: RobotCode, seed: int):
 
 
 def cmd_robot_check(args: argparse.Namespace) -> int:
-    code = _code(args.code)
-    session, result = _check(code, args.seed)
+    code = parse_code(args.code)
+    session, result = posture_check(code, args.seed)
     session.close()
     print(json.dumps(_posture_json(result), indent=2))
     return 0 if result.accepted else 1
@@ -83,8 +83,8 @@ def cmd_robot_sample(args: argparse.Namespace) -> int:
 def cmd_robot_render(args: argparse.Namespace) -> int:
     from morphid.workers.render import render, save_png
 
-    code = _code(args.code)
-    session, result = _check(code, args.seed)
+    code = parse_code(args.code)
+    session, result = posture_check(code, args.seed)
     if not result.accepted:
         print(f"{code}: rejected by the validity filter ({result.reason}); nothing rendered", file=sys.stderr)
         session.close()
