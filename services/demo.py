@@ -23,12 +23,11 @@ from morphid.schemas.world import Dynamics, SensorModel
 from morphid.services.app import create_app
 from morphid.services.client import Client
 from morphid.services.console import progress_bar, wait_with_bar
-from morphid.services.recordings import recording_json, robot_trials
+from morphid.services.recordings import recording_json, robot_trials, stored_postures
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.registry import ModelRegistry
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.posture import RestPosture
 from morphid.workers.sim import PhysicsSession
 
 SHOWN_ROBOTS = 8
@@ -158,14 +157,6 @@ def _compare_held_out(client: Client, dataset: Dataset, model: str, codes: list[
     print(TABLE_LEGEND)
 
 
-def _rest_posture(dataset: Dataset, code: str) -> RestPosture:
-    robots = dataset.robots()
-    row = robots.slice(robots.column("code").to_pylist().index(code), 1).to_pylist()[0]
-    return RestPosture(
-        tuple(row["rest_posture"]), tuple(row["rest_base_position"]), tuple(row["rest_base_orientation"])
-    )
-
-
 def _changed_world(client: Client, dataset: Dataset, code: str, seed: int) -> None:
     """One held-out robot babbled in the simulator's world and in a user's (WORLDS), each
     identified as a user with a tracking camera would ask: its noise given, nothing else."""
@@ -176,7 +167,7 @@ def _changed_world(client: Client, dataset: Dataset, code: str, seed: int) -> No
             recording = babble_in_world(
                 session,
                 RobotCode.parse(code),
-                _rest_posture(dataset, code),
+                stored_postures(dataset)[code],
                 BabblingSettings(trials=1),
                 seed,
                 (0, 0),

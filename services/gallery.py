@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-from morphid.schemas.dataset_format import column_array
 from morphid.schemas.morphology import RobotCode
+from morphid.services.recordings import stored_postures
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import Evaluation
-from morphid.workers.posture import RestPosture
 from morphid.workers.render import render
 from morphid.workers.sim import PhysicsSession
 
@@ -35,7 +34,7 @@ def render_gallery(
     if not codes or count < 1:
         return None
     chosen = sorted(np.random.default_rng(seed).choice(sorted(set(codes)), min(count, len(set(codes))), replace=False))
-    postures = _rest_postures(dataset)
+    postures = stored_postures(dataset)
     width, height = TILE_PX
     with tempfile.TemporaryDirectory(prefix="morphid-gallery-") as urdf_dir, PhysicsSession(urdf_dir) as session:
         images = [render(session.load(RobotCode.parse(code)), postures[code], width, height) for code in chosen]
@@ -64,15 +63,3 @@ def gallery_hook(dataset: Dataset, count: int | None = None) -> Callable[[Evalua
         return {"gallery": path.name} if path is not None else {}
 
     return add
-
-
-def _rest_postures(dataset: Dataset) -> dict[str, RestPosture]:
-    """code -> the settled rest posture from meta/robots.parquet."""
-    table = dataset.robots()
-    angles = column_array(table, "rest_posture")
-    positions = column_array(table, "rest_base_position")
-    orientations = column_array(table, "rest_base_orientation")
-    return {
-        code: RestPosture(tuple(map(float, a)), tuple(map(float, p)), tuple(map(float, q)))  # type: ignore[arg-type]
-        for code, a, p, q in zip(table.column("code").to_pylist(), angles, positions, orientations)
-    }

@@ -12,6 +12,7 @@ from morphid.schemas.dataset_format import RAW_COLUMNS, array_field, column_arra
 from morphid.schemas.dataset_legacy import with_derived_columns
 from morphid.schemas.files import write_atomic
 from morphid.trainer.dataset import Dataset
+from morphid.workers.posture import RestPosture
 
 OPTIONAL_COLUMN = "base_position"  # of RAW_COLUMNS: a robot without a tracking camera records none
 
@@ -82,3 +83,17 @@ def write_trial_rows(path: Path, trials: dict[str, np.ndarray], code: str) -> No
         columns[name] = pa.FixedSizeListArray.from_arrays(pa.array(array.reshape(-1)), type=fields[-1].type)
     table = pa.Table.from_arrays(list(columns.values()), schema=pa.schema(fields))
     write_atomic(path, parquet_bytes(table))
+
+
+def stored_postures(dataset: Dataset) -> dict[str, RestPosture]:
+    """code -> the settled rest posture meta/robots.parquet stores: the posture the robot
+    was filtered and babbled in, which a new posture search (its own random stream) need
+    not find again."""
+    table = dataset.robots()
+    angles, positions, orientations = (
+        column_array(table, name) for name in ("rest_posture", "rest_base_position", "rest_base_orientation")
+    )
+    return {
+        code: RestPosture(tuple(map(float, a)), tuple(map(float, p)), tuple(map(float, q)))  # type: ignore[arg-type]
+        for code, a, p, q in zip(table.column("code").to_pylist(), angles, positions, orientations)
+    }

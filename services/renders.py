@@ -12,6 +12,7 @@ import asyncio
 from cachetools import LRUCache
 from morphid.schemas.morphology import RobotCode
 from morphid.services.limits import Place, WorkLimit
+from morphid.workers.posture import RestPosture
 from morphid.workers.tasks import render_task
 
 ENTRY_OVERHEAD_BYTES = 1024  # what an entry costs besides its PNG (key, objects): bounds the count too
@@ -26,20 +27,22 @@ class Renders:
         )
         self._running: dict[str, asyncio.Task] = {}  # one render per code, however many ask
 
-    async def png(self, code: RobotCode) -> bytes | None:
-        """The PNG of the robot standing; None when it does not stand. A render belongs to no
-        request: one that disconnects neither cancels it nor frees its slot early."""
-        key = str(code)
+    async def png(self, code: RobotCode, stored: tuple[str, RestPosture] | None = None) -> bytes | None:
+        """The PNG of the robot standing; None when it does not stand. `stored`: a dataset's
+        id and the posture it stores for the robot, rendered as it is. A render belongs to
+        no request: one that disconnects neither cancels it nor frees its slot early."""
+        key = str(code) if stored is None else f"{stored[0]}/{code}"
         if key in self._cache:
             return self._cache[key]
         if key not in self._running:
-            self._running[key] = asyncio.ensure_future(self._render(key, code, self.limit.place()))
+            posture = None if stored is None else stored[1]
+            self._running[key] = asyncio.ensure_future(self._render(key, code, posture, self.limit.place()))
         return await asyncio.shield(self._running[key])
 
-    async def _render(self, key: str, code: RobotCode, place: Place) -> bytes | None:
+    async def _render(self, key: str, code: RobotCode, posture: RestPosture | None, place: Place) -> bytes | None:
         try:
             async with place, place.turn():
-                png = await asyncio.wrap_future(render_task.remote(code).future())
+                png = await asyncio.wrap_future(render_task.remote(code, posture).future())
         finally:
             del self._running[key]
         if self._cache.getsizeof(png) <= self._cache.maxsize:  # a picture over the whole budget is not kept

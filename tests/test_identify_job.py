@@ -6,6 +6,7 @@ import subprocess
 import httpx
 import pyarrow.parquet as pq
 import pytest
+from morphid.schemas.morphology import RobotCode
 from morphid.services.client import Client
 from morphid.trainer.dataset import Dataset
 
@@ -121,3 +122,21 @@ def test_a_classifier_becomes_a_prior_the_identifier_accepts(server, dataset_id)
     trials = [Trial(*(arrays[name][0] for name in RAW_COLUMNS))]
     result = identify(PhysicsSession(), trials, prior=prior)
     assert str(result.code) == table.column("code")[0].as_py() and result.certified
+
+
+def test_a_datasets_robot_renders_in_the_posture_the_dataset_stores(server, dataset_id):
+    """Not a new posture search (its own random stream may find none, or another): the
+    rest posture the robot was filtered and babbled in, as meta/robots.parquet stores it."""
+    from morphid.services.recordings import stored_postures
+    from morphid.workers.render import standing_png
+    from morphid.workers.sim import PhysicsSession
+
+    dataset = Dataset.open(server.home / "datasets" / dataset_id)
+    code, posture = next(iter(stored_postures(dataset).items()))
+    answer = httpx.get(f"{server.url}/v1/datasets/{dataset_id}/robots/{code}/image.png", timeout=120)
+    assert answer.status_code == 200 and answer.headers["content-type"] == "image/png"
+    with PhysicsSession() as session:
+        assert answer.content == standing_png(session, RobotCode.parse(code), posture)
+    other = "10_9_3_11_6_0_1_0_9_0_11_0_14_3_9_1"
+    missing = httpx.get(f"{server.url}/v1/datasets/{dataset_id}/robots/{other}/image.png", timeout=120)
+    assert missing.status_code == 404 and "is not a robot of dataset" in missing.text

@@ -38,14 +38,17 @@ def render(robot: SimRobot, posture: RestPosture, width: int = WIDTH_PX, height:
     return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
 
 
-def standing_png(session: PhysicsSession, code: RobotCode) -> bytes | None:
-    """The robot standing in its rest posture, as PNG bytes; None when it does not stand
-    (the validity filter rejects it). Costs a posture search: seconds of CPU."""
-    result = find_rest_posture(session, code, rng_for(0, Purpose.SAMPLING, 0, 0))
-    if not result.accepted:
-        return None
+def standing_png(session: PhysicsSession, code: RobotCode, posture: RestPosture | None = None) -> bytes | None:
+    """The robot standing in its rest posture, as PNG bytes: the one given (a dataset's
+    stored posture), or one a posture search finds (seconds of CPU; the one `morphid
+    robot check` finds); None when it does not stand (the validity filter rejects it)."""
+    if posture is None:
+        result = find_rest_posture(session, code, rng_for(0, Purpose.SAMPLING, 0, 0))
+        if not result.accepted:
+            return None
+        posture = result.posture
     out = io.BytesIO()
-    Image.fromarray(render(session.load(code), result.posture)).save(out, format="PNG")
+    Image.fromarray(render(session.load(code), posture)).save(out, format="PNG")
     return out.getvalue()
 
 

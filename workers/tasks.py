@@ -26,7 +26,7 @@ from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import DynamicsRanges, robot_dynamics
 from morphid.workers.babbling import babble_robot
 from morphid.workers.identify import Identification, Prior, Trial, identify
-from morphid.workers.posture import FilterResult
+from morphid.workers.posture import FilterResult, RestPosture
 from morphid.workers.render import standing_png
 from morphid.workers.sampling import accepted_draws, take_accepted
 from morphid.workers.shard_writer import write_shard
@@ -136,8 +136,8 @@ def identify_trials(trials: list[Trial], settings: IdentifySettings, prior: Prio
 identify_task = ray.remote(num_cpus=0, max_retries=TASK_RETRIES)(identify_trials)
 
 
-def render_standing(code: RobotCode) -> bytes | None:
-    return standing_png(worker_session(), code)
+def render_standing(code: RobotCode, posture: RestPosture | None = None) -> bytes | None:
+    return standing_png(worker_session(), code, posture)
 
 
 # Interactive like identify, and bounded by the API (services/renders), not by CPU slots.

@@ -5,14 +5,16 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Response, status
+from fastapi.concurrency import run_in_threadpool
 from morphid.schemas.dataset_format import DatasetId
 from morphid.schemas.dataset_info import DatasetInfo
 from morphid.schemas.dataset_layout import NotADatasetError
 from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST, RecordingIn
 from morphid.services.api.deps import errors, settings
-from morphid.services.api.robots import Code
-from morphid.services.recordings import recording_json, robot_trials
+from morphid.services.api.robots import Code, renders
+from morphid.services.recordings import recording_json, robot_trials, stored_postures
+from morphid.services.renders import Renders
 from morphid.services.settings import Settings
 from morphid.trainer.dataset import Dataset
 from pydantic import BaseModel
@@ -109,3 +111,22 @@ def robot_recording(
         return recording_json({name: array[:trials] for name, array in recorded.items()})
     except KeyError as e:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(e).strip("'\"")) from None
+
+
+@router.get(
+    "/{dataset_id}/robots/{code}/image.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}, **errors(404, 422, 503)},
+)
+async def robot_image(
+    dataset_id: Annotated[DatasetId, Path()],
+    code: Code,
+    config: Settings = Depends(settings),
+    pictures: Renders = Depends(renders),
+) -> Response:
+    """The robot standing in the rest posture the dataset stores, the one it was filtered
+    and babbled in (no posture search: a new search's own random stream may find none)."""
+    postures = await run_in_threadpool(lambda: stored_postures(_open(dataset_id, config)))
+    if str(code) not in postures:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{code} is not a robot of dataset {dataset_id!r}")
+    return Response(await pictures.png(code, (dataset_id, postures[str(code)])), media_type="image/png")

@@ -80,16 +80,36 @@ def cmd_robot_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def stored_posture(code: RobotCode, dataset: Path):
+    """The rest posture a dataset stores for its robot `code`; UsageError where it has none."""
+    from morphid.schemas.dataset_layout import NotADatasetError
+    from morphid.services.recordings import stored_postures
+    from morphid.trainer.dataset import Dataset
+
+    try:
+        postures = stored_postures(Dataset.open(dataset))
+    except NotADatasetError as e:
+        raise UsageError(str(e)) from None
+    if str(code) not in postures:
+        raise UsageError(f"{code} is not a robot of the dataset {dataset}")
+    return postures[str(code)]
+
+
 def cmd_robot_render(args: argparse.Namespace) -> int:
     from morphid.workers.render import render, save_png
+    from morphid.workers.sim import PhysicsSession
 
     code = parse_code(args.code)
-    session, result = posture_check(code, args.seed)
-    if not result.accepted:
-        print(f"{code}: rejected by the validity filter ({result.reason}); nothing rendered", file=sys.stderr)
-        session.close()
-        return 1
-    image = render(session.load(code), result.posture, args.width, args.height)
+    if args.dataset is not None:
+        posture, session = stored_posture(code, args.dataset), PhysicsSession()
+    else:
+        session, result = posture_check(code, args.seed)
+        if not result.accepted:
+            print(f"{code}: rejected by the validity filter ({result.reason}); nothing rendered", file=sys.stderr)
+            session.close()
+            return 1
+        posture = result.posture
+    image = render(session.load(code), posture, args.width, args.height)
     session.close()
     print(save_png(image, args.out))
     return 0
@@ -125,6 +145,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("code", help=CODE_HELP)
     p.add_argument("-o", "--out", type=Path, required=True, help="the PNG file to write")
     p.add_argument("--seed", type=int, default=0, help=SEED_HELP)
+    p.add_argument(
+        "--dataset", type=Path, help="a dataset of the robot's: render the rest posture it stores (no search)"
+    )
     p.add_argument("--width", type=int, default=640, help="image width, pixels")
     p.add_argument("--height", type=int, default=480, help="image height, pixels")
     p.set_defaults(func=cmd_robot_render)

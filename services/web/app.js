@@ -178,17 +178,19 @@ $("#generate-form").addEventListener("submit", async (event) => {
 
 // --- datasets ---------------------------------------------------------------------------
 
-// A render is a posture search of seconds and the server renders only a few at once: a
-// 503 is retried after the Retry-After it gave, a robot that does not stand says so.
-function render(code, attempt = 0) {
+// A render is a posture search of seconds (a dataset's robot: its stored posture) and the
+// server renders only a few at once: a 503 is retried after the Retry-After it gave, a
+// robot that does not stand says so.
+function render(code, dataset = null, attempt = 0) {
   const box = el("div", { class: "render-box" });
-  fetch(`/v1/robots/${code}/image.png`).then(async (response) => {
+  const url = dataset ? `/v1/datasets/${dataset}/robots/${code}/image.png` : `/v1/robots/${code}/image.png`;
+  fetch(url).then(async (response) => {
     if (response.ok) {
       box.replaceChildren(el("img", { class: "render", alt: code, src: URL.createObjectURL(await response.blob()) }));
     } else if (response.status === 503 && attempt < 20) {
       const wait = Number(response.headers.get("Retry-After") || 5) * 1000;
       box.replaceChildren(el("div", { class: "render muted pending" }, "rendering..."));
-      setTimeout(() => box.replaceWith(render(code, attempt + 1)), wait);
+      setTimeout(() => box.replaceWith(render(code, dataset, attempt + 1)), wait);
     } else {
       box.replaceChildren(el("div", { class: "render muted" }, detailText(await response.json()) || "no picture"));
     }
@@ -217,7 +219,7 @@ async function showDataset(id) {
       rejected.length ? rejected.map(([why, n]) => `${why} ${n}`).join(", ") : "none",
       `; dropped for falls: ${counts.dropped_for_falls}.`),
     el("div", { class: "robots" }, page.robots.map((robot, k) => el("div", { class: "robot", "data-code": robot.code },
-      k < RENDERS_SHOWN ? render(robot.code) : null,
+      k < RENDERS_SHOWN ? render(robot.code, id) : null,
       el("div", { class: "code" }, `#${robot.robot_index} ${robot.code}`),
       el("button", { type: "button", onclick: () => identifyRobot(id, robot.code) }, "identify")))),
     el("p", { class: "muted" }, `${page.robots.length} of ${page.total} robots listed`));
