@@ -6,6 +6,11 @@
     .venv/bin/python bench/identify.py --world all [--robots 100] [--seed S] [--workers 2] [--json out.json]
     .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
         [--recording NAME ...]
+    .venv/bin/python bench/identify.py --logs [--robots 100] [--seed S] [--workers 2] [--json out.json]
+
+--logs (bench/identify_logs.py) makes each robot's own logs (its rates, stamps, names,
+mounts) from a trial recorded at every physics step, writes them as ROS 2 bags and
+identifies them read back through a stream map, on the camera path and the IMU path.
 
 --no-position (bench/identify_proprioception.py) draws robots the same way and identifies
 each from its roll, pitch and joints alone, beside the camera case on the same robots.
@@ -244,9 +249,12 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--dataset", type=Path, help="the robots of the noise levels (not with --world)")
     parser.add_argument("--world", help="classes of bench/identify_worlds.py, comma-separated, or 'all'")
-    parser.add_argument("--workers", type=int, default=2, help="processes for --world")
+    parser.add_argument("--workers", type=int, default=2, help="processes for --world and --logs")
     parser.add_argument(
         "--no-position", action="store_true", help="identify from orientation and joints alone (no dataset)"
+    )
+    parser.add_argument(
+        "--logs", action="store_true", help="a robot's own logs, written as bags and read back (no dataset)"
     )
     parser.add_argument(
         "--recording",
@@ -284,6 +292,11 @@ def main() -> None:
         from bench.identify_proprioception import main_no_position
 
         main_no_position(args.robots, seed, args.json, args.recording)
+        return
+    if args.logs:
+        from bench.identify_logs import main_logs
+
+        main_logs(args.robots, seed, args.workers, args.json)
         return
     if args.world:
         from bench.identify_worlds import main_worlds

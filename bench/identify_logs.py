@@ -1,0 +1,215 @@
+"""identify on a robot's own logs, written as bags and read back: bench/identify.py --logs.
+
+Each robot is drawn with morphid's sampling, babbled one trial in a world of its own
+(friction 0.6-1.5, masses 0.85-1.15, motors 70-100%) and recorded at every physics step
+(workers.physics_rate). Its loggers then sample it as a real robot's do (tests.robot_logs:
+joint states at 100 Hz under its own names and signs, the pose at 200 Hz with 1 ms jitter,
+30 ms late, 3 frames dropped, from a camera 5 cm off the body centre whose origin is where
+it started, an IMU at 200 Hz), the logs are written as a ROS 2 MCAP bag, and identify reads
+them back through a stream map, as `morphid identify BAG --streams map.yaml` does:
+
+- camera: the declared camera and encoder noise, the ground unknown, the offset estimated;
+- camera, pose clock 0.5% slow: the pose's stamps stretched (not in the model);
+- camera, mount declared 5 cm wrong: the lever arm declared 0 (not in the model);
+- imu: the pose left out of the map, the IMU's white noise and the encoders' declared.
+
+Prints per class exact, certified, certified and wrong, the time offset's error (the first
+class, where the true offset is the 30 ms) and CPU seconds of reading and of identify; and
+what reading and resampling a 60 s bag costs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.noise import NoiseModel
+from morphid.schemas.predict import RecordingIn
+from morphid.schemas.seeding import Purpose, rng_for
+from morphid.schemas.stream_map import StreamMap
+from morphid.schemas.world import DynamicsRanges, FactorRange
+from morphid.services.identification import recording_trials
+from morphid.services.robot_logs import timed_trial
+from morphid.workers.identify import identify
+from morphid.workers.physics_rate import babble_at_physics_rate
+from morphid.workers.sampling import take_accepted
+from morphid.workers.sim import PhysicsSession
+
+from tests.robot_logs import EPOCH_S, Loggers, make_logs, stream_map, write_ros2
+
+WORLD = DynamicsRanges(
+    ground_friction=FactorRange(low=0.6, high=1.5),
+    foot_friction=FactorRange(low=0.6, high=1.5),
+    mass_scale=FactorRange(low=0.85, high=1.15),
+    motor_force=FactorRange(low=0.7, high=1.0),
+    motor_speed=FactorRange(low=0.8, high=1.0),
+)
+CAMERA = IdentifySettings(noise=NoiseModel.camera_and_encoders(), ground_height_m=None)
+IMU = IdentifySettings(noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1)))
+CLASSES = ("camera", "camera, pose clock 0.5% slow", "camera, mount declared 5 cm wrong", "imu")
+SLOW_CLOCK = 1.005
+
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    code: str
+    posture: object
+    seed: int
+
+
+def _identify(session: PhysicsSession, bag: Path, streams: dict, settings: IdentifySettings) -> tuple[object, float]:
+    start = time.process_time()
+    body = {"trials": [timed_trial(bag, StreamMap.model_validate(streams))]}
+    trials, _ = recording_trials(RecordingIn.model_validate(body))
+    read_s = time.process_time() - start
+    return identify(session, trials, settings), read_s
+
+
+def run_robot(job: Job) -> list[dict]:
+    """Every class for one robot: its trace, its logs as bags, identify on them."""
+    rows = []
+    folder = Path(tempfile.mkdtemp(prefix="morphid-logs-"))
+    try:
+        with PhysicsSession() as session:
+            dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
+            trace = babble_at_physics_rate(
+                session,
+                RobotCode.parse(job.code),
+                job.posture,
+                BabblingSettings(trials=1),
+                job.seed,
+                (job.index, 0),
+                dynamics,
+            )
+            if trace is None:
+                return [{"class": name, "robot": job.code, "fell": True} for name in CLASSES]
+            logs = make_logs(trace, Loggers(), rng_for(job.seed, Purpose.SENSORS, job.index, 0))
+            slow = replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) * SLOW_CLOCK)
+            write_ros2(logs, folder / "bag")
+            write_ros2(slow, folder / "slow")
+            wrong = stream_map(logs)
+            wrong["pose"]["mount"] = {"translation_m": [0.0, 0.0, 0.0]}
+            cases = {
+                "camera": (folder / "bag", stream_map(logs), CAMERA),
+                "camera, pose clock 0.5% slow": (folder / "slow", stream_map(slow), CAMERA),
+                "camera, mount declared 5 cm wrong": (folder / "bag", wrong, CAMERA),
+                "imu": (folder / "bag", stream_map(logs, pose=False), IMU),
+            }
+            for name, (bag, streams, settings) in cases.items():
+                answer, read_s = _identify(session, bag, streams, settings)
+                rows.append(
+                    {
+                        "class": name,
+                        "robot": job.code,
+                        "fell": False,
+                        "exact": str(answer.code) == job.code,
+                        "certified": answer.certified,
+                        "stopped": str(answer.stopped),
+                        "margin": answer.margin_nats,
+                        "support_rms": answer.consistency.support_rms,
+                        "offset_s": answer.time_offset_s,
+                        "read_s": read_s,
+                        "seconds": answer.seconds,
+                    }
+                )
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return rows
+
+
+def reading_cost(seconds: float = 60.0) -> dict:
+    """CPU of reading a `seconds`-long bag (joint states and commands at 100 Hz, the pose and
+    the IMU at 200 Hz) and putting it onto the sub-step clock; the content is a smooth motion."""
+    from morphid.workers.physics_rate import PhysicsTrace
+
+    t = np.arange(0.0, seconds + 1e-9, 1 / 240)
+    angles = 0.3 * np.sin(np.outer(t, np.linspace(0.5, 1.5, 12)))
+    trace = PhysicsTrace(
+        t,
+        np.column_stack([0.01 * np.sin(t), 0.01 * np.cos(t), 0.2 + 0.001 * np.sin(3 * t)]),
+        np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1)),
+        angles,
+        np.zeros((int(seconds / 0.125), 12)),
+        0.125 * np.arange(int(seconds / 0.125)),
+        (),
+    )
+    folder = Path(tempfile.mkdtemp(prefix="morphid-read-"))
+    try:
+        logs = make_logs(trace, Loggers(), np.random.default_rng(0))
+        write_ros2(logs, folder / "bag")
+        streams = StreamMap.model_validate(stream_map(logs))
+        start = time.process_time()
+        body = {"trials": [timed_trial(folder / "bag", streams)]}
+        read_s = time.process_time() - start
+        recording_trials(RecordingIn.model_validate(body))
+        return {"bag_s": seconds, "read_s": read_s, "read_and_resample_s": time.process_time() - start}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def summary(rows: list[dict], name: str) -> dict:
+    part = [r for r in rows if r["class"] == name and not r["fell"]]
+    exact = np.array([r["exact"] for r in part])
+    certified = np.array([r["certified"] for r in part])
+    offsets = [abs(r["offset_s"] - Loggers().pose_delay_s) for r in part] if name == "camera" else []
+    return {
+        "class": name,
+        "robots": len(part),
+        "exact": float(exact.mean()),
+        "certified": float(certified.mean()),
+        "wrong_certified": int((certified & ~exact).sum()),
+        "offset_error_ms_p50": 1000 * float(np.median(offsets)) if offsets else None,
+        "offset_error_ms_p95": 1000 * float(np.quantile(offsets, 0.95)) if offsets else None,
+        "read_s_p50": float(np.median([r["read_s"] for r in part])),
+        "seconds_p50": float(np.median([r["seconds"] for r in part])),
+        "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
+        "stopped": {s: sum(r["stopped"] == s for r in part) for s in sorted({r["stopped"] for r in part})},
+    }
+
+
+def main_logs(robots: int, seed: int, workers: int, json_path: Path | None) -> None:
+    """bench/identify.py --logs: the table of docs/results.md."""
+    start = time.perf_counter()
+    with PhysicsSession() as session:
+        accepted, _ = take_accepted(session, robots, seed)
+    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
+    rows: list[dict] = []
+    with Pool(workers) as pool:
+        for done, part in enumerate(pool.imap(run_robot, jobs), 1):
+            rows += part
+            wrong = sum(r["certified"] and not r["exact"] for r in rows if not r["fell"])
+            print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+    summaries = [summary(rows, name) for name in CLASSES]
+    print(
+        f"{'class':<36} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'offset err p50/p95 ms':>22} {'read s':>7} {'p50 s':>6}  stopped"
+    )
+    for s in summaries:
+        offset = (
+            "-"
+            if s["offset_error_ms_p95"] is None
+            else f"{s['offset_error_ms_p50']:.1f}/{s['offset_error_ms_p95']:.1f}"
+        )
+        print(
+            f"{s['class']:<36} {s['robots']:>6} {s['exact']:>6.2f} {s['certified']:>6.2f} {s['wrong_certified']:>10} "
+            f"{offset:>22} {s['read_s_p50']:>7.2f} {s['seconds_p50']:>6.2f}  {s['stopped']}"
+        )
+    cost = reading_cost()
+    print(
+        f"a {cost['bag_s']:.0f} s bag: read {cost['read_s']:.2f} s, read and resampled {cost['read_and_resample_s']:.2f} s of CPU"
+    )
+    print(f"{time.perf_counter() - start:.0f} s")
+    if json_path:
+        json_path.write_text(
+            json.dumps({"seed": seed, "summaries": summaries, "reading": cost, "rows": rows}, indent=1)
+        )
