@@ -72,6 +72,7 @@ class OnClock:
     start_s: float
     substeps: int
     reports: list[StreamReport]
+    sources: dict[str, Stream]  # each stream's usable samples, times from start_s: a reader may resample anew
 
 
 def _checked(name: str, stream: Stream) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +112,8 @@ def on_substep_clock(streams: Mapping[str, Stream], start_s: float | None = None
     for name, (times, values) in checked.items():
         reports.append(_report(name, times, clock[0], clock[-1]))
         arrays[name] = _resampled(name, times, values, clock)
-    return OnClock(arrays, start, substeps, reports)
+    sources = {name: Stream(times - start, values) for name, (times, values) in checked.items()}
+    return OnClock(arrays, start, substeps, reports, sources)
 
 
 def _report(name: str, times: np.ndarray, start: float, end: float) -> StreamReport:

@@ -7,6 +7,7 @@ a 422 naming the field rather than a failed task.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 from morphid.schemas.constants import NUM_JOINTS
@@ -66,9 +67,12 @@ def recording_trials(recording: RecordingIn) -> tuple[list[Trial], list[list[Str
         raise RecordingError("identify needs raw trials (base pose and joints), not feature windows")
     trials, reports = [], []
     for i, trial in enumerate(recording.trials):
-        arrays, streams = trial_arrays(f"trials[{i}]", trial)
-        trials.append(_trial(f"trials[{i}]", arrays))
-        reports.append(streams)
+        arrays, resampled = trial_arrays(f"trials[{i}]", trial)
+        built = _trial(f"trials[{i}]", arrays)
+        if resampled is not None:  # the pairing of the clocks reads the joints as logged
+            built = replace(built, joint_stream=resampled.sources["joint_positions"])
+        trials.append(built)
+        reports.append(None if resampled is None else resampled.reports)
     return trials, None if all(r is None for r in reports) else [r or [] for r in reports]
 
 

@@ -27,7 +27,7 @@ from morphid.schemas.predict import (
     VerifyResponse,
 )
 from morphid.schemas.rotations import quaternion_from_euler
-from morphid.schemas.streams import Stream, StreamError, StreamReport, on_substep_clock
+from morphid.schemas.streams import OnClock, Stream, StreamError, on_substep_clock
 from morphid.trainer.metrics import robot_probabilities
 from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
@@ -108,10 +108,11 @@ def trials_features(trials: Mapping[str, np.ndarray], predictor: Predictor) -> n
         raise RecordingError(str(e)) from None
 
 
-def trial_arrays(name: str, trial: TrialIn) -> tuple[dict[str, np.ndarray], list[StreamReport] | None]:
+def trial_arrays(name: str, trial: TrialIn) -> tuple[dict[str, np.ndarray], OnClock | None]:
     """A JSON trial's streams as arrays by field name, one row per sub-step: as they are,
-    or, for a timed trial, put onto the sub-step clock (schemas.streams) with each
-    stream's report. RecordingError names a field that is not an array of numbers."""
+    or, for a timed trial, put onto the sub-step clock (schemas.streams), with what that
+    made of them (each stream's report and its samples). RecordingError names a field
+    that is not an array of numbers."""
     fields = {n: recording_array(f"{name}.{n}", v, 2) for n, v in trial if v is not None and n in RECORDED_FIELDS}
     if not trial.timed:
         return fields, None
@@ -124,7 +125,7 @@ def trial_arrays(name: str, trial: TrialIn) -> tuple[dict[str, np.ndarray], list
         resampled = on_substep_clock(streams, trial.start_s)
     except StreamError as e:
         raise RecordingError(f"{name}.{e}") from None
-    return {n: a.astype(np.float32) for n, a in resampled.arrays.items()}, resampled.reports
+    return {n: a.astype(np.float32) for n, a in resampled.arrays.items()}, resampled
 
 
 def _times(name: str, value: list[float]) -> np.ndarray:

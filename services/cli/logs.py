@@ -36,10 +36,10 @@ def cmd_import(args: argparse.Namespace) -> int:
     body = log_request(args.log, args.streams)
     try:
         trial = RecordingIn.model_validate(body).trials[0]
-        arrays, reports = trial_arrays("trials[0]", trial)
+        arrays, resampled = trial_arrays("trials[0]", trial)
     except (ValidationError, RecordingError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
-    for r in reports:
+    for r in resampled.reports:
         print(
             f"{r.name}: {r.samples} samples at {r.rate_hz:.1f} Hz, jitter {r.jitter_ms:.2f} ms, "
             f"{r.gaps_bridged} gaps bridged (longest {r.longest_gap_s * 1000:.0f} ms), {r.first_s:.3f}..{r.last_s:.3f} s",

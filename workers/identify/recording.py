@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from morphid.schemas.streams import Stream
 from morphid.schemas.world import SUBSTEP_S, delayed_pose, delayed_stream
 
 
@@ -25,6 +26,7 @@ class Trial:
     base_position: np.ndarray | None  # (T + 1, 3) m; None: not recorded (an IMU and encoders only)
     base_orientation: np.ndarray  # (T + 1, 4) quaternion x y z w
     joint_positions: np.ndarray  # (T + 1, 12) rad
+    joint_stream: Stream | None = None  # the joints as logged (times from row 0, s), where the recording was timed
 
     @property
     def substeps(self) -> int:
@@ -41,11 +43,21 @@ class Trial:
         stood at rest, so the first angles are held."""
         if offset_s == 0.0:
             return self
-        joints = delayed_stream(self.joint_positions, offset_s)
+        joints = self._joints_late(offset_s)
         frames = len(joints) - math.ceil(max(-offset_s, 0.0) / SUBSTEP_S - 1e-9)
         return Trial(
             self.targets[: frames - 1], self.base_position[:frames], self.base_orientation[:frames], joints[:frames]
         )
+
+    def _joints_late(self, offset_s: float) -> np.ndarray:
+        """(T + 1, 12) the angles at each row's time less offset_s: from the joints as
+        logged where the recording was timed (a 100 Hz stream is 12 times finer than the
+        rows), else between the rows."""
+        if self.joint_stream is None:
+            return delayed_stream(self.joint_positions, offset_s)
+        at = SUBSTEP_S * np.arange(len(self.joint_positions)) - offset_s
+        times, values = self.joint_stream.times_s, self.joint_stream.values
+        return np.column_stack([np.interp(at, times, values[:, k]) for k in range(values.shape[1])])
 
     def pose_on_joint_clock(self, offset_s: float) -> Trial:
         """The streams paired the other way: the pose moved onto the joints' clock
@@ -61,7 +73,12 @@ class Trial:
     def corrected(self, corrections_rad: np.ndarray) -> Trial:
         """The same trial with (12,) corrections added to the joint angles: fitted encoder
         offsets taken out."""
-        return Trial(self.targets, self.base_position, self.base_orientation, self.joint_positions + corrections_rad)
+        stream = self.joint_stream
+        if stream is not None:
+            stream = Stream(stream.times_s, stream.values + corrections_rad)
+        return Trial(
+            self.targets, self.base_position, self.base_orientation, self.joint_positions + corrections_rad, stream
+        )
 
     def lowered(self, height_m: float) -> Trial:
         """The same trial in a frame whose ground is at z = 0 (the simulator's)."""
@@ -70,4 +87,5 @@ class Trial:
             self.base_position - np.array([0.0, 0.0, height_m]),
             self.base_orientation,
             self.joint_positions,
+            self.joint_stream,
         )
