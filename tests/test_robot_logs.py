@@ -241,3 +241,17 @@ def test_an_arrow_body_takes_every_setting_in_its_query(server, trace):
         server, trials_to_arrow(arrays), ARROW_STREAM, {"settings": json.dumps({"noise": {"position_std_m": -1}})}
     )
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "settings", "noise", "position_std_m"]
+
+
+def test_the_evidence_is_drawn_for_the_answer_and_its_runner_up(trace, folder, capsys, tmp_path):
+    from morphid.schemas.morphology import RobotCode
+
+    picture = tmp_path / "evidence.png"
+    answer = _answer(capsys, str(folder / "mcap"), "--streams", str(folder / "imu.yaml"), *IMU, "--plot", str(picture))
+    assert answer["plot"] == str(picture) and picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert picture.stat().st_size > 20_000  # two panels of four legs' curves, not an empty figure
+    legs = answer["legs"]
+    nearest = RobotCode.parse(trace[0]).legs[:2]
+    assert [(c["face"], c["c1"], c["c2"], c["c3"]) for c in (legs[0][0], legs[1][0])] == [
+        (leg.face, *leg.joints) for leg in nearest
+    ]

@@ -58,11 +58,13 @@ def _request(body: dict, args: argparse.Namespace):
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from morphid.services.console import progress_bar
+    from morphid.services.evidence_plot import plot_evidence
     from morphid.services.identification import model_prior, recording_trials
     from morphid.services.prediction import ModelCache, RecordingError
     from morphid.services.settings import Settings
     from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
     from morphid.workers.identify import check_trials, identify
+    from morphid.workers.identify.height_noise import HeightNoise
     from morphid.workers.sim import PhysicsSession
     from pydantic import ValidationError
 
@@ -84,14 +86,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
         message = validation_message(e) if isinstance(e, ValidationError) else str(e).strip("'\"")
         raise UsageError(message) from None
     with PhysicsSession() as session:
-        for (true_code, request, trials, streams), prior in progress_bar(
-            len(work), "robots", "identify", zip(work, priors), disable=len(work) < 2
+        for k, ((true_code, request, trials, streams), prior) in enumerate(
+            progress_bar(len(work), "robots", "identify", zip(work, priors), disable=len(work) < 2)
         ):
-            out = (
-                identify(session, trials, request.settings(), prior)
-                .response(len(trials), args.model, streams)
-                .model_dump(exclude_none=True)
-            )
+            answer = identify(session, trials, request.settings(), prior)
+            out = answer.response(len(trials), args.model, streams).model_dump(exclude_none=True)
+            if args.plot is not None:
+                picture = args.plot if len(work) == 1 else args.plot.with_stem(f"{args.plot.stem}-{k}")
+                out["plot"] = str(plot_evidence(answer, HeightNoise.of(request.settings()), picture))
             if true_code is not None:
                 out["true_code"] = true_code
             print(json.dumps(out), flush=True)
@@ -185,4 +187,10 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--model", help="NAME or NAME:VERSION of a registered model whose probabilities order the candidates"
     )
     p.add_argument("--home", type=Path, help="MORPHID_HOME holding models/ (default: the setting)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        help="draw the evidence (each leg's lowest point against the ground, answer and runner-up) to this PNG; "
+        "FILE-1.png ... for the second robot on",
+    )
     p.set_defaults(func=cmd_identify)

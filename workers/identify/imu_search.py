@@ -132,6 +132,5 @@ def search(trials: list[Trial], settings: IdentifySettings, noise: HeightNoise) 
     else:
         found = pair_search(PairScorer.measured(frames, noise.relative_m))
         margin = _margin_nats(found)
-    return SearchResult(
-        found.answer.code, margin, True, _legs(found), FittedTerms(imu_mount_tilt_rad=tilt), list(trials)
-    )
+    terms = FittedTerms(imu_mount_tilt_rad=tilt)
+    return SearchResult(found.answer.code, margin, True, _legs(found), terms, list(trials), placed=False)

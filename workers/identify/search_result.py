@@ -48,6 +48,7 @@ class SearchResult:
     legs: tuple[list[LegCandidate], list[LegCandidate]]  # legs 1 and 2's best candidates, best first
     terms: FittedTerms = field(default_factory=FittedTerms)
     trials: list[Trial] = field(default_factory=list)  # on the answer's clock (the camera's pairing), as recorded
+    placed: bool = True  # the candidates were placed in the camera's world; False: relative to the base (an IMU)
 
     def corrected_trials(self) -> list[Trial]:
         """The trials with the fitted encoder offsets taken out of the joint angles."""
