@@ -223,12 +223,18 @@ def write_ros2(logs: Logs, path: Path, storage: str = "mcap") -> Path:
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        connections = {}
-        for topic, kind, t, message in _messages(logs, typestore, ros1=False):
-            if topic not in connections:
-                connections[topic] = writer.add_connection(topic, kind, typestore=typestore)
-            writer.write(connections[topic], math.floor(t * 1e9 + 0.5), typestore.serialize_cdr(message, kind))
+        _write(writer, typestore, logs, ros1=False)
     return path
+
+
+def _write(writer, typestore, logs: Logs, ros1: bool) -> None:
+    """Every message into an open bag writer, a connection per topic, log time = stamp."""
+    serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
+    connections = {}
+    for topic, kind, t, message in _messages(logs, typestore, ros1=ros1):
+        if topic not in connections:
+            connections[topic] = writer.add_connection(topic, kind, typestore=typestore)
+        writer.write(connections[topic], math.floor(t * 1e9 + 0.5), serialize(message, kind))
 
 
 def write_ros1(logs: Logs, path: Path) -> Path:
@@ -238,11 +244,7 @@ def write_ros1(logs: Logs, path: Path) -> Path:
 
     typestore = get_typestore(Stores.ROS1_NOETIC)
     with Writer(path) as writer:
-        connections = {}
-        for topic, kind, t, message in _messages(logs, typestore, ros1=True):
-            if topic not in connections:
-                connections[topic] = writer.add_connection(topic, kind, typestore=typestore)
-            writer.write(connections[topic], math.floor(t * 1e9 + 0.5), typestore.serialize_ros1(message, kind))
+        _write(writer, typestore, logs, ros1=True)
     return path
 
 
