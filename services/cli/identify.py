@@ -64,7 +64,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from morphid.services.settings import Settings
     from morphid.trainer.registry import ModelNotFoundError, ModelRegistry
     from morphid.workers.identify import check_trials, identify
-    from morphid.workers.identify.height_noise import HeightNoise
     from morphid.workers.sim import PhysicsSession
     from pydantic import ValidationError
 
@@ -93,7 +92,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             out = answer.response(len(trials), args.model, streams).model_dump(exclude_none=True)
             if args.plot is not None:
                 picture = args.plot if len(work) == 1 else args.plot.with_stem(f"{args.plot.stem}-{k}")
-                out["plot"] = str(plot_evidence(answer, HeightNoise.of(request.settings()), picture))
+                out["plot"] = str(plot_evidence(answer, request.settings(), picture))
             if true_code is not None:
                 out["true_code"] = true_code
             print(json.dumps(out), flush=True)
