@@ -119,10 +119,11 @@ def on_substep_clock(streams: Mapping[str, Stream], start_s: float | None = None
 def _report(name: str, times: np.ndarray, start: float, end: float) -> StreamReport:
     spacing = np.diff(times)
     median = float(np.median(spacing))
-    inside = spacing[(times[1:] > start) & (times[:-1] < end)]
+    spans = (times[1:] > start) & (times[:-1] < end)  # the spacings that meet the span used
+    inside = spacing[spans]
     gaps = inside[inside > GAP_FACTOR * median]
     if len(gaps) and gaps.max() > MAX_BRIDGED_GAP_S:
-        at = float(times[:-1][(times[1:] > start) & (times[:-1] < end)][np.argmax(inside)])
+        at = float(times[:-1][spans][np.argmax(inside)])
         raise StreamError(
             f"{name}: no sample for {gaps.max():.3f} s from {at:.6f} s (at most {MAX_BRIDGED_GAP_S} s is bridged)"
         )

@@ -15,6 +15,7 @@ from morphid.schemas.constants import NUM_FEATURES
 from morphid.schemas.model_inputs import trial_inputs, trial_inputs_from_euler, widen_features
 from morphid.schemas.morphology import HEAD_NAMES, LEG_PAIRS, InvalidCodeError, Labels, RobotCode
 from morphid.schemas.predict import (
+    TIMED_STREAMS,
     Alternative,
     Disagreement,
     HeadPrediction,
@@ -33,7 +34,7 @@ from morphid.trainer.predict import Predictor
 from morphid.trainer.registry import ModelRegistry, RegisteredModel
 
 CACHED_MODELS = 4
-RECORDED_FIELDS = ("targets", "base_position", "base_orientation", "base_euler", "joint_positions")  # a trial's arrays
+RECORDED_FIELDS = (*TIMED_STREAMS, "base_euler")  # a trial's arrays; base_euler is timed as base_orientation
 
 
 class RecordingError(ValueError):
