@@ -20,6 +20,8 @@ DEFAULT_MAX_REPLAYS = 3  # the answer and the two codes ranked next
 DEFAULT_REPLAY_SUBSTEPS = 4  # a quarter gait cycle: contact events make longer replays chaotic (bench/identify.py)
 GROUND_LIMIT_M = 100.0
 DEFAULT_MAX_TIME_OFFSET_S = 1.2 * SUBSTEP_S  # one sub-step either way, and a little more
+DEFAULT_MAX_CLOCK_RATE = 0.01  # a clock 1% fast or slow: a crystal's tenths of a percent, and more
+MAX_CLOCK_RATE = 0.05
 Evidence = Literal["geometry", "replay", "proprioception"]
 
 
@@ -65,6 +67,14 @@ class IdentifySettings(SensorFields):
         ge=0.0,
         le=MAX_POSE_DELAY_S,
         description="the largest offset between the two streams searched when time_offset_s is null, s",
+    )
+    max_clock_rate: float = Field(
+        DEFAULT_MAX_CLOCK_RATE,
+        ge=0.0,
+        le=MAX_CLOCK_RATE,
+        description="the largest rate the pose clock may gain (or lose) on the joints' clock, estimated with the "
+        "offset when time_offset_s is null (0.01: 10 ms a second); an answer that needs more is not certified; "
+        "0: the two clocks run at one rate",
     )
     ignore_base_position: bool = Field(
         False,
@@ -137,7 +147,14 @@ class IdentifyResponse(BaseModel):
         "noise than certificates were measured sound at, 8 mm); 'not_unique' (another code comes too close); with "
         "dynamics 'simulator' also 'over_threshold' (the answer's replay strays)"
     )
-    time_offset_s: float = Field(description="how late the pose stream ran against the joints, s: estimated or given")
+    time_offset_s: float = Field(
+        description="how late the pose stream ran against the joints at the start, s: estimated or given"
+    )
+    clock_rate: float = Field(
+        0.0,
+        description="how much later the pose stream ran every second after (its clock's gain on the joints'), s/s: "
+        "estimated with the offset",
+    )
     encoder_offsets_rad: list[float] | None = Field(
         None,
         description="the 12 calibration offsets the answer fitted to the encoders (a reading is the angle plus its "
@@ -151,6 +168,16 @@ class IdentifyResponse(BaseModel):
     tilt_nats: float = Field(
         description="how much better the recording fits in a tilted frame (the camera's frame turned about a "
         "horizontal axis, which the model does not cover), nats"
+    )
+    mount_nats: float = Field(
+        0.0,
+        description="how much better the recording fits with the tracking camera mounted elsewhere on the body "
+        "than the stream map declares, nats; above 15 the answer is inconsistent",
+    )
+    camera_mount_error_m: list[float] | None = Field(
+        None,
+        description="where the camera fits best less where it was declared, along the body's x and y, m: add it to "
+        "the stream map's pose.mount.translation_m",
     )
     replay_error: float | None = Field(
         None, description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad); with dynamics 'simulator'"

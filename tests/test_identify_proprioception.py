@@ -64,7 +64,8 @@ def test_a_recording_with_its_positions_removed_is_identified_and_certified(sess
     result = identify(session, [_seen(trial, SensorModel(noise=IMU))], IdentifySettings(noise=IMU))
     assert str(result.code) == str(code)
     assert result.certified and result.evidence == ("proprioception",) and result.stopped == "certified"
-    assert result.time_offset_s == 0.0 and result.replay_error is None and result.imu_tilt_rad is None
+    assert abs(result.time_offset_s) < 0.01  # estimated: the IMU and the encoders in step
+    assert result.replay_error is None and result.imu_tilt_rad is None
     assert [str(c.leg) for c in result.legs[0][:1]] == [str(code.legs[0])] and len(result.legs[1]) == 5
 
 

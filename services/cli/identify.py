@@ -13,7 +13,12 @@ import json
 import math
 from pathlib import Path
 
-from morphid.schemas.identify import DEFAULT_MAX_REPLAYS, DEFAULT_MAX_TIME_OFFSET_S, DEFAULT_REPLAY_SUBSTEPS
+from morphid.schemas.identify import (
+    DEFAULT_MAX_CLOCK_RATE,
+    DEFAULT_MAX_REPLAYS,
+    DEFAULT_MAX_TIME_OFFSET_S,
+    DEFAULT_REPLAY_SUBSTEPS,
+)
 from morphid.services.cli.errors import UsageError, validation_message
 from morphid.services.cli.logs import log_request
 from morphid.services.cli.predict import recording_requests
@@ -43,6 +48,7 @@ def _request(body: dict, args: argparse.Namespace):
         "replay_substeps": args.replay_substeps,
         "time_offset_s": args.time_offset_s,
         "max_time_offset_s": args.max_time_offset_s,
+        "max_clock_rate": args.max_clock_rate,
         "encoder_offset_std_rad": math.radians(args.encoder_offset_deg),
         "pose_drift_m": args.pose_drift_m,
         "dynamics": args.dynamics,
@@ -135,6 +141,13 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=float,
         default=DEFAULT_MAX_TIME_OFFSET_S,
         help=f"the largest offset searched, s (default {DEFAULT_MAX_TIME_OFFSET_S:.3f}; 0: the streams are in step)",
+    )
+    p.add_argument(
+        "--max-clock-rate",
+        type=float,
+        default=DEFAULT_MAX_CLOCK_RATE,
+        help="the largest rate the camera's clock may gain or lose on the encoders', estimated with the offset "
+        f"(default {DEFAULT_MAX_CLOCK_RATE}: 1%%; 0: one rate)",
     )
     p.add_argument(
         "--encoder-offset-deg",

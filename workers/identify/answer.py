@@ -61,6 +61,10 @@ class Identification:
         return self.search.terms.time_offset_s
 
     @property
+    def clock_rate(self) -> float:
+        return self.search.terms.clock_rate
+
+    @property
     def encoder_offsets_rad(self) -> tuple[float, ...] | None:
         return self.search.terms.encoder_offsets_rad
 
@@ -96,17 +100,21 @@ class Identification:
         self, trials: int, model: str | None = None, streams: list[list[StreamReport]] | None = None
     ) -> IdentifyResponse:
         """The API's answer; `streams`, a timed recording's stream reports, per trial."""
+        error = self.consistency.mount_error_m
         return IdentifyResponse(
             code=str(self.code),
             certified=self.certified,
             evidence=list(self.evidence),
             stopped=self.stopped,
             time_offset_s=self.time_offset_s,
+            clock_rate=self.clock_rate,
             encoder_offsets_rad=None if self.encoder_offsets_rad is None else list(self.encoder_offsets_rad),
             margin_nats=self.margin_nats,
             support_rms=self.consistency.support_rms,
             below_fraction=self.consistency.below_fraction,
             tilt_nats=self.consistency.tilt_nats,
+            mount_nats=self.consistency.mount_nats,
+            camera_mount_error_m=None if error is None else list(error),
             replay_error=self.replay_error,
             threshold=self.threshold,
             replays=self.replays,

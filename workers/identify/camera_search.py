@@ -32,20 +32,26 @@ from morphid.workers.identify.heights import CODE_SHAPE, Frames
 from morphid.workers.identify.prior import Prior
 from morphid.workers.identify.recording import Trial
 from morphid.workers.identify.search_result import FittedTerms, LegCandidate, SearchResult
-from morphid.workers.identify.time_offset import coarse_offset, refine_offset
+from morphid.workers.identify.time_offset import Clock, clock_span_s, coarse_offset, refine_clock
 
 COMBINED_PER_LEG = 24  # each leg's best candidates that are paired into codes
 RESCORE_S = 0.015  # the fine time offset this far from the coarse one: the kinematic stage is run again there
+CLOCK_REFITS = 2  # the clock fitted to the answer, and again where the stage run again named another
 
 Legs = tuple[list[LegCandidate], list[LegCandidate]]
 
 
 def best_candidates(scores: LegScores, count: int) -> list[LegCandidate]:
-    """The `count` best-scoring candidates of one leg, best first."""
+    """The `count` best-scoring candidates of one leg, best first, and each face's best
+    after them: a pair of legs needs two faces, and a clock far out put both legs' 24 best
+    on one face, which left no code to name."""
     flat = scores.nll.ravel()
     order = np.argsort(flat, kind="stable")[:count]
+    per_face = scores.nll.reshape(len(RIGHT_FACES), -1)
+    face_bests = np.argmin(per_face, axis=1) + per_face.shape[1] * np.arange(len(RIGHT_FACES))
+    extra = sorted(set(face_bests.tolist()) - set(order.tolist()), key=lambda i: flat[i])
     out = []
-    for index in order:
+    for index in [*order, *extra]:
         f, c1, c2, c3 = np.unravel_index(index, CODE_SHAPE)
         out.append(
             LegCandidate(
@@ -126,6 +132,14 @@ def _refit_candidate(frames: Frames, leg: int, priors: TermPriors, code: LegCode
     return LegCandidate(code, r.nll, r.ground_m, r.offsets_rad)
 
 
+def _face_bests(candidates: list[LegCandidate]) -> list[LegCandidate]:
+    """The best of `candidates` (best first) on each face."""
+    out: dict[int, LegCandidate] = {}
+    for c in candidates:
+        out.setdefault(c.leg.face, c)
+    return list(out.values())
+
+
 def _refitted(
     grid_scores: LegScores, fitted: Callable[[LegCode], LegCandidate], reach: float
 ) -> tuple[list[LegCandidate], bool]:
@@ -133,7 +147,8 @@ def _refitted(
     within `reach` of its best is among them."""
     grid = best_candidates(grid_scores, REFIT_MAX_PER_LEG + 1)
     near = sum(c.score <= grid[0].score + reach for c in grid)
-    ranked = {c.leg: fitted(c.leg) for c in grid[: min(max(near, REFIT_MIN_PER_LEG), REFIT_MAX_PER_LEG)]}
+    first = grid[: min(max(near, REFIT_MIN_PER_LEG), REFIT_MAX_PER_LEG)]
+    ranked = {c.leg: fitted(c.leg) for c in [*first, *_face_bests(grid)]}
     best = None
     while (top := min(ranked.values(), key=lambda c: c.score).leg) != best:
         best = top
@@ -143,11 +158,13 @@ def _refitted(
 
 def _on_one_clock(
     trials: list[Trial], settings: IdentifySettings, noise: HeightNoise
-) -> tuple[list[Trial], Legs, bool, float]:
+) -> tuple[list[Trial], Legs, bool, Clock]:
     """The kinematic stage with the streams paired on one clock: the time offset given,
-    or estimated coarse over the whole grid, refined on the answer, and the stage run
-    again when the refinement moved it further than RESCORE_S. The aligned trials, each
-    leg's candidates, whether they are complete, and the offset."""
+    or estimated coarse over the whole grid, refined on the answer with the clocks' rate
+    (time_offset.refine_clock), and the stage run again where the refined clock moves
+    any frame further than RESCORE_S; where that names another answer, its clock is
+    fitted again. The aligned trials, each leg's candidates, whether
+    they are complete, and the clock."""
     ground = settings.ground_height_m
     offset, limit = settings.time_offset_s, settings.max_time_offset_s
     estimate = offset is None and limit > 0.0
@@ -156,16 +173,23 @@ def _on_one_clock(
     aligned = [t.aligned(offset) for t in trials]
     legs, complete = _candidates(aligned, settings, noise)
     if not estimate:
-        return aligned, legs, complete, offset
-    leg1, leg2 = _answer(legs, None)
-    corrections = encoder_corrections(leg1, leg2)
-    shifted = trials if corrections is None else [t.corrected(corrections) for t in trials]
-    answer = RobotCode.from_right_legs(leg1.leg, leg2.leg)
-    fine = refine_offset(shifted, answer, noise.frame_m, ground, offset, limit)
-    aligned = [t.aligned(fine) for t in trials]
-    if abs(fine - offset) > RESCORE_S:
+        return aligned, legs, complete, Clock(offset)
+    clock, answer = Clock(offset), None
+    for _ in range(CLOCK_REFITS):
+        leg1, leg2 = _answer(legs, None)
+        if RobotCode.from_right_legs(leg1.leg, leg2.leg) == answer:
+            break
+        answer = RobotCode.from_right_legs(leg1.leg, leg2.leg)
+        corrections = encoder_corrections(leg1, leg2)
+        shifted = trials if corrections is None else [t.corrected(corrections) for t in trials]
+        fitted = refine_clock(shifted, answer, noise.frame_m, ground, offset, limit, settings.max_clock_rate)
+        moved = max(abs(fitted.lateness_s(at) - clock.lateness_s(at)) for at in (0.0, clock_span_s(trials)))
+        clock = fitted
+        aligned = [t.aligned(clock.offset_s, clock.rate) for t in trials]
+        if moved <= RESCORE_S:
+            break
         legs, complete = _candidates(aligned, settings, noise)
-    return aligned, legs, complete, fine
+    return aligned, legs, complete, clock
 
 
 def search(
@@ -173,11 +197,12 @@ def search(
 ) -> SearchResult:
     """The best code for the trials, its candidates and its margin over every other code
     the candidates make (kinematics alone, whatever the prior)."""
-    aligned, legs, complete, offset = _on_one_clock(trials, settings, noise)
+    aligned, legs, complete, clock = _on_one_clock(trials, settings, noise)
     leg1, leg2 = _answer(legs, prior)
     code = RobotCode.from_right_legs(leg1.leg, leg2.leg)
     terms = FittedTerms(
-        time_offset_s=offset,
+        time_offset_s=clock.offset_s,
+        clock_rate=clock.rate,
         encoder_corrections_rad=encoder_corrections(leg1, leg2),
         ground_m=(leg1.ground_m + leg2.ground_m) / 2,
     )

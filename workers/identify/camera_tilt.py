@@ -14,11 +14,11 @@ pays many nats for being levelled.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.morphology import RobotCode
-from morphid.workers.identify.encoder_offsets import TermPriors, drift_columns, fit_leg, fit_legs
+from morphid.workers.identify.encoder_offsets import TermPriors, with_shared_terms
 from morphid.workers.identify.heights import Frames, base_rows, leg_height
 from morphid.workers.identify.recording import Trial
 
@@ -49,11 +49,6 @@ def tilt_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> TiltT
     """The answer's four legs fitted level and tilted; trials on the joints' clock."""
     rows = [base_rows(t.base_position, t.base_orientation) for t in trials]
     frames = Frames([r[2] for r in rows], [t.joint_positions for t in trials])
-    ramps = drift_columns(frames, priors.drift_m)
-    level = [fit_leg(frames, k, leg, ramps) for k, leg in enumerate(code.legs)]
-    tilted = [replace(s, shared=np.hstack([ramps, _tilt_columns(rows, trials, k, code)])) for k, s in enumerate(level)]
-    drift_prior = np.ones(ramps.shape[1])
-    tilt_prior = np.concatenate([drift_prior, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2)])
-    flat = fit_legs(level, drift_prior, priors)
-    turned = fit_legs(tilted, tilt_prior, priors)
-    return TiltTest(flat.nll - turned.nll, float(np.hypot(*turned.shared[-2:])))
+    tilts = [_tilt_columns(rows, trials, k, code) for k in range(len(code.legs))]
+    nats, tilt = with_shared_terms(frames, code, priors, tilts, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2))
+    return TiltTest(nats, float(np.hypot(*tilt)))

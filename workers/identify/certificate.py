@@ -30,12 +30,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from morphid.schemas.identify import Evidence, IdentifySettings, Stopped
+from morphid.workers.identify.camera_mount import mount_test
 from morphid.workers.identify.camera_tilt import tilt_test
 from morphid.workers.identify.encoder_offsets import TermPriors
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, base_z_rows, body_heights, robot_heights
 from morphid.workers.identify.imu_mount_tilt import tilt_chi2, untilted_frames, within_scan
 from morphid.workers.identify.search_result import SearchResult
+from morphid.workers.identify.time_offset import RATE_STEP
 from scipy import stats
 
 GEOMETRY_MARGIN_NATS = 30.0  # the next code's kinematic score over the answer's, for geometry (bench/identify.py)
@@ -51,6 +53,8 @@ BELOW_FRACTION_LIMIT = 0.02  # of leg-frames
 SUPPORT_LEGS = 2  # the legs a standing robot has on the ground in every frame, at least
 OFFSETS_CHI2_LIMIT = float(stats.chi2.ppf(0.999, 12))  # the fitted encoder offsets over their declared spread
 TILT_NATS_LIMIT = 15.0  # a tilted frame's gain: true answers <= 6.4 (55 recordings), frames tilted 3 deg >= 21.5
+MOUNT_NATS_LIMIT = TILT_NATS_LIMIT  # a moved camera mount's gain, held to the tilt's: true answers 0.1-3.1, a mount
+# declared 5 cm wrong 41-346 (8 robots, bench/identify.py --logs)
 IMU_TILT_CHI2_LIMIT = OFFSETS_CHI2_LIMIT  # the fitted IMU mount tilt over its declared spread: held to the offsets'
 # 12-parameter limit, as it was measured (within_scan bounds a wide declared tilt first)
 
@@ -63,6 +67,7 @@ class ConsistencyLimits:
     below_fraction: float = BELOW_FRACTION_LIMIT
     offsets_chi2: float = OFFSETS_CHI2_LIMIT
     tilt_nats: float = TILT_NATS_LIMIT
+    mount_nats: float = MOUNT_NATS_LIMIT
     imu_tilt_chi2: float = IMU_TILT_CHI2_LIMIT
 
 
@@ -76,8 +81,11 @@ class Consistency:
     below_fraction: float  # of leg-frames (the body's, without a position) more than BELOW_STDS under the ground
     offsets_chi2: float = 0.0  # the fitted encoder offsets squared in units of their declared spread; 0: none
     tilt_nats: float = 0.0  # how much better a tilted camera frame fits (camera_tilt)
+    mount_nats: float = 0.0  # how much better a camera mounted elsewhere fits (camera_mount)
+    mount_error_m: tuple[float, float] | None = None  # where the camera fits best less where it was declared
     imu_tilt_chi2: float = 0.0  # the fitted IMU mount tilt squared in units of its declared spread; 0: none
     imu_tilt_within_scan: bool = True  # the fitted IMU mount tilt lies where the tilt scan searched
+    clock_within_search: bool = True  # the fitted clock rate lies inside the declared max_clock_rate
     limits: ConsistencyLimits = field(default=CAMERA_LIMITS)
 
     @property
@@ -88,8 +96,10 @@ class Consistency:
             and self.below_fraction <= limits.below_fraction
             and self.offsets_chi2 <= limits.offsets_chi2
             and self.tilt_nats <= limits.tilt_nats
+            and self.mount_nats <= limits.mount_nats
             and self.imu_tilt_chi2 <= limits.imu_tilt_chi2
             and self.imu_tilt_within_scan
+            and self.clock_within_search
         )
 
 
@@ -105,15 +115,23 @@ def _ground_line(lowest: np.ndarray, ground_m: float, drift_m: float) -> np.ndar
     return ground_m + float(np.clip(slope, -limit, limit)) * frames
 
 
+def clock_within_search(rate: float, max_rate: float) -> bool:
+    """A rate the search stopped at its bound is a clock the model does not fit: it may run
+    faster still, or not at one rate at all."""
+    return max_rate == 0.0 or abs(rate) < max_rate - RATE_STEP / 2
+
+
 def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: HeightNoise) -> Consistency:
     """The answer's support and penetration statistics over every frame of every trial,
     with its fitted encoder offsets taken out (their size in offsets_chi2), beside its
-    camera_tilt test. Offsets far beyond the declared spread are the answer bending to a
+    camera_tilt and camera_mount tests and whether its clock fit inside its bound. Offsets far beyond the declared spread are the answer bending to a
     departure the model does not cover, not encoders; a slope the offsets can follow
     within their spread shows in the tilt test."""
     corrections = result.terms.encoder_corrections_rad
     chi2 = 0.0 if corrections is None else float(np.sum((corrections / settings.encoder_offset_std_rad) ** 2))
-    tilt = tilt_test(result.trials, result.code, TermPriors.of(settings, noise))
+    priors = TermPriors.of(settings, noise)
+    tilt = tilt_test(result.trials, result.code, priors)
+    mount = mount_test(result.trials, result.code, priors)
     sigma_m, drift_m = noise.frame_m, settings.pose_drift_m
     support, below = [], []
     for trial in result.corrected_trials():
@@ -130,6 +148,9 @@ def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: 
         below_fraction=float(np.concatenate(below).mean()),
         offsets_chi2=chi2,
         tilt_nats=tilt.nats,
+        mount_nats=mount.nats,
+        mount_error_m=mount.error_m,
+        clock_within_search=clock_within_search(result.terms.clock_rate, settings.max_clock_rate),
     )
 
 

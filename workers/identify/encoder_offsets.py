@@ -18,12 +18,12 @@ then the offsets that put the stance frames at the ground, linearised in the joi
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from morphid.schemas.constants import NUM_JOINT_CODES
 from morphid.schemas.identify import IdentifySettings
-from morphid.schemas.morphology import LegCode
+from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, leg_height
 from morphid.workers.identify.likelihood import fitted_ground, height_nll, stance_responsibility
@@ -98,7 +98,10 @@ def fit_leg(frames: Frames, leg: int, code: LegCode, shared: np.ndarray) -> FitL
 def fit_legs(legs: list[FitLeg], shared_prior: np.ndarray, priors: TermPriors) -> Refit:
     """Every leg's encoder offsets (none when none are declared) and the shared parameters
     at once, with Gaussian priors (the declared spread; shared_prior the shared ones'
-    precisions in their columns' units), by EM on the stance/swing mixture."""
+    precisions in their columns' units), and an unknown ground with them, by EM on the
+    stance/swing mixture. The ground was once the heuristic median of the lowest frames,
+    refitted apart from the terms, and a fit with more terms then came out up to 170
+    nats worse than one without (the tilt test, ground unknown)."""
     sigma_m, ground_m, spread_rad = priors.sigma_m, priors.ground_m, priors.offset_std_rad
     own = 3 if spread_rad > 0.0 else 0
     design = np.zeros((sum(len(leg.heights) for leg in legs), own * len(legs) + len(shared_prior)))
@@ -110,20 +113,40 @@ def fit_legs(legs: list[FitLeg], shared_prior: np.ndarray, priors: TermPriors) -
         row = rows.stop
     heights = np.concatenate([leg.heights for leg in legs])
     prior = np.concatenate([np.full(own * len(legs), 1.0 / spread_rad**2 if own else 0.0), shared_prior])
+    terms = len(prior)
+    unknown = ground_m is None
+    if unknown:  # the ground is one more parameter, flat prior: the stance frames' weighted mean
+        design, prior = np.hstack([design, -np.ones((len(heights), 1))]), np.append(prior, 0.0)
     params = np.zeros(design.shape[1])
-    ground = ground_m
+    if unknown:
+        params[-1] = float(fitted_ground(heights))
+    target = 0.0 if unknown else ground_m  # the heights less the ground (unknown), or the ground
     for _ in range(EM_ROUNDS):
-        corrected = heights + design @ params
-        ground = ground_m if ground_m is not None else float(fitted_ground(corrected))
-        weight = np.sqrt(stance_responsibility((corrected - ground) / sigma_m, sigma_m))
+        weight = np.sqrt(stance_responsibility((heights + design @ params - target) / sigma_m, sigma_m))
         a = design * weight[:, None]
-        params = np.linalg.solve(a.T @ a + sigma_m**2 * np.diag(prior), a.T @ ((ground - heights) * weight))
-    corrected = heights + design @ params
-    penalty = 0.5 * float(np.sum(params**2 * prior))
+        params = np.linalg.solve(a.T @ a + sigma_m**2 * np.diag(prior), a.T @ ((target - heights) * weight))
+    ground = float(params[-1]) if unknown else ground_m
+    params = params[:terms]
+    corrected = heights + design[:, :terms] @ params
+    penalty = 0.5 * float(np.sum(params**2 * prior[:terms]))
     offsets = params[: own * len(legs)].reshape(len(legs), own) if own else np.zeros((len(legs), 3))
-    return Refit(
-        float(height_nll(corrected, ground, sigma_m)) + penalty, float(ground), offsets, params[own * len(legs) :]
-    )
+    return Refit(float(height_nll(corrected, ground, sigma_m)) + penalty, ground, offsets, params[own * len(legs) :])
+
+
+def with_shared_terms(
+    frames: Frames, code: RobotCode, priors: TermPriors, columns: list[np.ndarray], prior: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """How much better a whole code fits with more shared terms: its four legs fitted, their
+    offsets and the drift either way, once without and once with `columns` (each leg's
+    (F, k) derivatives of its heights by the terms, `prior` their precisions). The gain in
+    nats and the fitted terms."""
+    ramps = drift_columns(frames, priors.drift_m)
+    without = [fit_leg(frames, k, leg, ramps) for k, leg in enumerate(code.legs)]
+    with_terms = [replace(leg, shared=np.hstack([ramps, more])) for leg, more in zip(without, columns)]
+    drift_prior = np.ones(ramps.shape[1])
+    before = fit_legs(without, drift_prior, priors)
+    after = fit_legs(with_terms, np.concatenate([drift_prior, prior]), priors)
+    return before.nll - after.nll, after.shared[ramps.shape[1] :]
 
 
 def refit(frames: Frames, leg: int, code: LegCode, priors: TermPriors) -> Refit:

@@ -20,11 +20,13 @@ import math
 
 import numpy as np
 from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import ImuModel
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, candidate_leg
 from morphid.workers.identify.imu_mount_tilt import (
     TiltSecant,
+    code_score,
     fit_tilt,
     tilt_grid,
     tilt_prior_nats,
@@ -42,12 +44,15 @@ from morphid.workers.identify.imu_pair_search import search as pair_search
 from morphid.workers.identify.imu_white_noise import scorers, white_noise_search
 from morphid.workers.identify.recording import Trial
 from morphid.workers.identify.search_result import REPORTED_PER_LEG, FittedTerms, LegCandidate, SearchResult
+from morphid.workers.identify.time_offset import FINE_STEP_S, kept_frames, offset_grid, parabola_vertex
 
 TILT_SCAN_STRIDE = 2  # the tilt scan reads every second frame: it only has to land near the tilt
 TILT_SCAN_SEEDS = 256  # seeds a side at each of the scan's tilts (the search's 512; 64 or 128 missed robots) ...
 TILT_SCAN_CLIMBS = 1  # ... and climbs a side from them
 TILT_FINE_STARTS = 2  # the scan's best points whose codes are fitted with a tilt of their own
 MAX_REFITS = 4  # rounds of fitting the tilt and best-responding to it, in _at_own_tilt
+RESCORE_S = 0.015  # the orientation this late or early: the search is run again with the streams paired there
+OFFSET_SCAN_STEP_S = 0.015  # the answer's offset scan, before it is refined FINE_STEP_S apart
 
 
 def _margin_nats(result: PairSearch) -> float:
@@ -122,15 +127,50 @@ def _tilted_search(frames: Frames, sigma_m: float, imu: ImuModel) -> tuple[PairS
 
 def search(trials: list[Trial], settings: IdentifySettings, noise: HeightNoise) -> SearchResult:
     """The code that best explains `trials` from their orientation and joints alone, and
-    its margin over every rival the search saw."""
+    its margin over every rival the search saw; the orientation's lateness against the
+    joints given, or estimated on the answer (_refined_offset) and the search run again
+    at it where it is further than RESCORE_S from in step."""
+    offset, limit = settings.time_offset_s, settings.max_time_offset_s
+    aligned = [t.aligned(offset or 0.0) for t in trials]
+    found, margin, tilt = _search(aligned, settings, noise)
+    if offset is None and limit > 0.0:
+        offset = _refined_offset(trials, found.answer.code, noise.relative_m, tilt, limit)
+        if abs(offset) > RESCORE_S:
+            aligned = [t.aligned(offset) for t in trials]
+            found, margin, tilt = _search(aligned, settings, noise)
+    terms = FittedTerms(time_offset_s=offset or 0.0, imu_mount_tilt_rad=tilt)
+    return SearchResult(found.answer.code, margin, True, _legs(found), terms, aligned, placed=False)
+
+
+def _search(
+    trials: list[Trial], settings: IdentifySettings, noise: HeightNoise
+) -> tuple[PairSearch, float, np.ndarray | None]:
+    """The search on trials paired on one clock: the answer's search, its margin and its
+    fitted tilt (None where none is declared)."""
     frames = Frames.relative(trials)
-    tilt = None
     if settings.imu.tilt_bias_std_rad > 0 or settings.imu.tilt_drift_rad > 0:
         found, tilt, margin = _tilted_search(frames, noise.relative_m, settings.imu)
-    elif noise.jitter_rad > 0:
-        found, margin = white_noise_search(*scorers(frames, noise))
-    else:
-        found = pair_search(PairScorer.measured(frames, noise.relative_m))
-        margin = _margin_nats(found)
-    terms = FittedTerms(imu_mount_tilt_rad=tilt)
-    return SearchResult(found.answer.code, margin, True, _legs(found), terms, list(trials), placed=False)
+        return found, margin, tilt
+    if noise.jitter_rad > 0:
+        return (*white_noise_search(*scorers(frames, noise)), None)
+    found = pair_search(PairScorer.measured(frames, noise.relative_m))
+    return found, _margin_nats(found), None
+
+
+def _refined_offset(
+    trials: list[Trial], code: RobotCode, sigma_m: float, tilt: np.ndarray | None, limit_s: float
+) -> float:
+    """The orientation's lateness within +-limit_s that the answer's pair score (at its
+    tilt) fits best: on a grid OFFSET_SCAN_STEP_S apart, then FINE_STEP_S apart about the
+    best of it; every offset on the frames all of them keep."""
+    keep = kept_frames(trials, limit_s)
+
+    def best(offsets: np.ndarray) -> float:
+        costs = []
+        for o in offsets:
+            frames = Frames.relative([t.aligned(o).window(slice(0, n)) for t, n in zip(trials, keep)])
+            costs.append(code_score(frames if tilt is None else untilted_frames(frames, tilt), code, sigma_m))
+        return parabola_vertex(offsets, np.array(costs))
+
+    coarse = best(offset_grid(0.0, limit_s, OFFSET_SCAN_STEP_S, limit_s))
+    return best(offset_grid(coarse, OFFSET_SCAN_STEP_S, FINE_STEP_S, limit_s))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from morphid.schemas.streams import Stream
-from morphid.schemas.world import SUBSTEP_S, delayed_pose, delayed_stream
+from morphid.schemas.world import SUBSTEP_S, delayed_pose
 
 
 @dataclass(frozen=True)
@@ -32,32 +32,41 @@ class Trial:
     def substeps(self) -> int:
         return len(self.targets)
 
-    def aligned(self, offset_s: float) -> Trial:
-        """The trial's two streams paired on one clock, for a pose stream `offset_s` late:
-        frame i pairs the pose recorded at t_i with the joint angles of t_i - offset
-        (interpolated). The joints move, not the pose: the pose is the noisy stream, and
-        interpolating it averages its noise over neighbouring frames, which made offsets
-        between frames fit better than the true one (a true offset of 0 came out 8 ms off
-        at the median and 43 ms at p95, bench/identify.py --world). Frames whose angles
-        would come after the recording ends are dropped; before it starts, the robot
-        stood at rest, so the first angles are held."""
-        if offset_s == 0.0:
+    def aligned(self, offset_s: float, rate: float = 0.0) -> Trial:
+        """The trial's two streams paired on one clock, for a pose stream `offset_s` late
+        at row 0 whose lateness grows by `rate` seconds a second (a pose clock that gains
+        on the joints' clock): frame i pairs the pose recorded at t_i with the joint angles
+        of t_i - offset - rate t_i (interpolated). The joints move, not the pose: the pose
+        is the noisy stream, and interpolating it averages its noise over neighbouring
+        frames, which made offsets between frames fit better than the true one (a true
+        offset of 0 came out 8 ms off at the median and 43 ms at p95, bench/identify.py
+        --world). Frames whose angles would come after the recording ends are dropped;
+        before it starts, the robot stood at rest, so the first angles are held."""
+        if offset_s == 0.0 and rate == 0.0:
             return self
-        joints = self._joints_late(offset_s)
-        frames = len(joints) - math.ceil(max(-offset_s, 0.0) / SUBSTEP_S - 1e-9)
-        return Trial(
-            self.targets[: frames - 1], self.base_position[:frames], self.base_orientation[:frames], joints[:frames]
-        )
+        rows = SUBSTEP_S * np.arange(len(self.joint_positions))
+        at = rows * (1.0 - rate) - offset_s
+        joints = self._joints_at(rows, at)
+        frames = int(np.count_nonzero(at <= rows[-1] + 1e-9))
+        position = None if self.base_position is None else self.base_position[:frames]
+        return Trial(self.targets[: frames - 1], position, self.base_orientation[:frames], joints[:frames])
 
-    def _joints_late(self, offset_s: float) -> np.ndarray:
-        """(T + 1, 12) the angles at each row's time less offset_s: from the joints as
-        logged where the recording was timed (a 100 Hz stream is 12 times finer than the
-        rows), else between the rows."""
-        if self.joint_stream is None:
-            return delayed_stream(self.joint_positions, offset_s)
-        at = SUBSTEP_S * np.arange(len(self.joint_positions)) - offset_s
-        times, values = self.joint_stream.times_s, self.joint_stream.values
+    def _joints_at(self, rows: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """(T + 1, 12) the angles at times `at` (s from row 0): from the joints as logged
+        where the recording was timed (a 100 Hz stream is 12 times finer than the rows),
+        else between the rows (`rows`: their times), held at either end."""
+        stream = self.joint_stream
+        times, values = (rows, self.joint_positions) if stream is None else (stream.times_s, stream.values)
         return np.column_stack([np.interp(at, times, values[:, k]) for k in range(values.shape[1])])
+
+    def window(self, rows: slice) -> Trial:
+        """The trial's rows `rows` (a step of 1) as a trial of their own, row 0 the first of them."""
+        stream = self.joint_stream
+        if stream is not None:
+            stream = Stream(stream.times_s - SUBSTEP_S * (rows.start or 0), stream.values)
+        position = None if self.base_position is None else self.base_position[rows]
+        targets = self.targets[rows.start : None if rows.stop is None else rows.stop - 1]
+        return Trial(targets, position, self.base_orientation[rows], self.joint_positions[rows], stream)
 
     def pose_on_joint_clock(self, offset_s: float) -> Trial:
         """The streams paired the other way: the pose moved onto the joints' clock

@@ -29,7 +29,8 @@ class LegCandidate:
 class FittedTerms:
     """The sensor terms fitted for the answer (schemas.world's sensor model)."""
 
-    time_offset_s: float = 0.0  # how late the pose stream ran against the joints
+    time_offset_s: float = 0.0  # how late the pose stream ran against the joints at row 0
+    clock_rate: float = 0.0  # and how much later every second after, s/s
     encoder_corrections_rad: np.ndarray | None = None  # (12,) added to the recorded angles, JOINT_NAMES order
     imu_mount_tilt_rad: np.ndarray | None = None  # the IMU's tilt about the body's x and y (and its drift)
     ground_m: float = 0.0  # the ground the answer's legs were scored at
