@@ -109,10 +109,17 @@ class TargetStream(Source):
 class StreamMap(_Part):
     joints: JointStream
     pose: PoseStream | None = Field(None, description="a tracking camera; leave it out for an IMU alone")
-    imu: ImuStream | None = Field(None, description="the orientation where there is no pose")
+    imu: ImuStream | None = Field(
+        None, description="the orientation where there is no pose; beside a pose, its gravity (gravity 'imu')"
+    )
     targets: TargetStream | None = Field(None, description="the commands, for a replay or the classifier")
     clock: Literal["header", "log"] = Field(
         "header", description="'header': each message's header stamp; 'log': when the bag received it"
+    )
+    gravity: Literal["pose", "imu"] = Field(
+        "pose",
+        description="'pose': the tracking camera's world has gravity along its z; 'imu': it may not, and the IMU's "
+        "gravity levels it (give both pose and imu)",
     )
     start_s: float | None = Field(
         None,
@@ -124,4 +131,6 @@ class StreamMap(_Part):
     def _an_orientation(self) -> StreamMap:
         if self.pose is None and self.imu is None:
             raise ValueError("give a pose (a tracking camera) or an imu: identify needs the body's orientation")
+        if self.gravity == "imu" and (self.pose is None or self.imu is None):
+            raise ValueError("gravity 'imu' levels the tracking camera's world by the IMU's: give both pose and imu")
         return self

@@ -22,7 +22,7 @@ from morphid.schemas.constants import TARGET_SCALE_RAD
 from morphid.schemas.model_inputs import JOINT_NAMES
 from morphid.schemas.stream_map import JointStream, Mount, Source, StreamMap
 from pydantic import ValidationError
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 Samples = tuple[np.ndarray, np.ndarray]  # times (N,): a bag's ns (int64) or a CSV's s; values (N, width)
 
@@ -112,12 +112,9 @@ def _read_bag(log: Path, streams: StreamMap) -> dict[str, Samples]:
     if streams.targets is not None:
         times, angles = _joint_rows(messages["targets"], streams.joints, streams.targets.topic)
         out["targets"] = (times, angles / TARGET_SCALE_RAD)
-    if streams.pose is not None:
-        out |= _body_pose(*_pose_rows(messages["pose"], streams.pose.type), streams.pose.mount)
-    elif streams.imu is not None:
-        times, quaternions = _imu_rows(messages["imu"])
-        out["base_orientation"] = (times, _body_orientation(quaternions, streams.imu.mount))
-    return out
+    pose = None if streams.pose is None else _pose_rows(messages["pose"], streams.pose.type)
+    imu = None if streams.imu is None else _imu_rows(messages["imu"])
+    return out | _orientation_streams(pose, imu, streams)
 
 
 def _topic_messages(reader: Any, log: Path, source: Source, clock: str) -> list[tuple[int, Any]]:
@@ -191,6 +188,42 @@ def _imu_rows(messages: list[tuple[int, Any]]) -> Samples:
 # --- the sensors' mounts -----------------------------------------------------------------
 
 
+def _orientation_streams(
+    pose: tuple[np.ndarray, np.ndarray, np.ndarray] | None, imu: Samples | None, streams: StreamMap
+) -> dict[str, Samples]:
+    """The body's position and orientation from the camera, or its orientation from the
+    IMU where there is no camera; with gravity 'imu', the camera's world levelled by the
+    IMU's gravity."""
+    if pose is None:
+        times, quaternions = imu
+        return {"base_orientation": (times, _body_orientation(quaternions, streams.imu.mount))}
+    body = _body_pose(*pose, streams.pose.mount)
+    if streams.gravity == "imu":
+        imu_times, quaternions = imu
+        body = _levelled(body, imu_times, _body_orientation(quaternions, streams.imu.mount))
+    return body
+
+
+def _levelled(body: dict[str, Samples], imu_times: np.ndarray, imu_body: np.ndarray) -> dict[str, Samples]:
+    """The camera's world turned so that the IMU's gravity is its z. The body's orientation
+    in the camera's world and in the IMU's differ by the turn between the two worlds, the
+    same in every frame: its mean over the frames both streams see, less its yaw (the
+    IMU's heading is its own), levels the camera's world."""
+    times, quaternions = body["base_orientation"]
+    seen, imu_seen = np.isfinite(quaternions).all(axis=1), np.isfinite(imu_body).all(axis=1)
+    t, imu_t = _seconds(times[seen]), _seconds(imu_times[imu_seen])
+    both = (imu_t >= t[0]) & (imu_t <= t[-1])
+    if both.sum() < 2:
+        raise LogError("gravity 'imu': the IMU's messages and the camera's do not overlap in time")
+    camera = Slerp(t, Rotation.from_quat(quaternions[seen]))(imu_t[both])
+    between = (Rotation.from_quat(imu_body[imu_seen][both]) * camera.inv()).mean()  # camera world -> IMU world
+    level, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [between.inv().apply([0.0, 0.0, 1.0])])
+    turned = np.full_like(quaternions, np.nan)
+    turned[seen] = (level * Rotation.from_quat(quaternions[seen])).as_quat()
+    position_times, positions = body["base_position"]
+    return {"base_position": (position_times, level.apply(positions)), "base_orientation": (times, turned)}
+
+
 def _mount(mount: Mount) -> tuple[Rotation, np.ndarray]:
     return Rotation.from_quat(mount.rotation_xyzw), np.asarray(mount.translation_m, np.float64)
 
@@ -261,10 +294,10 @@ def _read_csv(log: Path, streams: StreamMap) -> dict[str, Samples]:
         commands = np.full_like(recorded, np.nan)
         commands[:, column] = recorded
         out["targets"] = (times, _family_angles(commands, streams.joints) / TARGET_SCALE_RAD)
+    pose = imu = None
     if streams.pose is not None:
         times, values = _csv_columns(folder, streams.pose, list(streams.pose.columns))
-        out |= _body_pose(times, values[:, :3], values[:, 3:], streams.pose.mount)
-    elif streams.imu is not None:
-        times, values = _csv_columns(folder, streams.imu, list(streams.imu.columns))
-        out["base_orientation"] = (times, _body_orientation(values, streams.imu.mount))
-    return out
+        pose = times, values[:, :3], values[:, 3:]
+    if streams.imu is not None:
+        imu = _csv_columns(folder, streams.imu, list(streams.imu.columns))
+    return out | _orientation_streams(pose, imu, streams)

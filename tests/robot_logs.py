@@ -38,6 +38,8 @@ class Loggers:
     imu_rate_hz: float = 200.0
     pose_jitter_s: float = 0.001
     pose_delay_s: float = 0.03
+    imu_delay_s: float = 0.0
+    camera_world_tilt_rad: float = 0.0  # the camera's world turned about its x against gravity
     dropped_pose_frames: int = 3
     position_std_m: float = 0.002
     orientation_std_rad: float = math.radians(0.5)
@@ -112,13 +114,13 @@ def make_logs(trace: PhysicsTrace, loggers: Loggers, rng: np.random.Generator) -
     body = Rotation.from_quat(orientation)
     camera_position = position + body.apply(CAMERA_MOUNT_M)  # the camera's origin is 5 cm off the centre
     start_position, start_yaw = camera_position[0], body[0].as_euler("xyz")[2]
-    level = Rotation.from_euler("z", -start_yaw)  # the camera's world: its start, gravity up
+    level = Rotation.from_euler("x", loggers.camera_world_tilt_rad) * Rotation.from_euler("z", -start_yaw)
     positions = level.apply(camera_position - start_position) + rng.normal(
         0.0, loggers.position_std_m, (len(pose_times), 3)
     )
     orientations = perturb_quaternions((level * body).as_quat(), loggers.orientation_std_rad, rng)
     imu_times = np.arange(-LEAD_S, end + 1e-9, 1.0 / loggers.imu_rate_hz)
-    imu = perturb_quaternions(_at(trace, imu_times)[1], loggers.orientation_std_rad, rng)
+    imu = perturb_quaternions(_at(trace, imu_times - loggers.imu_delay_s)[1], loggers.orientation_std_rad, rng)
     return Logs(
         names,
         EPOCH_S + joint_times,
@@ -134,9 +136,9 @@ def make_logs(trace: PhysicsTrace, loggers: Loggers, rng: np.random.Generator) -
     )
 
 
-def stream_map(logs: Logs, bag: bool = True, pose: bool = True) -> dict:
+def stream_map(logs: Logs, bag: bool = True, pose: bool = True, gravity: str = "pose") -> dict:
     """The stream map of these logs (a bag's topics, or the CSV files write_csv writes);
-    without `pose`, the IMU alone."""
+    without `pose`, the IMU alone; with gravity 'imu', the camera and the IMU's gravity."""
 
     def where(topic: str, file: str) -> dict:
         return {"topic": topic} if bag else {"file": file}
@@ -148,8 +150,10 @@ def stream_map(logs: Logs, bag: bool = True, pose: bool = True) -> dict:
     }
     if pose:
         out["pose"] = {**where("/camera/pose", "pose.csv"), "mount": {"translation_m": list(CAMERA_MOUNT_M)}}
-    else:
+    if not pose or gravity == "imu":
         out["imu"] = where("/imu/data", "imu.csv")
+    if gravity == "imu":
+        out["gravity"] = "imu"
     return out
 
 

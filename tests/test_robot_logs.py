@@ -11,25 +11,29 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import httpx
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 import yaml
 from morphid.schemas.babbling import BabblingSettings
-from morphid.schemas.recording_arrow import ARROW_STREAM, trials_to_arrow
+from morphid.schemas.recording_arrow import ARROW_STREAM, timed_table, timed_trials_to_arrow, trials_to_arrow
 from morphid.schemas.streams import MAX_BRIDGED_GAP_S, Stream, StreamError, on_substep_clock
 from morphid.schemas.world import SUBSTEP_S, Dynamics
 from morphid.services.cli import main
 from morphid.workers.physics_rate import babble_at_physics_rate
 from morphid.workers.sampling import take_accepted
 
-from tests.robot_logs import Loggers, make_logs, stream_map, write_csv, write_ros1, write_ros2
+from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_csv, write_ros1, write_ros2
 from tests.server import Server
 
 SEED = 7
 CHANGED = Dynamics(ground_friction=0.8, motor_force=0.85, motor_speed=0.9)
 CAMERA = ["--position-noise-m", "0.002", "--orientation-noise-deg", "0.5", "--joint-noise-deg", "0.1"]
+CAMERA_WORLD = [*CAMERA, "--ground", "unknown"]  # the camera's origin is where it started: the ground's height unknown
 IMU = ["--orientation-noise-deg", "0.5", "--joint-noise-deg", "0.1"]
 TOKEN = "logs-token"
 
@@ -87,9 +91,72 @@ def test_a_robots_own_logs_give_its_code_certified(trace, folder, capsys, log, s
     assert rates["base_position"] == pytest.approx(200.0, rel=1e-2)
 
 
+def _stretched(logs: Logs, rate: float) -> Logs:
+    """The logs with the camera's clock gaining `rate` seconds a second on the encoders'."""
+    return replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - rate))
+
+
+def test_a_camera_clock_of_its_own_rate_is_estimated_and_past_the_bound_refused(trace, logs, capsys, tmp_path):
+    """A camera clock 0.5% fast puts its pose 30 ms late at the start and ~90 ms at the
+    end; no single offset pairs both, and before the rate was fitted the answer was
+    wrong and refused. 2% is past the default bound of 1%: refused, never certified."""
+    for rate, certified in ((0.005, True), (0.02, False)):
+        stretched = _stretched(logs, rate)
+        write_ros2(stretched, tmp_path / f"bag{rate}")
+        (tmp_path / "map.yaml").write_text(yaml.safe_dump(stream_map(stretched)))
+        answer = _answer(capsys, str(tmp_path / f"bag{rate}"), "--streams", str(tmp_path / "map.yaml"), *CAMERA_WORLD)
+        assert answer["certified"] is certified, answer
+        if certified:
+            assert answer["code"] == trace[0]
+            assert abs(answer["clock_rate"] - rate) < 0.002
+        else:
+            assert answer["stopped"] == "inconsistent"
+
+
+def test_a_camera_mount_declared_wrong_is_refused_and_where_it_is_reported(trace, logs, folder, capsys, tmp_path):
+    """The map puts the camera at the body centre; it sits 5 cm along x. A wrong code can
+    bend to a lever arm the true one cannot, so the answer is refused, and the fitted
+    mount says what to write in the map."""
+    wrong = stream_map(logs)
+    wrong["pose"]["mount"] = {"translation_m": [0.0, 0.0, 0.0]}
+    (tmp_path / "wrong.yaml").write_text(yaml.safe_dump(wrong))
+    answer = _answer(capsys, str(folder / "mcap"), "--streams", str(tmp_path / "wrong.yaml"), *CAMERA_WORLD)
+    assert not answer["certified"] and answer["stopped"] == "inconsistent" and answer["mount_nats"] > 15
+    error = np.array(answer["camera_mount_error_m"])
+    assert np.abs(error - [0.05, 0.0]).max() < 0.02, error
+    right = _answer(capsys, str(folder / "mcap"), "--streams", str(folder / "map.yaml"), *CAMERA_WORLD)
+    assert right["certified"] and right["mount_nats"] < 15 and np.abs(right["camera_mount_error_m"]).max() < 0.01
+
+
+def test_a_camera_world_tilted_against_gravity_is_levelled_by_the_imu(trace, capsys, tmp_path):
+    """A tracking camera whose world is turned 4 deg against gravity puts the ground on a
+    slope: on its own the answer is refused (the tilt test); with the IMU's gravity
+    (`gravity: imu`) the world is levelled and the answer certified."""
+    tilted = make_logs(trace[1], Loggers(camera_world_tilt_rad=math.radians(4.0)), np.random.default_rng(SEED))
+    write_ros2(tilted, tmp_path / "bag")
+    for gravity, certified in (("pose", False), ("imu", True)):
+        (tmp_path / "map.yaml").write_text(yaml.safe_dump(stream_map(tilted, gravity=gravity)))
+        answer = _answer(capsys, str(tmp_path / "bag"), "--streams", str(tmp_path / "map.yaml"), *CAMERA_WORLD)
+        assert answer["certified"] is certified, (gravity, answer)
+        if certified:
+            assert answer["code"] == trace[0] and answer["tilt_nats"] < 15
+        else:
+            assert answer["stopped"] == "inconsistent"
+
+
 def test_an_imu_alone_with_the_pose_left_out_of_the_map(trace, folder, capsys):
     answer = _answer(capsys, str(folder / "mcap"), "--streams", str(folder / "imu.yaml"), *IMU)
     assert answer["code"] == trace[0] and answer["certified"] and answer["evidence"] == ["proprioception"]
+    assert abs(answer["time_offset_s"]) < 0.01  # the IMU in step with the encoders
+
+
+def test_an_imu_late_against_the_encoders_has_its_offset_estimated(trace, logs, capsys, tmp_path):
+    late = replace(logs, imu_times=logs.imu_times + 0.04)  # each orientation stamped 40 ms after it was
+    write_ros2(late, tmp_path / "late")
+    (tmp_path / "imu.yaml").write_text(yaml.safe_dump(stream_map(late, pose=False)))
+    answer = _answer(capsys, str(tmp_path / "late"), "--streams", str(tmp_path / "imu.yaml"), *IMU)
+    assert answer["code"] == trace[0] and answer["certified"]
+    assert abs(answer["time_offset_s"] - 0.04) < 0.01
 
 
 def test_the_imported_recording_identified_again_gives_the_same_answer(folder, capsys, tmp_path):
@@ -180,6 +247,12 @@ def test_streams_on_the_substep_clock_interpolate_hold_and_bridge():
     dropped = angles.copy()
     dropped[50:55] = np.nan  # dropped samples, bridged
     assert on_substep_clock({"joint_positions": Stream(times, dropped)}).reports[0].gaps_bridged == 1
+    stops = times[times < 2.0]  # the camera stops a second before the encoders: a gap at the end, not a shorter span
+    with pytest.raises(StreamError, match=r"base_position: ends at 1\.99.*before joint_positions"):
+        on_substep_clock(streams | {"base_position": Stream(stops, np.column_stack([stops] * 3))})
+    plan_ends = times[times < 2.0]  # the commands stop when the plan does: the span ends there
+    ended = on_substep_clock(streams | {"targets": Stream(plan_ends, commands[: len(plan_ends)])})
+    assert ended.substeps == math.floor(1.99 / SUBSTEP_S)
 
 
 @pytest.fixture(scope="module")
@@ -210,7 +283,18 @@ def test_the_endpoint_takes_a_timed_recording_and_refuses_a_long_gap(server, tra
         "base_position",
         "base_orientation",
     }
+    query = {"settings": json.dumps(settings | {"ground_height_m": None})}
+    arrow = _post(server, timed_trials_to_arrow(body["trials"]), ARROW_STREAM, query)
+    assert arrow.status_code == 200, arrow.text
+    assert arrow.json()["code"] == trace[0] and arrow.json()["certified"] and arrow.json()["streams"]
+    sink = pa.BufferOutputStream()
+    pq.write_table(timed_table(body["trials"]), sink)
+    parquet = _post(server, sink.getvalue().to_pybytes(), "application/vnd.apache.parquet", query)
+    assert parquet.status_code == 200 and parquet.json()["code"] == trace[0], parquet.text
     trial = body["trials"][0]
+    ragged = timed_table([trial | {"base_position": [row[:2] for row in trial["base_position"]]}])
+    short = _post(server, timed_trials_to_arrow(ragged.to_pylist()), ARROW_STREAM, query)
+    assert short.status_code == 422 and "base_position" in short.text, short.text
     keep = [i for i, t in enumerate(trial["joint_positions_times_s"]) if not 3.0 <= t < 5.0]
     trial["joint_positions"] = [trial["joint_positions"][i] for i in keep]
     trial["joint_positions_times_s"] = [trial["joint_positions_times_s"][i] for i in keep]

@@ -12,10 +12,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated
 
+import pyarrow as pa
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from morphid.schemas.identify import IdentifyRequest, IdentifyResponse, IdentifySettings
-from morphid.schemas.recording_arrow import ARROW_STREAM, trials_from_arrow
+from morphid.schemas.predict import MAX_TRIALS_PER_REQUEST, RecordingIn
+from morphid.schemas.recording_arrow import (
+    ARROW_STREAM,
+    TIMES_SUFFIX,
+    check_timed_schema,
+    is_timed,
+    timed_trials,
+    timed_trials_from_arrow,
+    trials_from_arrow,
+)
 from morphid.schemas.streams import StreamReport
 from morphid.services.api.deps import errors, field_error, require_token
 from morphid.services.api.recording_body import JSON, PARQUET, json_body, media_type, openapi_body, parquet_table
@@ -95,9 +105,14 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
             streams,
         )
     if kind == ARROW_STREAM:
+        if is_timed(body):
+            return _timed_body(timed_trials_from_arrow(body), options)
         arrays = trials_from_arrow(body, None)
     else:
-        robots = robots_of_rows(parquet_table(body))
+        table = parquet_table(body)
+        if any(name.endswith(TIMES_SUFFIX) for name in table.schema.names):
+            return _timed_body(_parquet_timed_trials(table), options)
+        robots = robots_of_rows(table)
         if len(robots) != 1:
             shown = ", ".join(list(robots)[:3]) + (", ..." if len(robots) > 3 else "")
             raise ValueError(f"the Parquet rows hold {len(robots)} robots ({shown}); send one robot's rows")
@@ -109,6 +124,28 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
         arrays_trials(arrays),
         lambda predictor: arrays_prior(predictor, arrays),
     )
+
+
+def _timed_body(timed: list[dict], options: IdentifyOptions) -> _Body:
+    """A timed recording's trials (schemas.recording_arrow.timed_table's) from an Arrow or
+    Parquet body, read as the JSON body's are."""
+    recording = RecordingIn.model_validate({"trials": timed})
+    trials, streams = recording_trials(recording)
+    return _Body(
+        options.identify_settings(),
+        options.model,
+        options.version,
+        trials,
+        lambda predictor: model_prior(predictor, recording),
+        streams,
+    )
+
+
+def _parquet_timed_trials(table: pa.Table) -> list[dict]:
+    check_timed_schema(table.schema)
+    if table.num_rows > MAX_TRIALS_PER_REQUEST:
+        raise ValueError(f"at most {MAX_TRIALS_PER_REQUEST} trials per request, the Parquet rows hold {table.num_rows}")
+    return timed_trials(table)
 
 
 @router.post(
@@ -129,7 +166,9 @@ async def identify_robot(
     """The kinematic stage ranks every leg candidate, physics replays certify the best code.
     Runs as a Ray task, so the API stays responsive while it simulates. The body is JSON,
     an Arrow stream (application/vnd.apache.arrow.stream) or Parquet trial rows of one
-    robot (application/vnd.apache.parquet, e.g. a one-robot dataset's shard)."""
+    robot (application/vnd.apache.parquet, e.g. a one-robot dataset's shard); either of
+    the two may hold a timed recording instead (schemas.recording_arrow.timed_table),
+    with the settings in the query's `settings`."""
     kind = media_type(request, (JSON, ARROW_STREAM, PARQUET))
     async with identifications.place() as place:
         try:
