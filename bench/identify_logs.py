@@ -9,13 +9,18 @@ it started, an IMU at 200 Hz), the logs are written as a ROS 2 MCAP bag, and ide
 them back through a stream map, as `morphid identify BAG --streams map.yaml` does:
 
 - camera: the declared camera and encoder noise, the ground unknown, the offset estimated;
-- camera, pose clock 0.5% slow: the pose's stamps stretched (not in the model);
-- camera, mount declared 5 cm wrong: the lever arm declared 0 (not in the model);
-- imu: the pose left out of the map, the IMU's white noise and the encoders' declared.
+- camera, clock 0.5% fast: the pose's stamps gain 5 ms a second (the rate estimated);
+- camera, clock 2% fast: past max_clock_rate (1%): every answer must be refused;
+- camera, mount declared 5 cm wrong: the lever arm declared 0: every answer must be refused;
+- camera, world tilted 4 deg, gravity from the IMU: the camera's world turned against
+  gravity, levelled by the IMU's (`gravity: imu`);
+- imu: the pose left out of the map, the IMU's white noise and the encoders' declared;
+- imu, 40 ms late: the IMU's stamps 40 ms after its samples (the offset estimated).
 
-Prints per class exact, certified, certified and wrong, the time offset's error (the first
-class, where the true offset is the 30 ms) and CPU seconds of reading and of identify; and
-what reading and resampling a 60 s bag costs.
+Prints per class exact, certified, certified and wrong, the error of the time offset (where
+it is known: 30 ms for the camera, 40 ms for the late IMU) and of the clock rate, the
+fitted camera mount's error, and CPU seconds of reading and of identify; and what reading
+and resampling a 60 s bag costs.
 """
 
 from __future__ import annotations
@@ -45,7 +50,7 @@ from morphid.workers.physics_rate import babble_at_physics_rate
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
-from tests.robot_logs import EPOCH_S, Loggers, make_logs, stream_map, write_ros2
+from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_ros2
 
 WORLD = DynamicsRanges(
     ground_friction=FactorRange(low=0.6, high=1.5),
@@ -56,8 +61,25 @@ WORLD = DynamicsRanges(
 )
 CAMERA = IdentifySettings(noise=NoiseModel.camera_and_encoders(), ground_height_m=None)
 IMU = IdentifySettings(noise=NoiseModel(orientation_std_rad=math.radians(0.5), joint_std_rad=math.radians(0.1)))
-CLASSES = ("camera", "camera, pose clock 0.5% slow", "camera, mount declared 5 cm wrong", "imu")
-SLOW_CLOCK = 1.005
+FAST_RATE, TOO_FAST_RATE = 0.005, 0.02  # how much later the pose runs every second
+IMU_DELAY_S = 0.04
+WORLD_TILT_RAD = math.radians(4.0)
+CLASSES = (
+    "camera",
+    "camera, clock 0.5% fast",
+    "camera, clock 2% fast",
+    "camera, mount declared 5 cm wrong",
+    "camera, world tilted 4 deg, gravity from the IMU",
+    "imu",
+    "imu, 40 ms late",
+)
+TRUE_OFFSET_S = {"camera": Loggers().pose_delay_s, "imu, 40 ms late": IMU_DELAY_S, "imu": 0.0}
+TRUE_RATE = {"camera": 0.0, "camera, clock 0.5% fast": FAST_RATE}
+
+
+def _gaining(logs: Logs, rate: float) -> Logs:
+    """The logs with the camera's clock gaining `rate` seconds a second on the encoders'."""
+    return replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - rate))
 
 
 @dataclass(frozen=True)
@@ -94,20 +116,35 @@ def run_robot(job: Job) -> list[dict]:
             )
             if trace is None:
                 return [{"class": name, "robot": job.code, "fell": True} for name in CLASSES]
-            logs = make_logs(trace, Loggers(), rng_for(job.seed, Purpose.SENSORS, job.index, 0))
-            slow = replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) * SLOW_CLOCK)
-            write_ros2(logs, folder / "bag")
-            write_ros2(slow, folder / "slow")
+            rng = rng_for(job.seed, Purpose.SENSORS, job.index, 0)
+            logs = make_logs(trace, Loggers(), rng)
+            tilted = make_logs(trace, Loggers(camera_world_tilt_rad=WORLD_TILT_RAD), rng)
+            bags = {
+                "bag": logs,
+                "fast": _gaining(logs, FAST_RATE),
+                "too fast": _gaining(logs, TOO_FAST_RATE),
+                "tilted": tilted,
+                "late imu": replace(logs, imu_times=logs.imu_times + IMU_DELAY_S),
+            }
+            for name, written in bags.items():
+                write_ros2(written, folder / name)
             wrong = stream_map(logs)
             wrong["pose"]["mount"] = {"translation_m": [0.0, 0.0, 0.0]}
             cases = {
-                "camera": (folder / "bag", stream_map(logs), CAMERA),
-                "camera, pose clock 0.5% slow": (folder / "slow", stream_map(slow), CAMERA),
-                "camera, mount declared 5 cm wrong": (folder / "bag", wrong, CAMERA),
-                "imu": (folder / "bag", stream_map(logs, pose=False), IMU),
+                "camera": ("bag", stream_map(logs), CAMERA),
+                "camera, clock 0.5% fast": ("fast", stream_map(bags["fast"]), CAMERA),
+                "camera, clock 2% fast": ("too fast", stream_map(bags["too fast"]), CAMERA),
+                "camera, mount declared 5 cm wrong": ("bag", wrong, CAMERA),
+                "camera, world tilted 4 deg, gravity from the IMU": (
+                    "tilted",
+                    stream_map(tilted, gravity="imu"),
+                    CAMERA,
+                ),
+                "imu": ("bag", stream_map(logs, pose=False), IMU),
+                "imu, 40 ms late": ("late imu", stream_map(bags["late imu"], pose=False), IMU),
             }
             for name, (bag, streams, settings) in cases.items():
-                answer, read_s = _identify(session, bag, streams, settings)
+                answer, read_s = _identify(session, folder / bag, streams, settings)
                 rows.append(
                     {
                         "class": name,
@@ -119,6 +156,8 @@ def run_robot(job: Job) -> list[dict]:
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
                         "offset_s": answer.time_offset_s,
+                        "clock_rate": answer.clock_rate,
+                        "mount_error_m": answer.consistency.mount_error_m,
                         "read_s": read_s,
                         "seconds": answer.seconds,
                     }
@@ -162,7 +201,9 @@ def summary(rows: list[dict], name: str) -> dict:
     part = [r for r in rows if r["class"] == name and not r["fell"]]
     exact = np.array([r["exact"] for r in part])
     certified = np.array([r["certified"] for r in part])
-    offsets = [abs(r["offset_s"] - Loggers().pose_delay_s) for r in part] if name == "camera" else []
+    offsets = [abs(r["offset_s"] - TRUE_OFFSET_S[name]) for r in part] if name in TRUE_OFFSET_S else []
+    rates = [abs(r["clock_rate"] - TRUE_RATE[name]) for r in part] if name in TRUE_RATE else []
+    mounts = [np.hypot(*(np.array(r["mount_error_m"]) - [0.05, 0.0])) for r in part if "mount" in name]
     return {
         "class": name,
         "robots": len(part),
@@ -171,11 +212,25 @@ def summary(rows: list[dict], name: str) -> dict:
         "wrong_certified": int((certified & ~exact).sum()),
         "offset_error_ms_p50": 1000 * float(np.median(offsets)) if offsets else None,
         "offset_error_ms_p95": 1000 * float(np.quantile(offsets, 0.95)) if offsets else None,
+        "rate_error_pct_p50": 100 * float(np.median(rates)) if rates else None,
+        "rate_error_pct_p95": 100 * float(np.quantile(rates, 0.95)) if rates else None,
+        "mount_error_cm_p95": 100 * float(np.quantile(mounts, 0.95)) if mounts else None,
         "read_s_p50": float(np.median([r["read_s"] for r in part])),
         "seconds_p50": float(np.median([r["seconds"] for r in part])),
         "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
         "stopped": {s: sum(r["stopped"] == s for r in part) for s in sorted({r["stopped"] for r in part})},
     }
+
+
+def _figure(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _pair(summary: dict, name: str, digits: int) -> str:
+    """A figure's p50/p95, or '-' where the class has none."""
+    if summary[f"{name}_p50"] is None:
+        return "-"
+    return f"{summary[f'{name}_p50']:.{digits}f}/{summary[f'{name}_p95']:.{digits}f}"
 
 
 def main_logs(robots: int, seed: int, workers: int, json_path: Path | None) -> None:
@@ -192,17 +247,14 @@ def main_logs(robots: int, seed: int, workers: int, json_path: Path | None) -> N
             print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
     summaries = [summary(rows, name) for name in CLASSES]
     print(
-        f"{'class':<36} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'offset err p50/p95 ms':>22} {'read s':>7} {'p50 s':>6}  stopped"
+        f"{'class':<48} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'offset err ms':>14} "
+        f"{'rate err %':>11} {'mount cm':>8} {'read s':>7} {'p50 s':>6}  stopped"
     )
     for s in summaries:
-        offset = (
-            "-"
-            if s["offset_error_ms_p95"] is None
-            else f"{s['offset_error_ms_p50']:.1f}/{s['offset_error_ms_p95']:.1f}"
-        )
         print(
-            f"{s['class']:<36} {s['robots']:>6} {s['exact']:>6.2f} {s['certified']:>6.2f} {s['wrong_certified']:>10} "
-            f"{offset:>22} {s['read_s_p50']:>7.2f} {s['seconds_p50']:>6.2f}  {s['stopped']}"
+            f"{s['class']:<48} {s['robots']:>6} {s['exact']:>6.2f} {s['certified']:>6.2f} {s['wrong_certified']:>10} "
+            f"{_pair(s, 'offset_error_ms', 1):>14} {_pair(s, 'rate_error_pct', 3):>11} "
+            f"{_figure(s['mount_error_cm_p95'], 1):>8} {s['read_s_p50']:>7.2f} {s['seconds_p50']:>6.2f}  {s['stopped']}"
         )
     cost = reading_cost()
     print(

@@ -128,6 +128,8 @@ class StreamReportOut(BaseModel):
     longest_gap_s: float = Field(description="the longest spacing within the span used")
     first_s: float
     last_s: float
+    used_from_s: float = Field(description="where the span used begins: the babble's start, or where every stream has")
+    used_to_s: float = Field(description="where it ends: where the first stream to stop stops, whole sub-steps")
 
 
 class IdentifyResponse(BaseModel):

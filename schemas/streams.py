@@ -15,9 +15,10 @@ stream as what it measures asks:
 
 A gap (samples further apart than GAP_FACTOR times the stream's median spacing) is bridged
 by the same interpolation when it is at most MAX_BRIDGED_GAP_S long, and counted; a longer
-one inside the span used refuses the recording, naming the stream and the time, as do a
-clock that runs backwards and a measured stream that stops that much before another. The
-span used is where every stream has samples (or from a given start), whole sub-steps of it.
+one inside the span used refuses the recording, naming the stream and the time, as does a
+clock that runs backwards. The span used is where every stream has samples (or from a
+given start), whole sub-steps of it, and every stream's report says where it is: a stream
+that stops early ends it there, which the reports show beside where each stream ended.
 """
 
 from __future__ import annotations
@@ -62,6 +63,8 @@ class StreamReport:
     longest_gap_s: float  # the longest spacing within the span used
     first_s: float
     last_s: float
+    used_from_s: float  # the span the recording used, every stream's the same
+    used_to_s: float
 
 
 @dataclass(frozen=True)
@@ -103,7 +106,7 @@ def on_substep_clock(streams: Mapping[str, Stream], start_s: float | None = None
     if start < first - 1e-9:
         late = max(checked, key=lambda n: checked[n][0][0])
         raise StreamError(f"{late}: starts at {checked[late][0][0]:.6f} s, after the babble's start {start:.6f} s")
-    end = _common_end(checked)
+    end = min(t[-1] for t, _ in checked.values())
     substeps = math.floor((end - start) / SUBSTEP_S + 1e-9)
     if substeps < 1:
         raise StreamError(f"the streams overlap for {max(end - start, 0.0):.3f} s, less than one sub-step")
@@ -114,22 +117,6 @@ def on_substep_clock(streams: Mapping[str, Stream], start_s: float | None = None
         arrays[name] = _resampled(name, times, values, clock)
     sources = {name: Stream(times - start, values) for name, (times, values) in checked.items()}
     return OnClock(arrays, start, substeps, reports, sources)
-
-
-def _common_end(checked: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> float:
-    """Where the first stream ends. The commands may stop first (the plan ends); a
-    measured stream that stops more than MAX_BRIDGED_GAP_S before another measured one
-    is a gap at the end, and refuses the recording as one inside would: it would
-    otherwise shorten the recording unseen."""
-    measured = {name: times[-1] for name, (times, _) in checked.items() if name not in HELD_STREAMS}
-    if measured:
-        first, last = min(measured, key=measured.get), max(measured, key=measured.get)
-        if measured[last] - measured[first] > MAX_BRIDGED_GAP_S:
-            raise StreamError(
-                f"{first}: ends at {measured[first]:.6f} s, {measured[last] - measured[first]:.3f} s before {last} "
-                f"(at most {MAX_BRIDGED_GAP_S} s is bridged)"
-            )
-    return min(times[-1] for times, _ in checked.values())
 
 
 def _report(name: str, times: np.ndarray, start: float, end: float) -> StreamReport:
@@ -153,6 +140,8 @@ def _report(name: str, times: np.ndarray, start: float, end: float) -> StreamRep
         longest_gap_s=float(inside.max()) if len(inside) else 0.0,
         first_s=float(times[0]),
         last_s=float(times[-1]),
+        used_from_s=float(start),
+        used_to_s=float(end),
     )
 
 

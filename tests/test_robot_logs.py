@@ -247,11 +247,11 @@ def test_streams_on_the_substep_clock_interpolate_hold_and_bridge():
     dropped = angles.copy()
     dropped[50:55] = np.nan  # dropped samples, bridged
     assert on_substep_clock({"joint_positions": Stream(times, dropped)}).reports[0].gaps_bridged == 1
-    stops = times[times < 2.0]  # the camera stops a second before the encoders: a gap at the end, not a shorter span
-    with pytest.raises(StreamError, match=r"base_position: ends at 1\.99.*before joint_positions"):
-        on_substep_clock(streams | {"base_position": Stream(stops, np.column_stack([stops] * 3))})
-    plan_ends = times[times < 2.0]  # the commands stop when the plan does: the span ends there
-    ended = on_substep_clock(streams | {"targets": Stream(plan_ends, commands[: len(plan_ends)])})
+    stops = times[times < 2.0]  # the camera stops a second before the encoders: the span ends with it, and says so
+    ended = on_substep_clock(streams | {"base_position": Stream(stops, np.column_stack([stops] * 3))})
+    report = {r.name: r for r in ended.reports}
+    assert report["base_position"].last_s == pytest.approx(1.99) and report["joint_positions"].last_s > 2.9
+    assert all(r.used_to_s == pytest.approx(SUBSTEP_S * ended.substeps) for r in ended.reports)
     assert ended.substeps == math.floor(1.99 / SUBSTEP_S)
 
 

@@ -45,6 +45,11 @@ def cmd_import(args: argparse.Namespace) -> int:
             f"{r.gaps_bridged} gaps bridged (longest {r.longest_gap_s * 1000:.0f} ms), {r.first_s:.3f}..{r.last_s:.3f} s",
             file=sys.stderr,
         )
+    span = resampled.reports[0]
+    print(
+        f"used {span.used_from_s:.3f}..{span.used_to_s:.3f} s ({resampled.substeps} sub-steps): where every stream has samples",
+        file=sys.stderr,
+    )
     trials = {name: array[None] for name, array in arrays.items()}
     if "targets" not in trials:
         print(
