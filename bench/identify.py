@@ -7,10 +7,16 @@
     .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
         [--recording NAME ...]
     .venv/bin/python bench/identify.py --logs [--robots 100] [--seed S] [--workers 2] [--json out.json]
+    .venv/bin/python bench/identify.py --audit [--robots 20] [--seed S] [--workers 2] [--json out.json]
+        [--plot docs/img/identify_audit.png]
 
 --logs (bench/identify_logs.py) makes each robot's own logs (its rates, stamps, names,
 mounts) from a trial recorded at every physics step, writes them as ROS 2 bags and
 identifies them read back through a stream map, on the camera path and the IMU path.
+
+--audit (bench/identify_audit.py) applies departures the world model does not cover to the
+same logs, each at sizes from small to large, and counts exact, certified and certified
+wrong answers at each.
 
 --no-position (bench/identify_proprioception.py) draws robots the same way and identifies
 each from its roll, pitch and joints alone, beside the camera case on the same robots.
@@ -257,6 +263,11 @@ def main() -> None:
         "--logs", action="store_true", help="a robot's own logs, written as bags and read back (no dataset)"
     )
     parser.add_argument(
+        "--audit",
+        action="store_true",
+        help="departures the model does not cover, each swept over its size, on a robot's own logs (no dataset)",
+    )
+    parser.add_argument(
         "--recording",
         action="append",
         help="with --no-position: only this row (repeat for more); the noise each row draws is unchanged",
@@ -292,6 +303,11 @@ def main() -> None:
         from bench.identify_proprioception import main_no_position
 
         main_no_position(args.robots, seed, args.json, args.recording)
+        return
+    if args.audit:
+        from bench.identify_audit import main_audit
+
+        main_audit(args.robots, seed, args.workers, args.json, args.plot)
         return
     if args.logs:
         from bench.identify_logs import main_logs

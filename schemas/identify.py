@@ -97,6 +97,7 @@ class IdentifySettings(SensorFields):
 class IdentifyRequest(RecordingIn, IdentifySettings):
     model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
     version: int | None = Field(None, ge=1, description="of `model`; default: its latest")
+    clearance: bool = Field(False, description="answer with the evidence's curves too (IdentifyResponse.clearance)")
 
     def settings(self) -> IdentifySettings:
         """How to identify, without the recording and the model."""
@@ -130,6 +131,25 @@ class StreamReportOut(BaseModel):
     last_s: float
     used_from_s: float = Field(description="where the span used begins: the babble's start, or where every stream has")
     used_to_s: float = Field(description="where it ends: where the first stream to stop stops, whole sub-steps")
+
+
+class CodeClearanceOut(BaseModel):
+    name: Literal["answer", "runner-up"]
+    code: str
+    heights_mm: list[list[float]] = Field(
+        description="(frames, 4) each leg's lowest point above the answer's ground, mm; every trial's frames one "
+        "after another, SUBSTEP_S apart"
+    )
+
+
+class ClearanceOut(BaseModel):
+    """What the certificate read, to be drawn: a true code has at least two legs on the
+    ground in every frame and none through it (services.evidence_plot draws the same)."""
+
+    noise_mm: float = Field(description="the height noise the legs were scored with, mm")
+    stance_stds: float = Field(description="a leg within this many noise stds of the ground stands, in the picture")
+    substep_s: float
+    codes: list[CodeClearanceOut] = Field(description="the answer, then the code that came nearest it")
 
 
 class IdentifyResponse(BaseModel):
@@ -201,4 +221,5 @@ class IdentifyResponse(BaseModel):
     streams: list[list[StreamReportOut]] | None = Field(
         None, description="a timed recording: each trial's streams, their rates, jitter and gaps"
     )
+    clearance: ClearanceOut | None = Field(None, description="the evidence's curves, where the request asked")
     model: str | None = None

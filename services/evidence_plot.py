@@ -12,17 +12,33 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.identify import ClearanceOut, CodeClearanceOut, IdentifySettings
+from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import SUBSTEP_S
 from morphid.workers.identify import Identification, leg_clearance, runner_up
 
 STANCE_STDS = 2.0  # a leg within this many noise stds of the ground stands, in the picture
 
 
+def clearance_out(answer: Identification, settings: IdentifySettings) -> ClearanceOut:
+    """The curves plot_evidence draws, for the web page to draw."""
+    codes = []
+    sigma = 0.0
+    for name, code in _codes(answer):
+        clearance, sigma = leg_clearance(answer, code, settings)
+        codes.append(CodeClearanceOut(name=name, code=str(code), heights_mm=np.round(1000 * clearance, 2).tolist()))
+    return ClearanceOut(noise_mm=1000 * sigma, stance_stds=STANCE_STDS, substep_s=SUBSTEP_S, codes=codes)
+
+
+def _codes(answer: Identification) -> list[tuple[str, RobotCode]]:
+    """The answer, and the code that came nearest it where there is one."""
+    codes = [("answer", answer.code), ("runner-up", runner_up(answer))]
+    return [(name, code) for name, code in codes if code is not None]
+
+
 def plot_evidence(answer: Identification, settings: IdentifySettings, path: Path) -> Path:
     """The picture, written to `path` (PNG, or whatever matplotlib reads from the suffix)."""
-    codes = [("answer", answer.code), ("runner-up", runner_up(answer))]
-    codes = [(name, code) for name, code in codes if code is not None]
+    codes = _codes(answer)
     figure = Figure(figsize=(11, 2.2 + 2.0 * len(codes)))
     axes = figure.subplots(len(codes), 1, sharex=True, squeeze=False)[:, 0]
     for ax, (name, code) in zip(axes, codes):

@@ -284,9 +284,13 @@ def test_the_endpoint_takes_a_timed_recording_and_refuses_a_long_gap(server, tra
         "base_orientation",
     }
     query = {"settings": json.dumps(settings | {"ground_height_m": None})}
-    arrow = _post(server, timed_trials_to_arrow(body["trials"]), ARROW_STREAM, query)
+    arrow = _post(server, timed_trials_to_arrow(body["trials"]), ARROW_STREAM, query | {"clearance": "true"})
     assert arrow.status_code == 200, arrow.text
     assert arrow.json()["code"] == trace[0] and arrow.json()["certified"] and arrow.json()["streams"]
+    clearance = arrow.json()["clearance"]  # the evidence's curves, as the web page draws them
+    assert [c["name"] for c in clearance["codes"]] == ["answer", "runner-up"]
+    heights = np.array(clearance["codes"][0]["heights_mm"])
+    assert heights.shape[1] == 4 and (np.sort(heights, axis=1)[:, 1] < 3 * clearance["noise_mm"]).mean() > 0.95
     sink = pa.BufferOutputStream()
     pq.write_table(timed_table(body["trials"]), sink)
     parquet = _post(server, sink.getvalue().to_pybytes(), "application/vnd.apache.parquet", query)

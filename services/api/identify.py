@@ -29,6 +29,7 @@ from morphid.schemas.recording_arrow import (
 from morphid.schemas.streams import StreamReport
 from morphid.services.api.deps import errors, field_error, require_token
 from morphid.services.api.recording_body import JSON, PARQUET, json_body, media_type, openapi_body, parquet_table
+from morphid.services.evidence_plot import clearance_out
 from morphid.services.identification import arrays_prior, arrays_trials, model_prior, recording_trials
 from morphid.services.limits import WorkLimit
 from morphid.services.metrics import PREDICT_SECONDS, PREDICTIONS
@@ -50,6 +51,7 @@ class IdentifyOptions(BaseModel):
 
     model: str | None = Field(None, description="a registered model whose head probabilities order the candidates")
     version: int | None = Field(None, ge=1, description="of `model`; default: its latest")
+    clearance: bool = Field(False, description="answer with the evidence's curves too (IdentifyResponse.clearance)")
     settings: str | None = Field(
         None,
         description="how to identify, the JSON body's settings as one JSON object (noise, ground_height_m, "
@@ -86,6 +88,7 @@ class _Body:
     trials: list[Trial]
     prior: Callable[[Predictor], Prior]
     streams: list[list[StreamReport]] | None = None  # a timed recording's, per trial
+    clearance: bool = False  # answer with the evidence's curves
 
 
 def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Body:
@@ -95,15 +98,7 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
         if query:
             raise field_error("", "a JSON body carries its options as fields, not query parameters", where="query")
         request = json_body(body, IdentifyRequest)
-        trials, streams = recording_trials(request)
-        return _Body(
-            request.settings(),
-            request.model,
-            request.version,
-            trials,
-            lambda predictor: model_prior(predictor, request),
-            streams,
-        )
+        return _recording_body(request, request.settings(), request.model, request.version, request.clearance)
     if kind == ARROW_STREAM:
         if is_timed(body):
             return _timed_body(timed_trials_from_arrow(body), options)
@@ -123,22 +118,25 @@ def _read(kind: str, body: bytes, options: IdentifyOptions, query: bool) -> _Bod
         options.version,
         arrays_trials(arrays),
         lambda predictor: arrays_prior(predictor, arrays),
+        clearance=options.clearance,
+    )
+
+
+def _recording_body(
+    recording: RecordingIn, settings: IdentifySettings, model: str | None, version: int | None, clearance: bool
+) -> _Body:
+    """A JSON body's trials, or a timed Arrow or Parquet body's read as one."""
+    trials, streams = recording_trials(recording)
+    return _Body(
+        settings, model, version, trials, lambda predictor: model_prior(predictor, recording), streams, clearance
     )
 
 
 def _timed_body(timed: list[dict], options: IdentifyOptions) -> _Body:
     """A timed recording's trials (schemas.recording_arrow.timed_table's) from an Arrow or
-    Parquet body, read as the JSON body's are."""
+    Parquet body, read as the JSON body's are, the settings from the query."""
     recording = RecordingIn.model_validate({"trials": timed})
-    trials, streams = recording_trials(recording)
-    return _Body(
-        options.identify_settings(),
-        options.model,
-        options.version,
-        trials,
-        lambda predictor: model_prior(predictor, recording),
-        streams,
-    )
+    return _recording_body(recording, options.identify_settings(), options.model, options.version, options.clearance)
 
 
 def _parquet_timed_trials(table: pa.Table) -> list[dict]:
@@ -186,4 +184,7 @@ async def identify_robot(
             result = await asyncio.wrap_future(identify_task.remote(body.trials, body.settings, prior).future())
     PREDICTIONS.labels("identify", body.model or "").inc()
     PREDICT_SECONDS.labels("identify").observe(result.seconds)
-    return result.response(len(body.trials), body.model, body.streams)
+    response = result.response(len(body.trials), body.model, body.streams)
+    if body.clearance:
+        response.clearance = await run_in_threadpool(clearance_out, result, body.settings)
+    return response

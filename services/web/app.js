@@ -268,6 +268,59 @@ async function showModel(name) {
 
 // --- identify ---------------------------------------------------------------------------
 
+const SVG_NS = "http://www.w3.org/2000/svg";
+const LEG_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
+
+function svg(tag, attrs = {}, ...children) {
+  const node = document.createElementNS(SVG_NS, tag);
+  for (const [key, value] of Object.entries(attrs)) node.setAttribute(key, value);
+  for (const child of children.flat()) {
+    if (child !== null && child !== undefined) node.append(child instanceof Node ? child : String(child));
+  }
+  return node;
+}
+
+// One code's evidence: each leg's lowest point over time against the ground, the noise's
+// band shaded. A true code has two legs in the band in every frame and none under it.
+function clearanceChart(entry, clearance) {
+  const [width, height, pad] = [720, 140, 28];
+  const rows = entry.heights_mm;
+  const values = rows.flat();
+  const noise = clearance.noise_mm;
+  const band = clearance.stance_stds * noise;
+  const low = Math.max(-15 * noise, Math.min(-3 * noise, Math.min(...values) - 2));
+  const high = Math.max(band * 2, Math.max(...values));
+  const x = (i) => pad + ((width - 2 * pad) * i) / Math.max(rows.length - 1, 1);
+  const y = (v) => pad / 2 + ((height - pad) * (high - Math.max(low, Math.min(high, v)))) / (high - low);
+  const legs = LEG_COLOURS.map((colour, leg) => svg("polyline", { class: "leg", fill: "none", stroke: colour,
+    "stroke-width": 1, points: rows.map((r, i) => `${x(i).toFixed(1)},${y(r[leg]).toFixed(1)}`).join(" ") }));
+  return svg("svg", { viewBox: `0 0 ${width} ${height}`, class: "clearance-chart", "data-code": entry.code },
+    svg("rect", { x: pad, y: y(band), width: width - 2 * pad, height: y(-band) - y(band), fill: "#e6e6e6" }),
+    svg("line", { x1: pad, x2: width - pad, y1: y(0), y2: y(0), stroke: "black", "stroke-width": 0.8 }),
+    legs,
+    svg("text", { x: pad, y: 10, "font-size": 10 }, `${entry.name} ${entry.code}`),
+    svg("text", { x: width - pad, y: height - 4, "font-size": 9, "text-anchor": "end" },
+      `${(rows.length * clearance.substep_s).toFixed(0)} s`));
+}
+
+function clearancePanel(clearance) {
+  return el("div", { class: "clearance", id: "identify-clearance" },
+    el("p", { class: "muted" }, `each leg's lowest point against the ground, mm (grey: +-${clearance.stance_stds} noise stds; `,
+      LEG_COLOURS.map((colour, leg) => el("span", { style: `color:${colour}` }, ` leg ${leg + 1}`)), ")"),
+    clearance.codes.map((entry) => clearanceChart(entry, clearance)));
+}
+
+// identify's body asks for the evidence's curves: a JSON body as a field, any other in the query
+async function askingClearance(body, type) {
+  if (type !== MEDIA.json) return { path: "/v1/identify?clearance=true", body };
+  const text = typeof body === "string" ? body : await body.text();
+  try {
+    return { path: "/v1/identify", body: JSON.stringify({ ...JSON.parse(text), clearance: true }) };
+  } catch {
+    return { path: "/v1/identify", body: text };  // not JSON: the server names the problem
+  }
+}
+
 function candidates(leg, k) {
   return el("table", { class: "legs" }, el("thead", {}, el("tr", {}, el("th", {}, `leg ${k + 1}`),
     ["face", "c1", "c2", "c3", "score"].map((h) => el("th", { class: "num" }, h)))),
@@ -289,6 +342,7 @@ function identifyAnswer(answer, trueCode) {
       ` camera ${(1000 * answer.time_offset_s).toFixed(0)} ms late${replay}; ${answer.trials} trials,`,
       ` ${answer.seconds.toFixed(1)} CPU s)`),
     render(answer.code),
+    answer.clearance ? clearancePanel(answer.clearance) : null,
     answer.legs.map(candidates));
 }
 
@@ -316,8 +370,9 @@ async function identify(body, type, trueCode) {
   const model = $("#identify-model").value;
   out.replaceChildren(el("p", { class: "muted", id: "identify-running" }, "identifying (seconds of physics)..."));
   try {
+    const asked = await askingClearance(body, type);
     const [answer, classifier] = await Promise.all([
-      api("/v1/identify", { method: "POST", body, type }), classify(model, body, type)]);
+      api(asked.path, { method: "POST", body: asked.body, type }), classify(model, body, type)]);
     out.replaceChildren(el("div", { class: "answers" }, identifyAnswer(answer, trueCode), classifier));
   } catch (e) {
     out.replaceChildren(el("p", { class: "error", id: "identify-error" }, e.message));

@@ -24,7 +24,8 @@ from morphid.workers.identify.search_result import REPORTED_PER_LEG, LegCandidat
 
 RESULTS_KEYS = ("robot_index", "code", "identified_code", "correct")  # a results row's first columns
 _RESULTS_RENAMED = {"code": "identified_code", "legs": "legs_top5"}  # response field -> results column
-_RESULTS_LEFT_OUT = ("model", "streams")  # the job's summary names the model; a dataset's trials have no times
+_RESULTS_LEFT_OUT = ("model", "streams", "clearance")  # the job's summary names the model; a dataset's trials have
+# no times; the curves are a picture's
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,284 @@
+"""identify on departures its model does not cover, each swept from small to large: bench/identify.py --audit.
+
+A certificate is a promise that holds where its model does; a real robot's recording
+departs from it in ways nobody wrote down. Each robot here babbles one trial in a world of
+its own and is logged as bench/identify.py --logs logs it (tests.robot_logs); then each
+departure is applied to those logs at each of its sizes, and identify reads them back
+through the stream map with the declared settings of its path:
+
+- camera: clock gaining (fitted up to 1%, beyond refused), mount declared wrong, more
+  noise than declared, stale frames (the camera holds its last pose), a world tilted
+  against gravity, one joint's encoder gain wrong, one joint's encoder offset undeclared,
+  joint states stale (held);
+- imu: the IMU's tilt wandering over the trial, the IMU late past the search's reach.
+
+The dangerous size is the one just small enough to pass the consistency checks, so every
+size is one row: exact, certified, certified and wrong, and the margin of the best wrong
+answer that passed them (how close a wrong certificate came). Prints the table, writes the
+rows as JSON and a plot where told.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+from morphid.schemas.babbling import BabblingSettings
+from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.model_inputs import JOINT_NAMES
+from morphid.schemas.morphology import RobotCode
+from morphid.schemas.seeding import Purpose, rng_for
+from morphid.workers.physics_rate import PhysicsTrace, babble_at_physics_rate
+from morphid.workers.sampling import take_accepted
+from morphid.workers.sim import PhysicsSession
+from scipy.spatial.transform import Rotation
+
+from bench.identify_logs import CAMERA, IMU, WORLD, _identify
+from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_ros2
+
+Case = tuple[Logs, dict, IdentifySettings]  # the logs, their stream map, the declared settings
+
+
+def _clock(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    fast = replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - size / 100))
+    return fast, stream_map(fast), CAMERA
+
+
+def _mount(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    streams = stream_map(logs)
+    x, y, z = streams["pose"]["mount"]["translation_m"]
+    streams["pose"]["mount"] = {"translation_m": [x - size / 100, y, z]}
+    return logs, streams, CAMERA
+
+
+def _noisier(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The camera `size` times as noisy as declared."""
+    extra = math.sqrt(size**2 - 1.0)
+    loggers = Loggers()
+    positions = logs.positions + rng.normal(0.0, extra * loggers.position_std_m, logs.positions.shape)
+    turned = Rotation.from_rotvec(rng.normal(0.0, extra * loggers.orientation_std_rad, (len(logs.orientations), 3)))
+    orientations = (turned * Rotation.from_quat(logs.orientations)).as_quat()
+    return replace(logs, positions=positions, orientations=orientations), stream_map(logs), CAMERA
+
+
+def _stale(values: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """The rows, `fraction` of them replaced by the row before (a sensor that holds its last reading)."""
+    held = values.copy()
+    for i in np.sort(rng.choice(np.arange(1, len(values)), int(fraction * (len(values) - 1)), replace=False)):
+        held[i] = held[i - 1]
+    return held
+
+
+def _stale_frames(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    stale = replace(
+        logs,
+        positions=_stale(logs.positions, size / 100, rng),
+        orientations=_stale(logs.orientations, size / 100, np.random.default_rng(rng.integers(1 << 31))),
+    )
+    return stale, stream_map(stale), CAMERA
+
+
+def _stale_joints(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    stale = replace(logs, joints=_stale(logs.joints, size / 100, rng))
+    return stale, stream_map(stale), CAMERA
+
+
+def _world_tilt(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    tilted = make_logs(trace, Loggers(camera_world_tilt_rad=math.radians(size)), rng)
+    return tilted, stream_map(tilted), CAMERA
+
+
+def _recorded(logs: Logs, rng: np.random.Generator) -> tuple[int, float]:
+    """A family joint drawn at random: its column in the logs' joint states and its zero there."""
+    joint = JOINT_NAMES[int(rng.integers(len(JOINT_NAMES)))]
+    name = next(n for n, mapped in logs.joint_map.items() if mapped["joint"] == joint)
+    return logs.names.index(name), logs.joint_map[name]["zero_rad"]
+
+
+def _gain(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """One joint's encoder reading `size` percent more than the angle (about its zero)."""
+    column, zero = _recorded(logs, rng)
+    joints = logs.joints.copy()
+    joints[:, column] = zero + (joints[:, column] - zero) * (1.0 + size / 100)
+    return replace(logs, joints=joints), stream_map(logs), CAMERA
+
+
+def _offset(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """One joint's encoder reading `size` degrees off, with no offsets declared."""
+    column, _ = _recorded(logs, rng)
+    joints = logs.joints.copy()
+    joints[:, column] += math.radians(size)
+    return replace(logs, joints=joints), stream_map(logs), CAMERA
+
+
+def _imu_wander(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The IMU's tilt wandering: a random walk about the body's x and y, `size` deg RMS at the end."""
+    steps = rng.normal(0.0, 1.0, (len(logs.imu), 2)).cumsum(axis=0)
+    walk = math.radians(size) * steps / max(np.sqrt(np.mean(steps[-1] ** 2)), 1e-9)
+    turned = Rotation.from_rotvec(np.column_stack([walk, np.zeros(len(walk))]))
+    imu = (Rotation.from_quat(logs.imu) * turned).as_quat()
+    return replace(logs, imu=imu), stream_map(logs, pose=False), IMU
+
+
+def _imu_late(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    late = replace(logs, imu_times=logs.imu_times + size / 1000)
+    return late, stream_map(late, pose=False), IMU
+
+
+@dataclass(frozen=True)
+class Departure:
+    name: str
+    unit: str
+    sizes: tuple[float, ...]
+    make: Callable[[PhysicsTrace, Logs, float, np.random.Generator], Case]
+
+
+DEPARTURES = (
+    Departure("camera clock gaining", "%", (0.25, 0.5, 1.0, 2.0), _clock),
+    Departure("camera mount declared wrong", "cm", (0.5, 1.0, 2.0, 5.0), _mount),
+    Departure("camera noisier than declared", "x", (1.5, 2.0, 3.0, 4.0), _noisier),
+    Departure("camera frames stale", "%", (2.0, 5.0, 10.0, 25.0), _stale_frames),
+    Departure("camera world tilted, no IMU", "deg", (0.5, 1.0, 2.0, 4.0), _world_tilt),
+    Departure("one joint's encoder gain wrong", "%", (1.0, 3.0, 10.0, 30.0), _gain),
+    Departure("one joint's encoder offset undeclared", "deg", (0.5, 1.0, 3.0, 10.0), _offset),
+    Departure("joint states stale", "%", (2.0, 5.0, 10.0, 25.0), _stale_joints),
+    Departure("imu tilt wandering", "deg", (0.25, 0.5, 1.0, 2.0), _imu_wander),
+    Departure("imu late past the search", "ms", (100.0, 200.0, 300.0, 500.0), _imu_late),
+)
+
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    code: str
+    posture: object
+    seed: int
+
+
+def run_robot(job: Job) -> list[dict]:
+    """Every departure at every size for one robot."""
+    rows = []
+    folder = Path(tempfile.mkdtemp(prefix="morphid-audit-"))
+    try:
+        with PhysicsSession() as session:
+            dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
+            trace = babble_at_physics_rate(
+                session,
+                RobotCode.parse(job.code),
+                job.posture,
+                BabblingSettings(trials=1),
+                job.seed,
+                (job.index, 0),
+                dynamics,
+            )
+            if trace is None:
+                return []
+            logs = make_logs(trace, Loggers(), rng_for(job.seed, Purpose.SENSORS, job.index, 0))
+            for d, departure in enumerate(DEPARTURES):
+                for s, size in enumerate(departure.sizes):
+                    rng = rng_for(job.seed, Purpose.SENSORS, job.index, 1 + len(DEPARTURES) * s + d)
+                    changed, streams, settings = departure.make(trace, logs, size, rng)
+                    bag = folder / f"{d}-{s}"
+                    write_ros2(changed, bag)
+                    answer, _ = _identify(session, bag, streams, settings)
+                    shutil.rmtree(bag, ignore_errors=True)
+                    rows.append(
+                        {
+                            "departure": departure.name,
+                            "size": size,
+                            "robot": job.code,
+                            "exact": str(answer.code) == job.code,
+                            "certified": answer.certified,
+                            "consistent": answer.consistency.consistent,
+                            "stopped": str(answer.stopped),
+                            "margin": answer.margin_nats,
+                            "seconds": answer.seconds,
+                        }
+                    )
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return rows
+
+
+def summary(rows: list[dict]) -> list[dict]:
+    out = []
+    for departure in DEPARTURES:
+        for size in departure.sizes:
+            part = [r for r in rows if r["departure"] == departure.name and r["size"] == size]
+            if not part:
+                continue
+            wrong_consistent = [r["margin"] for r in part if not r["exact"] and r["consistent"]]
+            out.append(
+                {
+                    "departure": departure.name,
+                    "size": size,
+                    "unit": departure.unit,
+                    "robots": len(part),
+                    "exact": float(np.mean([r["exact"] for r in part])),
+                    "certified": float(np.mean([r["certified"] for r in part])),
+                    "wrong_certified": sum(r["certified"] and not r["exact"] for r in part),
+                    "best_wrong_consistent_margin": max(wrong_consistent, default=None),
+                    "seconds_p50": float(np.median([r["seconds"] for r in part])),
+                }
+            )
+    return out
+
+
+def plot(summaries: list[dict], path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(12, 7))
+    axes = figure.subplots(2, 5).ravel()
+    for ax, departure in zip(axes, DEPARTURES):
+        part = [s for s in summaries if s["departure"] == departure.name]
+        x = range(len(part))
+        ax.plot(x, [s["exact"] for s in part], "o-", label="exact")
+        ax.plot(x, [s["certified"] for s in part], "s-", label="certified")
+        ax.bar(x, [s["wrong_certified"] / s["robots"] for s in part], color="C3", alpha=0.6, label="certified, wrong")
+        ax.set_xticks(list(x), [f"{s['size']:g}" for s in part])
+        ax.set_xlabel(departure.unit, fontsize=8)
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_title(departure.name, fontsize=8)
+    axes[0].legend(fontsize=7)
+    robots = max((s["robots"] for s in summaries), default=0)
+    figure.suptitle(f"identify on departures its model does not cover, {robots} robots a size, one trial", fontsize=10)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+
+
+def main_audit(robots: int, seed: int, workers: int, json_path: Path | None, plot_path: Path | None) -> None:
+    """bench/identify.py --audit."""
+    start = time.perf_counter()
+    with PhysicsSession() as session:
+        accepted, _ = take_accepted(session, robots, seed)
+    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
+    rows: list[dict] = []
+    with Pool(workers) as pool:
+        for done, part in enumerate(pool.imap(run_robot, jobs), 1):
+            rows += part
+            wrong = sum(r["certified"] and not r["exact"] for r in rows)
+            print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+    summaries = summary(rows)
+    print(
+        f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'best wrong consistent':>22}"
+    )
+    for s in summaries:
+        best = "-" if s["best_wrong_consistent_margin"] is None else f"{s['best_wrong_consistent_margin']:.1f} nats"
+        print(
+            f"{s['departure']:<40} {s['size']:>5g} {s['unit']:<2} {s['robots']:>6} {s['exact']:>6.2f} "
+            f"{s['certified']:>6.2f} {s['wrong_certified']:>10} {best:>22}"
+        )
+    print(f"{time.perf_counter() - start:.0f} s")
+    if json_path:
+        json_path.write_text(json.dumps({"seed": seed, "summaries": summaries, "rows": rows}, indent=1))
+    if plot_path:
+        plot(summaries, plot_path)
