@@ -58,7 +58,8 @@ def test_an_identify_job_can_ignore_the_datasets_positions(server, client, datas
     assert final["state"] == "succeeded", final
     assert final["result"]["settings"]["ignore_base_position"] is True
     table = pq.read_table(server.home / final["result"]["results"]).to_pandas()
-    assert len(table) == 2 and (table.time_offset_s == 0.0).all() and (table.replays == 0).all()
+    assert len(table) == 2 and (table.replays == 0).all()
+    assert (table.time_offset_s.abs() < 0.01).all()  # estimated: the IMU and the encoders in step
     assert all(list(e) == (["proprioception"] if c else []) for e, c in zip(table.evidence, table.certified))
 
 

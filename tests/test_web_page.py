@@ -134,8 +134,8 @@ def test_an_identify_drop_shows_the_right_code_and_the_classifier_beside_it(page
     assert charts.count() == 2 and charts.first.get_attribute("data-code") == code
     assert charts.first.locator("polyline.leg").count() == 4
     frames = len(charts.first.locator("polyline.leg").first.get_attribute("points").split())
-    trials = len(robot_trials(dataset, code)["targets"])
-    assert 160 * trials <= frames <= 161 * trials  # every frame of every trial (a late clock drops the last)
+    trials, rows, _ = robot_trials(dataset, code)["joint_positions"].shape
+    assert (rows - 1) * trials <= frames <= rows * trials  # every frame of every trial (a late clock drops the last)
     page.wait_for_selector("#identify-answer img.render", timeout=120_000)
     if os.environ.get(SCREENSHOT_ENV):
         page.click("#model-list tr[data-model='tiny-om']")

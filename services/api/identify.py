@@ -152,7 +152,9 @@ def _parquet_timed_trials(table: pa.Table) -> list[dict]:
     dependencies=[Depends(require_token)],
     responses=errors(400, 401, 404, 413, 415, 422, 503),
     openapi_extra=openapi_body(
-        IdentifyRequest, "The trials of one robot; the model, if any, goes in the query. Parquet trial rows too."
+        IdentifyRequest,
+        "The trials of one robot, or a timed recording (schemas.recording_arrow.timed_table); the model and the "
+        "settings, if any, go in the query. Parquet trial rows too.",
     ),
 )
 async def identify_robot(
