@@ -200,6 +200,7 @@ def run_robot(job: Job) -> list[dict]:
                             "consistent": answer.consistency.consistent,
                             "stopped": str(answer.stopped),
                             "margin": answer.margin_nats,
+                            "encoder_nats": answer.consistency.encoder_nats,
                             "seconds": answer.seconds,
                         }
                     )

@@ -155,6 +155,7 @@ def run_robot(job: Job) -> list[dict]:
                         "stopped": str(answer.stopped),
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
+                        "encoder_nats": answer.consistency.encoder_nats,
                         "offset_s": answer.time_offset_s,
                         "clock_rate": answer.clock_rate,
                         "mount_error_m": answer.consistency.mount_error_m,

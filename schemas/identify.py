@@ -196,6 +196,11 @@ class IdentifyResponse(BaseModel):
         description="how much better the recording fits with the tracking camera mounted elsewhere on the body "
         "than the stream map declares, nats; above 15 the answer is inconsistent",
     )
+    encoder_nats: float = Field(
+        0.0,
+        description="how much better the recording fits with every encoder's offset freed (15 deg) than as "
+        "declared, nats: one joint reading wrong shows here; reported, not yet a limit (camera path)",
+    )
     camera_mount_error_m: list[float] | None = Field(
         None,
         description="where the camera fits best less where it was declared, along the body's x and y, m: add it to "

@@ -128,6 +128,18 @@ def test_a_camera_mount_declared_wrong_is_refused_and_where_it_is_reported(trace
     assert right["certified"] and right["mount_nats"] < 15 and np.abs(right["camera_mount_error_m"]).max() < 0.01
 
 
+def test_one_joint_reading_wrong_shows_in_the_encoder_statistic(trace, logs, folder, capsys, tmp_path):
+    """One encoder 10 deg off, none declared: a wrong code can absorb it (bench/identify.py
+    --audit certified three such). Freeing every encoder's offset explains it, which the
+    answer reports as encoder_nats; as declared, the recording gains little from it."""
+    as_declared = _answer(capsys, str(folder / "mcap"), "--streams", str(folder / "map.yaml"), *CAMERA_WORLD)
+    joints = logs.joints.copy()
+    joints[:, 0] += math.radians(10.0)
+    write_ros2(replace(logs, joints=joints), tmp_path / "off")
+    off = _answer(capsys, str(tmp_path / "off"), "--streams", str(folder / "map.yaml"), *CAMERA_WORLD)
+    assert off["encoder_nats"] > as_declared["encoder_nats"] + 20.0, (off["encoder_nats"], as_declared["encoder_nats"])
+
+
 def test_a_camera_world_tilted_against_gravity_is_levelled_by_the_imu(trace, capsys, tmp_path):
     """A tracking camera whose world is turned 4 deg against gravity puts the ground on a
     slope: on its own the answer is refused (the tilt test); with the IMU's gravity

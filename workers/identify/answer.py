@@ -115,6 +115,7 @@ class Identification:
             below_fraction=self.consistency.below_fraction,
             tilt_nats=self.consistency.tilt_nats,
             mount_nats=self.consistency.mount_nats,
+            encoder_nats=self.consistency.encoder_nats,
             camera_mount_error_m=None if error is None else list(error),
             replay_error=self.replay_error,
             threshold=self.threshold,

@@ -33,6 +33,7 @@ from morphid.schemas.identify import Evidence, IdentifySettings, Stopped
 from morphid.workers.identify.camera_mount import mount_test
 from morphid.workers.identify.camera_tilt import tilt_test
 from morphid.workers.identify.encoder_offsets import TermPriors
+from morphid.workers.identify.encoder_test import encoder_test
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, base_z_rows, body_heights, robot_heights
 from morphid.workers.identify.imu_mount_tilt import tilt_chi2, untilted_frames, within_scan
@@ -83,6 +84,7 @@ class Consistency:
     tilt_nats: float = 0.0  # how much better a tilted camera frame fits (camera_tilt)
     mount_nats: float = 0.0  # how much better a camera mounted elsewhere fits (camera_mount)
     mount_error_m: tuple[float, float] | None = None  # where the camera fits best less where it was declared
+    encoder_nats: float = 0.0  # how much better the encoders fit freed (encoder_test); reported, not a limit
     imu_tilt_chi2: float = 0.0  # the fitted IMU mount tilt squared in units of its declared spread; 0: none
     imu_tilt_within_scan: bool = True  # the fitted IMU mount tilt lies where the tilt scan searched
     clock_within_search: bool = True  # the fitted clock rate lies inside the declared max_clock_rate
@@ -132,6 +134,7 @@ def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: 
     priors = TermPriors.of(settings, noise)
     tilt = tilt_test(result.trials, result.code, priors)
     mount = mount_test(result.trials, result.code, priors)
+    encoders = encoder_test(result.trials, result.code, priors)
     sigma_m, drift_m = noise.frame_m, settings.pose_drift_m
     support, below = [], []
     for trial in result.corrected_trials():
@@ -150,6 +153,7 @@ def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: 
         tilt_nats=tilt.nats,
         mount_nats=mount.nats,
         mount_error_m=mount.error_m,
+        encoder_nats=encoders,
         clock_within_search=clock_within_search(result.terms.clock_rate, settings.max_clock_rate),
     )
 
