@@ -27,28 +27,24 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
-from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.model_inputs import JOINT_NAMES
-from morphid.schemas.morphology import RobotCode
 from morphid.schemas.seeding import Purpose, rng_for
-from morphid.workers.physics_rate import PhysicsTrace, babble_at_physics_rate
-from morphid.workers.sampling import take_accepted
+from morphid.workers.physics_rate import PhysicsTrace
 from morphid.workers.sim import PhysicsSession
 from scipy.spatial.transform import Rotation
 
-from bench.identify_logs import CAMERA, IMU, WORLD, _identify
-from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_ros2
+from bench.identify_logs import CAMERA, IMU, Job, _identify, robot_trace, run_robots
+from tests.robot_logs import Loggers, Logs, gaining, make_logs, stream_map, write_ros2
 
 Case = tuple[Logs, dict, IdentifySettings]  # the logs, their stream map, the declared settings
 
 
 def _clock(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
-    fast = replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - size / 100))
+    fast = gaining(logs, size / 100)
     return fast, stream_map(fast), CAMERA
 
 
@@ -155,30 +151,13 @@ DEPARTURES = (
 )
 
 
-@dataclass(frozen=True)
-class Job:
-    index: int
-    code: str
-    posture: object
-    seed: int
-
-
 def run_robot(job: Job) -> list[dict]:
     """Every departure at every size for one robot."""
     rows = []
     folder = Path(tempfile.mkdtemp(prefix="morphid-audit-"))
     try:
         with PhysicsSession() as session:
-            dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
-            trace = babble_at_physics_rate(
-                session,
-                RobotCode.parse(job.code),
-                job.posture,
-                BabblingSettings(trials=1),
-                job.seed,
-                (job.index, 0),
-                dynamics,
-            )
+            trace = robot_trace(session, job)
             if trace is None:
                 return []
             logs = make_logs(trace, Loggers(), rng_for(job.seed, Purpose.SENSORS, job.index, 0))
@@ -259,15 +238,7 @@ def plot(summaries: list[dict], path: Path) -> None:
 def main_audit(robots: int, seed: int, workers: int, json_path: Path | None, plot_path: Path | None) -> None:
     """bench/identify.py --audit."""
     start = time.perf_counter()
-    with PhysicsSession() as session:
-        accepted, _ = take_accepted(session, robots, seed)
-    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
-    rows: list[dict] = []
-    with Pool(workers) as pool:
-        for done, part in enumerate(pool.imap(run_robot, jobs), 1):
-            rows += part
-            wrong = sum(r["certified"] and not r["exact"] for r in rows)
-            print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+    rows = run_robots(robots, seed, workers, run_robot)
     summaries = summary(rows)
     print(
         f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'best wrong consistent':>22}"

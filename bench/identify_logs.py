@@ -30,6 +30,7 @@ import math
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from multiprocessing import Pool
 from pathlib import Path
@@ -46,11 +47,11 @@ from morphid.schemas.world import DynamicsRanges, FactorRange
 from morphid.services.identification import recording_trials
 from morphid.services.robot_logs import timed_trial
 from morphid.workers.identify import identify
-from morphid.workers.physics_rate import babble_at_physics_rate
+from morphid.workers.physics_rate import PhysicsTrace, babble_at_physics_rate
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
 
-from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_ros2
+from tests.robot_logs import Loggers, gaining, make_logs, stream_map, write_ros2
 
 WORLD = DynamicsRanges(
     ground_friction=FactorRange(low=0.6, high=1.5),
@@ -77,11 +78,6 @@ TRUE_OFFSET_S = {"camera": Loggers().pose_delay_s, "imu, 40 ms late": IMU_DELAY_
 TRUE_RATE = {"camera": 0.0, "camera, clock 0.5% fast": FAST_RATE}
 
 
-def _gaining(logs: Logs, rate: float) -> Logs:
-    """The logs with the camera's clock gaining `rate` seconds a second on the encoders'."""
-    return replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - rate))
-
-
 @dataclass(frozen=True)
 class Job:
     index: int
@@ -98,22 +94,37 @@ def _identify(session: PhysicsSession, bag: Path, streams: dict, settings: Ident
     return identify(session, trials, settings), read_s
 
 
+def robot_trace(session: PhysicsSession, job: Job) -> PhysicsTrace | None:
+    """The robot's one trial in a world of its own, at every physics step; None where it fell."""
+    dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
+    code = RobotCode.parse(job.code)
+    return babble_at_physics_rate(
+        session, code, job.posture, BabblingSettings(trials=1), job.seed, (job.index, 0), dynamics
+    )
+
+
+def run_robots(robots: int, seed: int, workers: int, run: Callable[[Job], list[dict]]) -> list[dict]:
+    """`run`'s rows for `robots` robots drawn with morphid's sampling, `workers` at a time,
+    progress printed as they come."""
+    with PhysicsSession() as session:
+        accepted, _ = take_accepted(session, robots, seed)
+    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
+    rows: list[dict] = []
+    with Pool(workers) as pool:
+        for done, part in enumerate(pool.imap(run, jobs), 1):
+            rows += part
+            wrong = sum(r["certified"] and not r["exact"] for r in rows if not r.get("fell"))
+            print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+    return rows
+
+
 def run_robot(job: Job) -> list[dict]:
     """Every class for one robot: its trace, its logs as bags, identify on them."""
     rows = []
     folder = Path(tempfile.mkdtemp(prefix="morphid-logs-"))
     try:
         with PhysicsSession() as session:
-            dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
-            trace = babble_at_physics_rate(
-                session,
-                RobotCode.parse(job.code),
-                job.posture,
-                BabblingSettings(trials=1),
-                job.seed,
-                (job.index, 0),
-                dynamics,
-            )
+            trace = robot_trace(session, job)
             if trace is None:
                 return [{"class": name, "robot": job.code, "fell": True} for name in CLASSES]
             rng = rng_for(job.seed, Purpose.SENSORS, job.index, 0)
@@ -121,8 +132,8 @@ def run_robot(job: Job) -> list[dict]:
             tilted = make_logs(trace, Loggers(camera_world_tilt_rad=WORLD_TILT_RAD), rng)
             bags = {
                 "bag": logs,
-                "fast": _gaining(logs, FAST_RATE),
-                "too fast": _gaining(logs, TOO_FAST_RATE),
+                "fast": gaining(logs, FAST_RATE),
+                "too fast": gaining(logs, TOO_FAST_RATE),
                 "tilted": tilted,
                 "late imu": replace(logs, imu_times=logs.imu_times + IMU_DELAY_S),
             }
@@ -171,7 +182,6 @@ def run_robot(job: Job) -> list[dict]:
 def reading_cost(seconds: float = 60.0) -> dict:
     """CPU of reading a `seconds`-long bag (joint states and commands at 100 Hz, the pose and
     the IMU at 200 Hz) and putting it onto the sub-step clock; the content is a smooth motion."""
-    from morphid.workers.physics_rate import PhysicsTrace
 
     t = np.arange(0.0, seconds + 1e-9, 1 / 240)
     angles = 0.3 * np.sin(np.outer(t, np.linspace(0.5, 1.5, 12)))
@@ -237,15 +247,7 @@ def _pair(summary: dict, name: str, digits: int) -> str:
 def main_logs(robots: int, seed: int, workers: int, json_path: Path | None) -> None:
     """bench/identify.py --logs: the table of docs/results.md."""
     start = time.perf_counter()
-    with PhysicsSession() as session:
-        accepted, _ = take_accepted(session, robots, seed)
-    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
-    rows: list[dict] = []
-    with Pool(workers) as pool:
-        for done, part in enumerate(pool.imap(run_robot, jobs), 1):
-            rows += part
-            wrong = sum(r["certified"] and not r["exact"] for r in rows if not r["fell"])
-            print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+    rows = run_robots(robots, seed, workers, run_robot)
     summaries = [summary(rows, name) for name in CLASSES]
     print(
         f"{'class':<48} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'offset err ms':>14} "

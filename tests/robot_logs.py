@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +134,11 @@ def make_logs(trace: PhysicsTrace, loggers: Loggers, rng: np.random.Generator) -
         imu,
         mapping,
     )
+
+
+def gaining(logs: Logs, rate: float) -> Logs:
+    """The logs with the camera's clock gaining `rate` seconds a second on the encoders'."""
+    return replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - rate))
 
 
 def stream_map(logs: Logs, bag: bool = True, pose: bool = True, gravity: str = "pose") -> dict:

@@ -27,7 +27,7 @@ from morphid.services.cli import main
 from morphid.workers.physics_rate import babble_at_physics_rate
 from morphid.workers.sampling import take_accepted
 
-from tests.robot_logs import EPOCH_S, Loggers, Logs, make_logs, stream_map, write_csv, write_ros1, write_ros2
+from tests.robot_logs import Loggers, gaining, make_logs, stream_map, write_csv, write_ros1, write_ros2
 from tests.server import Server
 
 SEED = 7
@@ -91,17 +91,12 @@ def test_a_robots_own_logs_give_its_code_certified(trace, folder, capsys, log, s
     assert rates["base_position"] == pytest.approx(200.0, rel=1e-2)
 
 
-def _stretched(logs: Logs, rate: float) -> Logs:
-    """The logs with the camera's clock gaining `rate` seconds a second on the encoders'."""
-    return replace(logs, pose_times=EPOCH_S + (logs.pose_times - EPOCH_S) / (1.0 - rate))
-
-
 def test_a_camera_clock_of_its_own_rate_is_estimated_and_past_the_bound_refused(trace, logs, capsys, tmp_path):
     """A camera clock 0.5% fast puts its pose 30 ms late at the start and ~90 ms at the
     end; no single offset pairs both, and before the rate was fitted the answer was
     wrong and refused. 2% is past the default bound of 1%: refused, never certified."""
     for rate, certified in ((0.005, True), (0.02, False)):
-        stretched = _stretched(logs, rate)
+        stretched = gaining(logs, rate)
         write_ros2(stretched, tmp_path / f"bag{rate}")
         (tmp_path / "map.yaml").write_text(yaml.safe_dump(stream_map(stretched)))
         answer = _answer(capsys, str(tmp_path / f"bag{rate}"), "--streams", str(tmp_path / "map.yaml"), *CAMERA_WORLD)
