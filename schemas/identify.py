@@ -201,6 +201,18 @@ class IdentifyResponse(BaseModel):
         description="how much better the recording fits with every encoder's offset freed (15 deg) than as "
         "declared, nats: one joint reading wrong shows here; reported, not yet a limit (camera path)",
     )
+    noise_scale: float = Field(
+        1.0,
+        description="how much noisier the recording reads than declared (the support residuals' mean square in "
+        "declared noise units, at least 1); geometry certifies margin_nats divided by it (camera path)",
+    )
+    freed_margin_nats: float | None = Field(
+        None,
+        description="the best near rival's score less the answer's with every sensor term (each encoder's offset "
+        "and gain, the camera frame's tilt, its lever arm) freed for each alike, nats; geometry certifies only where "
+        "it is >= -ln 3 (no rival ahead by 3:1 odds); None where the declared margin could not certify (camera path)",
+    )
+    freed_rival: str | None = Field(None, description="that rival's code")
     camera_mount_error_m: list[float] | None = Field(
         None,
         description="where the camera fits best less where it was declared, along the body's x and y, m: add it to "

@@ -19,6 +19,7 @@ from morphid.schemas.identify import Evidence, IdentifyResponse, LegCandidateOut
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.streams import StreamReport
 from morphid.workers.identify.certificate import Consistency, Verdict
+from morphid.workers.identify.freed_rivals import FreedMargin
 from morphid.workers.identify.replay import ReplayEvidence
 from morphid.workers.identify.search_result import REPORTED_PER_LEG, LegCandidate, SearchResult
 
@@ -36,6 +37,7 @@ class Identification:
     replay: ReplayEvidence | None  # with dynamics "simulator" on the camera path
     kinematic_s: float  # CPU seconds of the search and the consistency checks
     replay_s: float  # CPU seconds of the replays
+    freed: FreedMargin | None  # the camera path's freed ranking, where the declared margin would certify
 
     @property
     def code(self) -> RobotCode:
@@ -116,6 +118,9 @@ class Identification:
             tilt_nats=self.consistency.tilt_nats,
             mount_nats=self.consistency.mount_nats,
             encoder_nats=self.consistency.encoder_nats,
+            noise_scale=self.consistency.noise_scale,
+            freed_margin_nats=None if self.freed is None else self.freed.nats,
+            freed_rival=None if self.freed is None or self.freed.rival is None else str(self.freed.rival),
             camera_mount_error_m=None if error is None else list(error),
             replay_error=self.replay_error,
             threshold=self.threshold,

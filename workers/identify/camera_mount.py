@@ -31,11 +31,16 @@ class MountTest:
     error_m: tuple[float, float]  # the fitted lever arm: where the camera is less where it was declared, body x y
 
 
+def lever_columns(frames: Frames) -> np.ndarray:
+    """(F, 2) derivatives of every foot's height by a lever arm along the body's x and y:
+    a lever arm d raises every foot by R[2, :2] d, so the fit takes it out."""
+    return -np.concatenate(frames.z_rows).astype(np.float64)[:, :2]
+
+
 def mount_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> MountTest:
     """The answer's four legs fitted at the declared mount and at one of their own; trials
     on the joints' clock."""
     frames = Frames.placed(trials)
-    rows = np.concatenate(frames.z_rows).astype(np.float64)
-    lever = [-rows[:, :2] for _ in code.legs]  # a lever arm d raises every foot by R[2, :2] d: take it out
+    lever = [lever_columns(frames)] * len(code.legs)
     gain, fitted = with_shared_terms(frames, code, priors, lever, np.full(2, 1.0 / LEVER_PRIOR_STD_M**2))
     return MountTest(gain, (float(fitted[0]), float(fitted[1])))

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from morphid.schemas.morphology import RobotCode
+from morphid.schemas.morphology import LegCode, RobotCode
 from morphid.workers.identify.encoder_offsets import TermPriors, with_shared_terms
 from morphid.workers.identify.heights import Frames, base_rows, leg_height
 from morphid.workers.identify.recording import Trial
@@ -32,15 +32,15 @@ class TiltTest:
     tilt_rad: float  # the fitted tilt
 
 
-def _tilt_columns(rows: list[np.ndarray], trials: list[Trial], leg: int, code: RobotCode) -> np.ndarray:
-    """(F, 2) derivatives of leg `leg`'s heights by the frame turned about its x and y
-    axes: the third row of Rx(a) Ry(b) is (-b, a, 1) to first order. rows: each trial's
-    base_rows."""
+def tilt_columns(rows: list[np.ndarray], trials: list[Trial], leg: int, code: LegCode) -> np.ndarray:
+    """(F, 2) derivatives of the heights of leg `leg` (0..3) as `code` by the frame turned
+    about its x and y axes: the third row of Rx(a) Ry(b) is (-b, a, 1) to first order.
+    rows: each trial's base_rows."""
     columns = []
     for (x_row, y_row, z_row), trial in zip(rows, trials):
         angles = trial.joint_positions[:, 3 * leg : 3 * leg + 3]
         turned = np.concatenate([z_row, z_row + TILT_STEP_RAD * y_row, z_row - TILT_STEP_RAD * x_row])
-        level, about_x, about_y = leg_height(turned, np.tile(angles, (3, 1)), code.legs[leg]).reshape(3, -1)
+        level, about_x, about_y = leg_height(turned, np.tile(angles, (3, 1)), code).reshape(3, -1)
         columns.append(np.stack([about_x - level, about_y - level], axis=1) / TILT_STEP_RAD)
     return np.concatenate(columns).astype(np.float64)
 
@@ -49,6 +49,6 @@ def tilt_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> TiltT
     """The answer's four legs fitted level and tilted; trials on the joints' clock."""
     rows = [base_rows(t.base_position, t.base_orientation) for t in trials]
     frames = Frames([r[2] for r in rows], [t.joint_positions for t in trials])
-    tilts = [_tilt_columns(rows, trials, k, code) for k in range(len(code.legs))]
+    tilts = [tilt_columns(rows, trials, k, leg) for k, leg in enumerate(code.legs)]
     nats, tilt = with_shared_terms(frames, code, priors, tilts, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2))
     return TiltTest(nats, float(np.hypot(*tilt)))

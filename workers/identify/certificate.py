@@ -15,7 +15,8 @@ mount tilt without a position, where the ground of each frame is free. The stati
 are in units of the per-frame height noise.
 
 **Evidence.** The answer's margin over every rival its search scored as it scored the
-answer: geometry on the camera path (GEOMETRY_MARGIN_NATS, over a complete refitted set),
+answer: geometry on the camera path (GEOMETRY_MARGIN_NATS, over a complete refitted set,
+with no near rival clearly ahead once every sensor term is freed for each: freed_rivals),
 proprioception without a position (PROPRIOCEPTIVE_MARGIN_NATS), or a physics replay in
 the simulator's world (replay).
 
@@ -33,7 +34,7 @@ from morphid.schemas.identify import Evidence, IdentifySettings, Stopped
 from morphid.workers.identify.camera_mount import mount_test
 from morphid.workers.identify.camera_tilt import tilt_test
 from morphid.workers.identify.encoder_offsets import TermPriors
-from morphid.workers.identify.encoder_test import encoder_test
+from morphid.workers.identify.freed_rivals import encoder_test
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, base_z_rows, body_heights, robot_heights
 from morphid.workers.identify.imu_mount_tilt import tilt_chi2, untilted_frames, within_scan
@@ -42,6 +43,9 @@ from morphid.workers.identify.time_offset import RATE_STEP
 from scipy import stats
 
 GEOMETRY_MARGIN_NATS = 30.0  # the next code's kinematic score over the answer's, for geometry (bench/identify.py)
+FREED_MARGIN_NATS = -math.log(3.0)  # and with every sensor term freed for each (freed_rivals), no near rival
+# ahead of the answer by Jeffreys' "substantial" odds, 3:1. Stated, not tuned: freed, codes the terms make alike
+# tie within 0.5 nats either way on true answers; the wrong certificates' true codes led by 7.6-62.5 nats
 PROPRIOCEPTIVE_MARGIN_NATS = 60.0  # the same without a position. Consistent wrong answers reached 38.7 nats
 # (bench/identify.py --no-position, seed 3730947550) and then, from a fresh seed at 45, 43.5 (seed 304353059, both
 # at 1 deg of IMU noise, where the score's independent legs are least true)
@@ -89,6 +93,16 @@ class Consistency:
     imu_tilt_within_scan: bool = True  # the fitted IMU mount tilt lies where the tilt scan searched
     clock_within_search: bool = True  # the fitted clock rate lies inside the declared max_clock_rate
     limits: ConsistencyLimits = field(default=CAMERA_LIMITS)
+
+    @property
+    def noise_scale(self) -> float:
+        """How much noisier the recording reads than declared, as a variance ratio (1 where
+        it reads as declared or quieter). The two lowest legs of a standing robot are at the
+        ground, so their residuals measure the height noise the recording has; every nat
+        scales with 1/sigma^2, so a margin scored at the declared noise of a recording twice
+        as noisy is 4x what the recording supports. The geometry margin certifies divided
+        by this: never on the declared figure where the recording shows more."""
+        return max(1.0, self.support_rms) ** 2
 
     @property
     def consistent(self) -> bool:

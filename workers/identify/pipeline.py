@@ -24,12 +24,15 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.workers.identify import camera_search, imu_search
 from morphid.workers.identify.answer import Identification
 from morphid.workers.identify.certificate import (
+    FREED_MARGIN_NATS,
     GEOMETRY_MARGIN_NATS,
     PROPRIOCEPTIVE_MARGIN_NATS,
     camera_consistency,
     imu_consistency,
     verdict,
 )
+from morphid.workers.identify.encoder_offsets import TermPriors
+from morphid.workers.identify.freed_rivals import freed_margin
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.prior import Prior
 from morphid.workers.identify.recording import Trial
@@ -74,21 +77,25 @@ def _with_position(
     prior: Prior | None,
     start_s: float,
 ) -> Identification:
-    """The camera path's answer certified: consistent, and its margin (geometry) or, in
-    the simulator's world, its replay rules out the rest. start_s: the process time the
+    """The camera path's answer certified: consistent, and its margin (geometry, at the
+    noise the recording has, which the freed ranking must not overturn) or, in the
+    simulator's world, its replay rules out the rest. start_s: the process time the
     search began at."""
     consistency = camera_consistency(result, settings, noise)
-    kinematic_s = time.process_time() - start_s
     certifiable = noise.camera_certifiable
+    ahead = result.margin_nats / consistency.noise_scale >= GEOMETRY_MARGIN_NATS and result.complete
+    freed = freed_margin(result, TermPriors.of(settings, noise)) if ahead and consistency.consistent else None
+    kinematic_s = time.process_time() - start_s
     replay = None
     if settings.dynamics == "simulator":
         replay = replay_evidence(session, recorded, result, settings, certifiable, prior)
     evidence = (
-        ("geometry", result.margin_nats >= GEOMETRY_MARGIN_NATS and result.complete),
+        ("geometry", ahead and freed is not None and freed.nats >= FREED_MARGIN_NATS),
         ("replay", replay is not None and replay.certified),
     )
     said = verdict(consistency, certifiable, evidence, replay is not None and replay.strayed)
-    return Identification(result, consistency, said, replay, kinematic_s, time.process_time() - start_s - kinematic_s)
+    replay_s = time.process_time() - start_s - kinematic_s
+    return Identification(result, consistency, said, replay, kinematic_s, replay_s, freed)
 
 
 def _without_position(
@@ -98,4 +105,4 @@ def _without_position(
     consistency = imu_consistency(result, settings, noise)
     evidence = (("proprioception", result.margin_nats >= PROPRIOCEPTIVE_MARGIN_NATS),)
     said = verdict(consistency, True, evidence, False)
-    return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0)
+    return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0, None)

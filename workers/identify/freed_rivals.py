@@ -1,0 +1,140 @@
+"""Does the answer stay ahead of its rivals with every sensor term freed, for it and for them alike?
+
+The margin compares codes under the declared model. A recording that departs from it (one
+encoder reading 10 deg off or 30% fast, a camera frame tilted, a mount declared wrong) is
+explained by a wrong code that absorbs the departure better than the true code, which was
+never given it: bench/identify.py --audit certified three such, 33 to 68 nats ahead, with
+every consistency statistic inside its limit. A test per departure (the tilt, the mount)
+fits that departure for the answer only, so a wrong code that absorbed it is still
+compared with a truth that was never given it.
+
+The construction here does not depend on having seen the departure. Every term a robot's
+sensors can carry is freed under a wide prior, for the answer and for each near rival
+alike: each encoder's offset and gain (its affine calibration), the camera frame's tilt,
+the camera's lever arm, and the pose's drift as declared. Each code's profile likelihood
+is then its best explanation of the recording with all of them, and a departure in the
+span of those terms (or near it) is explained by the true code as well as by any other.
+Freed, the family's codes one joint step apart come close (true answers lead their
+nearest rival by -0.5 to 46 nats, against 36-228 declared; codes the terms make alike tie),
+so the freed model is no evidence that the answer is right; it is the evidence that no
+rival is better. The certificate asks that no near rival be clearly ahead freed
+(certificate.FREED_MARGIN_NATS): the three wrong certificates' true codes led them freed
+by 7.6, 56.6 and 62.5 nats.
+
+Also the statistic the answer reports as encoder_nats: the answer's own gain from freeing
+its encoders' offsets alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.workers.identify.camera_mount import LEVER_PRIOR_STD_M, lever_columns
+from morphid.workers.identify.camera_tilt import TILT_PRIOR_STD_RAD, tilt_columns
+from morphid.workers.identify.encoder_offsets import FitLeg, TermPriors, drift_columns, fit_leg, fit_legs, neighbours
+from morphid.workers.identify.heights import Frames, base_rows
+from morphid.workers.identify.recording import Trial
+from morphid.workers.identify.search_result import SearchResult
+
+FREE_OFFSET_STD_RAD = math.radians(15.0)  # wide: any encoder a robot could carry
+FREE_GAIN_STD = 0.2  # an encoder's reading per radian turned, less 1: a gear ratio or a scale misread
+RIVALS_PER_LEG = 12  # each right leg's best candidates after the answer's own, beside its 26 neighbours
+
+
+@dataclass(frozen=True)
+class FreedTerms:
+    """Which sensor terms a fit frees, each with its prior's spread (0: kept as declared)."""
+
+    offset_std_rad: float = 0.0
+    gain_std: float = 0.0
+    tilt_std_rad: float = 0.0
+    lever_std_m: float = 0.0
+
+
+AS_DECLARED = FreedTerms()
+ENCODER_OFFSETS = FreedTerms(offset_std_rad=FREE_OFFSET_STD_RAD)
+EVERY_TERM = FreedTerms(FREE_OFFSET_STD_RAD, FREE_GAIN_STD, TILT_PRIOR_STD_RAD, LEVER_PRIOR_STD_M)
+
+
+class FreedFit:
+    """Whole codes fitted to one recording with the same terms freed, each leg's heights
+    and derivatives computed once for every code that shares it."""
+
+    def __init__(self, trials: list[Trial], priors: TermPriors, freed: FreedTerms) -> None:
+        self._trials, self._freed = trials, freed
+        self._frames = Frames.placed(trials)
+        self._ramps = drift_columns(self._frames, priors.drift_m)
+        self._priors = replace(priors, offset_std_rad=max(priors.offset_std_rad, freed.offset_std_rad))
+        joints = np.concatenate(self._frames.joints).astype(np.float64)
+        self._turned = joints - joints.mean(axis=0)  # a gain scales the angle about the recording's mean
+        self._rows = [base_rows(t.base_position, t.base_orientation) for t in trials] if freed.tilt_std_rad else []
+        self._lever = lever_columns(self._frames) if freed.lever_std_m else np.zeros((self._frames.count, 0))
+        spreads = [(freed.gain_std, len(joints.T)), (freed.tilt_std_rad, 2), (freed.lever_std_m, 2)]
+        self._shared_prior = np.concatenate(
+            [np.ones(self._ramps.shape[1])] + [np.full(n, 1.0 / std**2) for std, n in spreads if std]
+        )
+        self._legs: dict[tuple[int, LegCode], FitLeg] = {}
+
+    def _leg(self, leg: int, code: LegCode) -> FitLeg:
+        """Leg `leg` (0..3) as `code`, its shared columns the drift's and each freed term's."""
+        key = (leg, code)
+        if key not in self._legs:
+            fitted = fit_leg(self._frames, leg, code, self._ramps)
+            columns = [self._ramps]
+            if self._freed.gain_std:
+                gains = np.zeros((len(fitted.heights), self._turned.shape[1]))
+                own = slice(3 * leg, 3 * leg + 3)
+                gains[:, own] = fitted.own * self._turned[:, own]
+                columns.append(gains)
+            if self._freed.tilt_std_rad:
+                columns.append(tilt_columns(self._rows, self._trials, leg, code))
+            columns.append(self._lever)
+            self._legs[key] = replace(fitted, shared=np.hstack(columns))
+        return self._legs[key]
+
+    def nll(self, code: RobotCode) -> float:
+        """The code's profile negative log-likelihood with the freed terms fitted."""
+        legs = [self._leg(k, leg) for k, leg in enumerate(code.legs)]
+        return fit_legs(legs, self._shared_prior, self._priors).nll
+
+
+def encoder_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> float:
+    """How much better the answer fits with each encoder's offset freed; trials on the
+    joints' clock. Encoders as declared explain a true recording as well as freed ones do,
+    within what twelve more parameters buy by chance; one joint reading wrong does not."""
+    return FreedFit(trials, priors, AS_DECLARED).nll(code) - FreedFit(trials, priors, ENCODER_OFFSETS).nll(code)
+
+
+def near_rivals(result: SearchResult) -> list[RobotCode]:
+    """The codes that differ from the answer in one right leg (with its mirror): that leg's
+    RIVALS_PER_LEG best candidates and the 26 neighbours of the answer's, where a departure
+    absorbed by a joint step or by a twist against a mount is found."""
+    answer = result.code.legs[:2]
+    rivals: dict[str, RobotCode] = {}
+    for k, candidates in enumerate(result.legs):
+        own, other = answer[k], answer[1 - k]
+        legs = [c.leg for c in candidates[: RIVALS_PER_LEG + 1]] + neighbours(own)
+        for leg in legs:
+            if leg != own and leg.face != other.face:
+                code = RobotCode.from_right_legs(*((leg, other) if k == 0 else (other, leg)))
+                rivals.setdefault(str(code), code)
+    return list(rivals.values())
+
+
+@dataclass(frozen=True)
+class FreedMargin:
+    nats: float  # the best near rival's freed negative log-likelihood less the answer's
+    rival: RobotCode | None  # that rival
+
+
+def freed_margin(result: SearchResult, priors: TermPriors) -> FreedMargin:
+    """The answer's lead over its near rivals with every sensor term freed for each; trials
+    on the answer's clock."""
+    fit = FreedFit(result.trials, priors, EVERY_TERM)
+    own = fit.nll(result.code)
+    scored = [(fit.nll(code) - own, code) for code in near_rivals(result)]
+    nats, rival = min(scored, key=lambda s: s[0], default=(math.inf, None))
+    return FreedMargin(nats, rival)
