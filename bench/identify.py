@@ -7,7 +7,7 @@
     .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
         [--recording NAME ...]
     .venv/bin/python bench/identify.py --logs [--robots 100] [--seed S] [--workers 2] [--json out.json]
-    .venv/bin/python bench/identify.py --audit [--robots 20] [--seed S] [--workers 2] [--json out.json]
+    .venv/bin/python bench/identify.py --audit [--robots 20] [--trials 3] [--seed S] [--workers 2] [--json out.json]
         [--plot docs/img/identify_audit.png]
 
 --logs (bench/identify_logs.py) makes each robot's own logs (its rates, stamps, names,
@@ -267,6 +267,7 @@ def main() -> None:
         action="store_true",
         help="departures the model does not cover, each swept over its size, on a robot's own logs (no dataset)",
     )
+    parser.add_argument("--trials", type=int, default=1, help="with --audit: trials per recording")
     parser.add_argument(
         "--recording",
         action="append",
@@ -307,7 +308,7 @@ def main() -> None:
     if args.audit:
         from bench.identify_audit import main_audit
 
-        main_audit(args.robots, seed, args.workers, args.json, args.plot)
+        main_audit(args.robots, seed, args.workers, args.json, args.plot, args.trials)
         return
     if args.logs:
         from bench.identify_logs import main_logs

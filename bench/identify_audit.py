@@ -1,7 +1,7 @@
 """identify on departures its model does not cover, each swept from small to large: bench/identify.py --audit.
 
 A certificate is a promise that holds where its model does; a real robot's recording
-departs from it in ways nobody wrote down. Each robot here babbles one trial in a world of
+departs from it in ways nobody wrote down. Each robot here babbles one trial (or --trials) in a world of
 its own and is logged as bench/identify.py --logs logs it (tests.robot_logs); then each
 departure is applied to those logs at each of its sizes, and identify reads them back
 through the stream map with the declared settings of its path:
@@ -37,7 +37,7 @@ from morphid.workers.physics_rate import PhysicsTrace
 from morphid.workers.sim import PhysicsSession
 from scipy.spatial.transform import Rotation
 
-from bench.identify_logs import CAMERA, IMU, Job, _identify, robot_trace, run_robots
+from bench.identify_logs import CAMERA, IMU, Job, identify_bags, robot_trace, run_robots
 from tests.robot_logs import Loggers, Logs, gaining, make_logs, stream_map, write_ros2
 
 Case = tuple[Logs, dict, IdentifySettings]  # the logs, their stream map, the declared settings
@@ -151,28 +151,38 @@ DEPARTURES = (
 )
 
 
+def _sensors_rng(job: Job, trial: int, *address: int) -> np.random.Generator:
+    """Trial 0's draws are the one-trial audit's; a later trial's its own."""
+    return rng_for(job.seed, Purpose.SENSORS, job.index, *address, *((trial,) if trial else ()))
+
+
 def run_robot(job: Job) -> list[dict]:
-    """Every departure at every size for one robot."""
+    """Every departure at every size for one robot's recording of job.trials trials. Each
+    trial's departure is drawn from the same stream (the same joint, the same draws), so a
+    recording departs one way throughout."""
     rows = []
     folder = Path(tempfile.mkdtemp(prefix="morphid-audit-"))
     try:
         with PhysicsSession() as session:
-            trace = robot_trace(session, job)
-            if trace is None:
+            traces = [robot_trace(session, job, t) for t in range(job.trials)]
+            if any(trace is None for trace in traces):
                 return []
-            logs = make_logs(trace, Loggers(), rng_for(job.seed, Purpose.SENSORS, job.index, 0))
+            logs = [make_logs(trace, Loggers(), _sensors_rng(job, t, 0)) for t, trace in enumerate(traces)]
             for d, departure in enumerate(DEPARTURES):
                 for s, size in enumerate(departure.sizes):
-                    rng = rng_for(job.seed, Purpose.SENSORS, job.index, 1 + len(DEPARTURES) * s + d)
-                    changed, streams, settings = departure.make(trace, logs, size, rng)
-                    bag = folder / f"{d}-{s}"
-                    write_ros2(changed, bag)
-                    answer, _ = _identify(session, bag, streams, settings)
-                    shutil.rmtree(bag, ignore_errors=True)
+                    bags = []
+                    for t, (trace, trial_logs) in enumerate(zip(traces, logs)):
+                        rng = rng_for(job.seed, Purpose.SENSORS, job.index, 1 + len(DEPARTURES) * s + d)
+                        changed, streams, settings = departure.make(trace, trial_logs, size, rng)
+                        bags.append((write_ros2(changed, folder / f"{d}-{s}-{t}"), streams))
+                    answer, _ = identify_bags(session, bags, settings)
+                    for bag, _ in bags:
+                        shutil.rmtree(bag, ignore_errors=True)
                     rows.append(
                         {
                             "departure": departure.name,
                             "size": size,
+                            "trials": job.trials,
                             "robot": job.code,
                             "exact": str(answer.code) == job.code,
                             "certified": answer.certified,
@@ -180,6 +190,8 @@ def run_robot(job: Job) -> list[dict]:
                             "stopped": str(answer.stopped),
                             "margin": answer.margin_nats,
                             "encoder_nats": answer.consistency.encoder_nats,
+                            "freed_margin": None if answer.freed is None else answer.freed.nats,
+                            "noise_scale": answer.consistency.noise_scale,
                             "seconds": answer.seconds,
                         }
                     )
@@ -196,6 +208,7 @@ def summary(rows: list[dict]) -> list[dict]:
             if not part:
                 continue
             wrong_consistent = [r["margin"] for r in part if not r["exact"] and r["consistent"]]
+            wrong_freed = [r["freed_margin"] for r in part if not r["exact"] and r["freed_margin"] is not None]
             out.append(
                 {
                     "departure": departure.name,
@@ -206,13 +219,14 @@ def summary(rows: list[dict]) -> list[dict]:
                     "certified": float(np.mean([r["certified"] for r in part])),
                     "wrong_certified": sum(r["certified"] and not r["exact"] for r in part),
                     "best_wrong_consistent_margin": max(wrong_consistent, default=None),
+                    "best_wrong_freed_margin": max(wrong_freed, default=None),
                     "seconds_p50": float(np.median([r["seconds"] for r in part])),
                 }
             )
     return out
 
 
-def plot(summaries: list[dict], path: Path) -> None:
+def plot(summaries: list[dict], path: Path, trials: int) -> None:
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(12, 7))
@@ -229,28 +243,40 @@ def plot(summaries: list[dict], path: Path) -> None:
         ax.set_title(departure.name, fontsize=8)
     axes[0].legend(fontsize=7)
     robots = max((s["robots"] for s in summaries), default=0)
-    figure.suptitle(f"identify on departures its model does not cover, {robots} robots a size, one trial", fontsize=10)
+    recording = "one trial" if trials == 1 else f"{trials} trials"
+    figure.suptitle(
+        f"identify on departures its model does not cover, {robots} robots a size, {recording}", fontsize=10
+    )
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
 
 
-def main_audit(robots: int, seed: int, workers: int, json_path: Path | None, plot_path: Path | None) -> None:
+def _nats(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f} nats"
+
+
+def main_audit(
+    robots: int, seed: int, workers: int, json_path: Path | None, plot_path: Path | None, trials: int = 1
+) -> None:
     """bench/identify.py --audit."""
     start = time.perf_counter()
-    rows = run_robots(robots, seed, workers, run_robot)
+    rows = run_robots(robots, seed, workers, run_robot, trials)
     summaries = summary(rows)
     print(
-        f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} {'best wrong consistent':>22}"
+        f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} "
+        f"{'best wrong consistent':>22} {'best wrong, freed':>17}"
     )
     for s in summaries:
-        best = "-" if s["best_wrong_consistent_margin"] is None else f"{s['best_wrong_consistent_margin']:.1f} nats"
+        best = _nats(s["best_wrong_consistent_margin"])
         print(
             f"{s['departure']:<40} {s['size']:>5g} {s['unit']:<2} {s['robots']:>6} {s['exact']:>6.2f} "
-            f"{s['certified']:>6.2f} {s['wrong_certified']:>10} {best:>22}"
+            f"{s['certified']:>6.2f} {s['wrong_certified']:>10} {best:>22} {_nats(s['best_wrong_freed_margin']):>17}"
         )
     print(f"{time.perf_counter() - start:.0f} s")
     if json_path:
-        json_path.write_text(json.dumps({"seed": seed, "summaries": summaries, "rows": rows}, indent=1))
+        json_path.write_text(
+            json.dumps({"seed": seed, "trials": trials, "summaries": summaries, "rows": rows}, indent=1)
+        )
     if plot_path:
-        plot(summaries, plot_path)
+        plot(summaries, plot_path, trials)

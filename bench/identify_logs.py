@@ -47,6 +47,7 @@ from morphid.schemas.world import DynamicsRanges, FactorRange
 from morphid.services.identification import recording_trials
 from morphid.services.robot_logs import timed_trial
 from morphid.workers.identify import identify
+from morphid.workers.identify.answer import Identification
 from morphid.workers.physics_rate import PhysicsTrace, babble_at_physics_rate
 from morphid.workers.sampling import take_accepted
 from morphid.workers.sim import PhysicsSession
@@ -84,31 +85,43 @@ class Job:
     code: str
     posture: object
     seed: int
+    trials: int = 1  # the trials a recording holds (bench/identify.py --audit --trials)
 
 
-def _identify(session: PhysicsSession, bag: Path, streams: dict, settings: IdentifySettings) -> tuple[object, float]:
+def identify_bag(
+    session: PhysicsSession, bag: Path, streams: dict, settings: IdentifySettings
+) -> tuple[Identification, float]:
+    """identify on a bag read through its stream map, as `morphid identify BAG --streams` reads it; and the CPU
+    seconds of reading it."""
+    return identify_bags(session, [(bag, streams)], settings)
+
+
+def identify_bags(
+    session: PhysicsSession, bags: list[tuple[Path, dict]], settings: IdentifySettings
+) -> tuple[Identification, float]:
+    """identify on one recording of several trials, each a bag read through its own stream map."""
     start = time.process_time()
-    body = {"trials": [timed_trial(bag, StreamMap.model_validate(streams))]}
+    body = {"trials": [timed_trial(bag, StreamMap.model_validate(streams)) for bag, streams in bags]}
     trials, _ = recording_trials(RecordingIn.model_validate(body))
     read_s = time.process_time() - start
     return identify(session, trials, settings), read_s
 
 
-def robot_trace(session: PhysicsSession, job: Job) -> PhysicsTrace | None:
-    """The robot's one trial in a world of its own, at every physics step; None where it fell."""
+def robot_trace(session: PhysicsSession, job: Job, trial: int = 0) -> PhysicsTrace | None:
+    """One of the robot's trials in a world of its own, at every physics step; None where it fell."""
     dynamics = WORLD.draw(rng_for(job.seed, Purpose.WORLD, job.index, 0))
     code = RobotCode.parse(job.code)
     return babble_at_physics_rate(
-        session, code, job.posture, BabblingSettings(trials=1), job.seed, (job.index, 0), dynamics
+        session, code, job.posture, BabblingSettings(trials=1), job.seed, (job.index, trial), dynamics
     )
 
 
-def run_robots(robots: int, seed: int, workers: int, run: Callable[[Job], list[dict]]) -> list[dict]:
+def run_robots(robots: int, seed: int, workers: int, run: Callable[[Job], list[dict]], trials: int = 1) -> list[dict]:
     """`run`'s rows for `robots` robots drawn with morphid's sampling, `workers` at a time,
     progress printed as they come."""
     with PhysicsSession() as session:
         accepted, _ = take_accepted(session, robots, seed)
-    jobs = [Job(i, str(result.code), result.posture, seed) for i, (_, result) in enumerate(accepted)]
+    jobs = [Job(i, str(result.code), result.posture, seed, trials) for i, (_, result) in enumerate(accepted)]
     rows: list[dict] = []
     with Pool(workers) as pool:
         for done, part in enumerate(pool.imap(run, jobs), 1):
@@ -155,7 +168,7 @@ def run_robot(job: Job) -> list[dict]:
                 "imu, 40 ms late": ("late imu", stream_map(bags["late imu"], pose=False), IMU),
             }
             for name, (bag, streams, settings) in cases.items():
-                answer, read_s = _identify(session, folder / bag, streams, settings)
+                answer, read_s = identify_bag(session, folder / bag, streams, settings)
                 rows.append(
                     {
                         "class": name,
@@ -167,6 +180,7 @@ def run_robot(job: Job) -> list[dict]:
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
                         "encoder_nats": answer.consistency.encoder_nats,
+                        "freed_margin": None if answer.freed is None else answer.freed.nats,
                         "offset_s": answer.time_offset_s,
                         "clock_rate": answer.clock_rate,
                         "mount_error_m": answer.consistency.mount_error_m,
