@@ -44,8 +44,8 @@ from scipy import stats
 
 GEOMETRY_MARGIN_NATS = 30.0  # the next code's kinematic score over the answer's, for geometry (bench/identify.py)
 FREED_MARGIN_NATS = -math.log(3.0)  # and with every sensor term freed for each (freed_rivals), no near rival
-# ahead of the answer by Jeffreys' "substantial" odds, 3:1. Stated, not tuned: freed, codes the terms make alike
-# tie within 0.5 nats either way on true answers; the wrong certificates' true codes led by 7.6-62.5 nats
+# ahead of the answer by Jeffreys' "substantial" odds, 3:1: stated, not tuned. The audit's wrong certificates' true
+# codes led them freed by 7.6-62.5 nats; 3-5% of true answers trail a rival freed by more (bench/identify.py --logs)
 PROPRIOCEPTIVE_MARGIN_NATS = 60.0  # the same without a position. Consistent wrong answers reached 38.7 nats
 # (bench/identify.py --no-position, seed 3730947550) and then, from a fresh seed at 45, 43.5 (seed 304353059, both
 # at 1 deg of IMU noise, where the score's independent legs are least true)

@@ -14,12 +14,14 @@ alike: each encoder's offset and gain (its affine calibration), the camera frame
 the camera's lever arm, and the pose's drift as declared. Each code's profile likelihood
 is then its best explanation of the recording with all of them, and a departure in the
 span of those terms (or near it) is explained by the true code as well as by any other.
-Freed, the family's codes one joint step apart come close (true answers lead their
-nearest rival by -0.5 to 46 nats, against 36-228 declared; codes the terms make alike tie),
-so the freed model is no evidence that the answer is right; it is the evidence that no
-rival is better. The certificate asks that no near rival be clearly ahead freed
-(certificate.FREED_MARGIN_NATS): the three wrong certificates' true codes led them freed
-by 7.6, 56.6 and 62.5 nats.
+Freed, codes a joint step apart come close, and some rival now and then explains a true
+recording better than the truth with terms it does not have (true answers of --logs'
+covered camera class lead their nearest rival freed by -14.7 to 113 nats, p50 24.6,
+against 30-190 declared), so the freed model is no evidence that the answer is right; it
+is the evidence that nothing near is better. The certificate asks that no near rival be
+ahead freed by 3:1 odds (certificate.FREED_MARGIN_NATS): the audit's three wrong
+certificates' true codes led them freed by 7.6, 56.6 and 62.5 nats; the price is 3-5% of
+true answers in each covered class, refused.
 
 Also the statistic the answer reports as encoder_nats: the answer's own gain from freeing
 its encoders' offsets alone.
