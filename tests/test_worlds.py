@@ -2,10 +2,12 @@
 identify is scored per world bucket. Real PyBullet and a real local Ray, tiny jobs."""
 
 import hashlib
+import json
 import math
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from morphid.schemas.babbling import BabblingSettings
 from morphid.schemas.dataset_format import WORLD_COLUMNS, array_field, column_array
@@ -31,11 +33,15 @@ WORLD = DynamicsRanges(
     motor_speed={"low": 0.8, "high": 1.2},
 )
 TINY = {"robots": 3, "seed": 5, "shard_size": 2, "babbling": {"trials": 1, "steps": 1}}
-# The files a fixed-world job of this spec wrote before worlds could vary (commit e45f728)
+# What a fixed-world job of this spec writes: each file's schema and values, digested. The files' bytes were
+# pinned at commit e45f728 (before worlds could vary) until a fresh install on 2026-12-25 wrote other bytes at
+# that commit too: the bytes carry the Parquet writer's version (pyarrow 24-27 each write their own), and those
+# recorded could no longer be reproduced. The content digest reads the same under pyarrow 24 and 27; it was
+# taken then (pyarrow 27.0.0, pybullet 3.2.7, numpy 2.4.6).
 GOLDEN_SPEC = GenerateSpec(robots=2, seed=5, shard_size=2, babbling={"trials": 1, "steps": 1})
-GOLDEN_SHA256 = {
-    "data/shard-00000.parquet": "ed446e303f9c20ce92fbd05a9f9805a05e258132348eca8479239c563d095760",
-    "meta/robots.parquet": "212bf3172365abaff30281130a92a8d3e260ddb5b2e080639fd6102e23b3ffde",
+GOLDEN_CONTENT_SHA256 = {
+    "data/shard-00000.parquet": "a0686ad605ecc3e2bd53fbbeef34fbd8127a797bf250722c8697643dee276cf3",
+    "meta/robots.parquet": "8415bb30f849e85293220be4b832b7f9e29bde28afc97be9aff674fb32ff8337",
 }
 
 
@@ -43,13 +49,20 @@ def _sha256(root, relative: str) -> str:
     return hashlib.sha256((root / relative).read_bytes()).hexdigest()
 
 
-def test_the_fixed_world_writes_the_same_bytes_as_before(tmp_path):
+def _content_sha256(root, relative: str) -> str:
+    """A Parquet file's schema and values, whichever writer wrote them."""
+    table = pq.read_table(root / relative)
+    text = str(table.schema.remove_metadata()) + json.dumps(table.to_pylist(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def test_the_fixed_world_writes_the_same_content_as_before(tmp_path):
     results = [
         rollout_shard(sample_shard(p, GOLDEN_SPEC.seed), GOLDEN_SPEC.babbling, str(tmp_path))
         for p in plan_shards(GOLDEN_SPEC)
     ]
     info = commit(GOLDEN_SPEC, str(tmp_path), "golden", results)
-    assert {name: _sha256(tmp_path, name) for name in GOLDEN_SHA256} == GOLDEN_SHA256
+    assert {name: _content_sha256(tmp_path, name) for name in GOLDEN_CONTENT_SHA256} == GOLDEN_CONTENT_SHA256
     assert not info.robot_features and info.generation.world is None
 
 
