@@ -7,8 +7,8 @@
     .venv/bin/python bench/identify.py --no-position [--robots 100] [--seed S] [--json out.json]
         [--recording NAME ...]
     .venv/bin/python bench/identify.py --logs [--robots 100] [--seed S] [--workers 2] [--json out.json]
-    .venv/bin/python bench/identify.py --audit [--robots 20] [--trials 3] [--seed S] [--workers 2] [--json out.json]
-        [--plot docs/img/identify_audit.png]
+    .venv/bin/python bench/identify.py --audit [--robots 20] [--trials 3] [--departures NAMES] [--seed S]
+        [--workers 2] [--json out.json] [--plot docs/img/identify_audit.png]
 
 --logs (bench/identify_logs.py) makes each robot's own logs (its rates, stamps, names,
 mounts) from a trial recorded at every physics step, writes them as ROS 2 bags and
@@ -269,6 +269,9 @@ def main() -> None:
     )
     parser.add_argument("--trials", type=int, default=1, help="with --audit: trials per recording")
     parser.add_argument(
+        "--departures", help="with --audit: only the departures whose names contain one of these (comma-separated)"
+    )
+    parser.add_argument(
         "--recording",
         action="append",
         help="with --no-position: only this row (repeat for more); the noise each row draws is unchanged",
@@ -308,7 +311,7 @@ def main() -> None:
     if args.audit:
         from bench.identify_audit import main_audit
 
-        main_audit(args.robots, seed, args.workers, args.json, args.plot, args.trials)
+        main_audit(args.robots, seed, args.workers, args.json, args.plot, args.trials, args.departures)
         return
     if args.logs:
         from bench.identify_logs import main_logs

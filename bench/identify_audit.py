@@ -6,11 +6,12 @@ its own and is logged as bench/identify.py --logs logs it (tests.robot_logs); th
 departure is applied to those logs at each of its sizes, and identify reads them back
 through the stream map with the declared settings of its path:
 
-- camera: clock gaining (fitted up to 1%, beyond refused), mount declared wrong, more
+- camera: clock gaining (fitted up to 1%, beyond refused), clock jumping mid-trial, mount declared wrong, more
   noise than declared, stale frames (the camera holds its last pose), a world tilted
   against gravity, one joint's encoder gain wrong, one joint's encoder offset undeclared,
   joint states stale (held);
-- imu: the IMU's tilt wandering over the trial, the IMU late past the search's reach.
+- imu: one joint's encoder offset undeclared, the IMU's tilt wandering over the trial, the
+  IMU late past the search's reach.
 
 The dangerous size is the one just small enough to pass the consistency checks, so every
 size is one row: exact, certified, certified and wrong, and the margin of the best wrong
@@ -20,6 +21,7 @@ rows as JSON and a plot where told.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import shutil
@@ -107,12 +109,33 @@ def _gain(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator
     return replace(logs, joints=joints), stream_map(logs), CAMERA
 
 
-def _offset(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
-    """One joint's encoder reading `size` degrees off, with no offsets declared."""
+def _offset_joint(logs: Logs, size: float, rng: np.random.Generator) -> Logs:
+    """One joint's encoder reading `size` degrees off."""
     column, _ = _recorded(logs, rng)
     joints = logs.joints.copy()
     joints[:, column] += math.radians(size)
-    return replace(logs, joints=joints), stream_map(logs), CAMERA
+    return replace(logs, joints=joints)
+
+
+def _offset(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """One joint's encoder offset, with no offsets declared, read with the camera."""
+    return _offset_joint(logs, size, rng), stream_map(logs), CAMERA
+
+
+def _imu_offset(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The same, read from the IMU alone: no camera to place the feet."""
+    return _offset_joint(logs, size, rng), stream_map(logs, pose=False), IMU
+
+
+def _clock_jump(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The camera's clock stepping `size` ms ahead at a frame in the trial's middle half, as a
+    time sync that corrects itself mid-recording does: no single offset or rate fits it."""
+    frames = len(logs.pose_times)
+    at = int(rng.integers(frames // 4, 3 * frames // 4))
+    times = logs.pose_times.copy()
+    times[at:] += size / 1000
+    jumped = replace(logs, pose_times=times)
+    return jumped, stream_map(jumped), CAMERA
 
 
 def _imu_wander(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
@@ -148,7 +171,19 @@ DEPARTURES = (
     Departure("joint states stale", "%", (2.0, 5.0, 10.0, 25.0), _stale_joints),
     Departure("imu tilt wandering", "deg", (0.25, 0.5, 1.0, 2.0), _imu_wander),
     Departure("imu late past the search", "ms", (100.0, 200.0, 300.0, 500.0), _imu_late),
+    Departure("camera clock jumping mid-trial", "ms", (5.0, 10.0, 20.0, 50.0), _clock_jump),
+    Departure("imu path, one joint's offset undeclared", "deg", (0.5, 1.0, 3.0, 10.0), _imu_offset),
 )
+FIRST_AUDIT = 10  # the first audit's departures, whose draws tests rebuild
+SIZES = 4
+
+
+def departure_stream(d: int, s: int) -> int:
+    """The sensors-stream address of departure d at size s: the first audit's ten keep the
+    addresses they had, later ones follow them, so adding a departure moves no draw."""
+    if d < FIRST_AUDIT:
+        return 1 + FIRST_AUDIT * s + d
+    return 1 + FIRST_AUDIT * SIZES + SIZES * (d - FIRST_AUDIT) + s
 
 
 def _sensors_rng(job: Job, trial: int, *address: int) -> np.random.Generator:
@@ -156,10 +191,21 @@ def _sensors_rng(job: Job, trial: int, *address: int) -> np.random.Generator:
     return rng_for(job.seed, Purpose.SENSORS, job.index, *address, *((trial,) if trial else ()))
 
 
-def run_robot(job: Job) -> list[dict]:
+def chosen(names: str | None) -> tuple[Departure, ...]:
+    """The departures whose names contain one of the comma-separated `names` (all: None)."""
+    if not names:
+        return DEPARTURES
+    parts = [n.strip() for n in names.split(",") if n.strip()]
+    picked = tuple(d for d in DEPARTURES if any(p in d.name for p in parts))
+    if not picked:
+        raise SystemExit(f"no departure matches {names!r}; they are: " + "; ".join(d.name for d in DEPARTURES))
+    return picked
+
+
+def run_robot(job: Job, departures: tuple[Departure, ...] = DEPARTURES) -> list[dict]:
     """Every departure at every size for one robot's recording of job.trials trials. Each
     trial's departure is drawn from the same stream (the same joint, the same draws), so a
-    recording departs one way throughout."""
+    recording departs one way throughout; a departure's draws do not depend on which others run."""
     rows = []
     folder = Path(tempfile.mkdtemp(prefix="morphid-audit-"))
     try:
@@ -168,11 +214,12 @@ def run_robot(job: Job) -> list[dict]:
             if any(trace is None for trace in traces):
                 return []
             logs = [make_logs(trace, Loggers(), _sensors_rng(job, t, 0)) for t, trace in enumerate(traces)]
-            for d, departure in enumerate(DEPARTURES):
+            for departure in departures:
+                d = DEPARTURES.index(departure)
                 for s, size in enumerate(departure.sizes):
                     bags = []
                     for t, (trace, trial_logs) in enumerate(zip(traces, logs)):
-                        rng = rng_for(job.seed, Purpose.SENSORS, job.index, 1 + len(DEPARTURES) * s + d)
+                        rng = rng_for(job.seed, Purpose.SENSORS, job.index, departure_stream(d, s))
                         changed, streams, settings = departure.make(trace, trial_logs, size, rng)
                         bags.append((write_ros2(changed, folder / f"{d}-{s}-{t}"), streams))
                     answer, _ = identify_bags(session, bags, settings)
@@ -200,9 +247,9 @@ def run_robot(job: Job) -> list[dict]:
     return rows
 
 
-def summary(rows: list[dict]) -> list[dict]:
+def summary(rows: list[dict], departures: tuple[Departure, ...] = DEPARTURES) -> list[dict]:
     out = []
-    for departure in DEPARTURES:
+    for departure in departures:
         for size in departure.sizes:
             part = [r for r in rows if r["departure"] == departure.name and r["size"] == size]
             if not part:
@@ -226,12 +273,15 @@ def summary(rows: list[dict]) -> list[dict]:
     return out
 
 
-def plot(summaries: list[dict], path: Path, trials: int) -> None:
+def plot(summaries: list[dict], path: Path, trials: int, departures: tuple[Departure, ...] = DEPARTURES) -> None:
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(12, 7))
-    axes = figure.subplots(2, 5).ravel()
-    for ax, departure in zip(axes, DEPARTURES):
+    columns = 4
+    figure = Figure(figsize=(12, 2.6 * -(-len(departures) // columns) + 0.6))
+    axes = np.atleast_1d(figure.subplots(-(-len(departures) // columns), columns)).ravel()
+    for ax in axes[len(departures) :]:
+        ax.set_visible(False)
+    for ax, departure in zip(axes, departures):
         part = [s for s in summaries if s["departure"] == departure.name]
         x = range(len(part))
         ax.plot(x, [s["exact"] for s in part], "o-", label="exact")
@@ -257,12 +307,19 @@ def _nats(value: float | None) -> str:
 
 
 def main_audit(
-    robots: int, seed: int, workers: int, json_path: Path | None, plot_path: Path | None, trials: int = 1
+    robots: int,
+    seed: int,
+    workers: int,
+    json_path: Path | None,
+    plot_path: Path | None,
+    trials: int = 1,
+    names: str | None = None,
 ) -> None:
-    """bench/identify.py --audit."""
+    """bench/identify.py --audit [--departures NAMES]."""
     start = time.perf_counter()
-    rows = run_robots(robots, seed, workers, run_robot, trials)
-    summaries = summary(rows)
+    departures = chosen(names)
+    rows = run_robots(robots, seed, workers, functools.partial(run_robot, departures=departures), trials)
+    summaries = summary(rows, departures)
     print(
         f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} "
         f"{'best wrong consistent':>22} {'best wrong, freed':>17}"
@@ -279,4 +336,4 @@ def main_audit(
             json.dumps({"seed": seed, "trials": trials, "summaries": summaries, "rows": rows}, indent=1)
         )
     if plot_path:
-        plot(summaries, plot_path, trials)
+        plot(summaries, plot_path, trials, departures)

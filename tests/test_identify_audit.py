@@ -21,7 +21,7 @@ from morphid.workers.identify.freed_rivals import freed_margin
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.sampling import filtered_draws
 
-from bench.identify_audit import DEPARTURES
+from bench.identify_audit import DEPARTURES, departure_stream
 from bench.identify_logs import Job, identify_bag, robot_trace
 from tests.robot_logs import Loggers, make_logs, write_ros2
 
@@ -46,7 +46,7 @@ def test_one_joint_read_wrong_is_never_certified_wrong_at_any_size(session, robo
     d = next(i for i, departure in enumerate(DEPARTURES) if departure.name == name)
     departure = DEPARTURES[d]
     for s, size in enumerate(departure.sizes):
-        rng = rng_for(AUDIT_SEED, Purpose.SENSORS, AUDIT_ROBOT, 1 + len(DEPARTURES) * s + d)
+        rng = rng_for(AUDIT_SEED, Purpose.SENSORS, AUDIT_ROBOT, departure_stream(d, s))
         changed, streams, settings = departure.make(trace, logs, size, rng)
         answer, _ = identify_bag(session, write_ros2(changed, tmp_path / f"{s}"), streams, settings)
         exact = str(answer.code) == job.code
