@@ -25,7 +25,20 @@ from morphid.schemas.dataset_format import validate_folder_name
 from morphid.schemas.world import SensorModel
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-ArchitectureName = Literal["om", "om-rm_xyz", "om-pose", "stats-mlp", "bl-lstm", "bl-mlp", "mlstm-fcn"]
+ArchitectureName = Literal[
+    "om",
+    "om-rm_xyz",
+    "om-pose",
+    "stats-mlp",
+    "bl-lstm",
+    "bl-mlp",
+    "mlstm-fcn",
+    "legs",
+    "legs-steps",
+    "legs-noregress",
+    "legs-solo",
+    "legs-faceless",
+]
 MonitorName = Literal["val_loss", "val_tot_acc"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size
 DEFAULT_EPOCHS = 30

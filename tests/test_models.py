@@ -76,7 +76,7 @@ def test_loss_weights_leg_and_joint_heads():
 
 
 @pytest.mark.parametrize("bf16", [False, True])
-@pytest.mark.parametrize("name", ["om", "bl-lstm"])
+@pytest.mark.parametrize("name", ["om", "bl-lstm", "legs"])
 def test_a_few_steps_lower_the_loss_in_fp32_and_bf16(name, bf16):
     model = _model(name, width=16, window=32)
     torch.manual_seed(2)

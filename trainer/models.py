@@ -28,6 +28,7 @@ from morphid.schemas.constants import (
 )
 from morphid.schemas.model_inputs import MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS, XYZ_COLUMNS
 from morphid.schemas.training import ArchitectureName
+from morphid.trainer.leg_set import LegSetClassifier
 from morphid.trainer.statistics import MotionStatistics
 from torch import nn
 
@@ -181,6 +182,23 @@ class Architecture:
     build_encoder: Callable[[int, int, int, float], nn.Module] | None  # (inputs, width, window, dropout)
     gradient_clip: float | None = None  # max gradient norm, for recurrent encoders
     statistics: bool = False  # a MotionStatistics branch beside the encoder (needs all inputs)
+    # a whole classifier of its own instead of encoder -> latent -> heads:
+    # (architecture, width, mean, std, dropout, noise_std) -> module
+    classifier: Callable[[str, int, np.ndarray, np.ndarray, float, float], nn.Module] | None = None
+
+
+LEG_SET_PARTS = {"mix": True, "faces": True, "regress": True, "sequence": False}  # trainer.leg_set, all of it
+
+
+def _leg_set(label: str, **changed: bool) -> Architecture:
+    """A leg-set classifier with `changed` parts of LEG_SET_PARTS switched."""
+    parts = {**LEG_SET_PARTS, **changed}
+    return Architecture(
+        label,
+        ALL_COLUMNS + POSE_COLUMNS,
+        None,
+        classifier=lambda a, h, m, s, p, n: LegSetClassifier(a, h, m, s, p, n, **parts),
+    )
 
 
 ARCHITECTURES: dict[str, Architecture] = {
@@ -197,6 +215,11 @@ ARCHITECTURES: dict[str, Architecture] = {
     "mlstm-fcn": Architecture(
         "MLSTM-FCN", ALL_COLUMNS, lambda c, h, t, p: LSTMConvEncoder(c, h, p), LSTM_GRADIENT_CLIP
     ),
+    "legs": _leg_set("Leg-Set"),
+    "legs-steps": _leg_set("Leg-Set+steps", sequence=True),  # also statistics learnt per sub-step
+    "legs-noregress": _leg_set("Leg-Set-noregress", regress=False),  # ablation: no body-on-joints regression
+    "legs-solo": _leg_set("Leg-Set-solo", mix=False),  # ablation: each leg read alone, no layer across legs
+    "legs-faceless": _leg_set("Leg-Set-faceless", faces=False),  # ablation: joint heads blind to the face
 }
 if set(ARCHITECTURES) != set(get_args(ArchitectureName)):  # the config's names must be buildable
     raise AssertionError(f"registry {sorted(ARCHITECTURES)} != config names {get_args(ArchitectureName)}")
@@ -246,6 +269,9 @@ class MorphologyClassifier(nn.Module):
         return tuple(head(z) for head in self.heads)
 
 
+Classifier = MorphologyClassifier | LegSetClassifier
+
+
 def build_model(
     architecture: str,
     width: int,
@@ -255,10 +281,14 @@ def build_model(
     dropout: float = 0.0,
     noise_std: float = 0.0,
     mirror: bool = False,
-) -> MorphologyClassifier:
-    """A fresh classifier; raises ValueError for an unknown name or a too-short window."""
+) -> Classifier:
+    """A fresh classifier; raises ValueError for an unknown name or a too-short window.
+    `mirror` augments the models that do not hold the mirror symmetry by construction."""
     if architecture not in ARCHITECTURES:
         raise ValueError(f"unknown architecture {architecture!r}; known: {', '.join(ARCHITECTURES)}")
     if window < MIN_WINDOW:
         raise ValueError(f"windows must have at least {MIN_WINDOW} sub-steps, got {window}")
+    spec = ARCHITECTURES[architecture]
+    if spec.classifier is not None:
+        return spec.classifier(architecture, width, mean, std, dropout, noise_std)
     return MorphologyClassifier(architecture, width, window, mean, std, dropout, noise_std, mirror)

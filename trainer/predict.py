@@ -16,7 +16,7 @@ import torch
 from morphid.schemas.model_inputs import NUM_INPUTS, POSE_COLUMNS, trial_inputs
 from morphid.schemas.morphology import Labels, RobotCode
 from morphid.trainer.metrics import robot_probabilities
-from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, MorphologyClassifier, build_model
+from morphid.trainer.models import ARCHITECTURES, MIN_WINDOW, Classifier, build_model
 from morphid.trainer.registry import MODEL_FILE, ModelCard
 
 WEIGHTS_FILE = "weights.pt"
@@ -44,7 +44,7 @@ class RobotPrediction:
         }
 
 
-def save_weights(model: MorphologyClassifier, folder: str | os.PathLike[str]) -> Path:
+def save_weights(model: Classifier, folder: str | os.PathLike[str]) -> Path:
     path = Path(folder) / WEIGHTS_FILE
     torch.save(model.state_dict(), path)
     return path
@@ -55,7 +55,7 @@ class Predictor:
 
     def __init__(
         self,
-        model: MorphologyClassifier,
+        model: Classifier,
         window: int,
         card: ModelCard | None = None,
         device: str | torch.device = "cpu",

@@ -34,11 +34,11 @@ STATISTICS_DIM = MOMENT_DIM + COVARIANCE_DIM
 HIDDEN_FACTOR = 4  # the statistics MLP is HIDDEN_FACTOR * H wide
 
 
-def _covariance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(B, T, i), (B, T, j) -> (B, i * j): covariance over time, flattened."""
-    a = a - a.mean(dim=1, keepdim=True)
-    b = b - b.mean(dim=1, keepdim=True)
-    return torch.einsum("bti,btj->bij", a, b).flatten(1) / a.shape[1]
+def covariance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(..., T, i), (..., T, j) -> (..., i * j): covariance over time, flattened."""
+    a = a - a.mean(dim=-2, keepdim=True)
+    b = b - b.mean(dim=-2, keepdim=True)
+    return torch.einsum("...ti,...tj->...ij", a, b).flatten(-2) / a.shape[-2]
 
 
 class MotionStatistics(nn.Module):
@@ -80,10 +80,10 @@ class MotionStatistics(nn.Module):
                 error.std(dim=1),
                 twist.mean(dim=1),
                 twist.std(dim=1),
-                _covariance(velocity, twist),
-                _covariance(positions, pose),
-                _covariance(error, pose),
-                _covariance(error, twist),
+                covariance(velocity, twist),
+                covariance(positions, pose),
+                covariance(error, pose),
+                covariance(error, twist),
             ],
             dim=1,
         )

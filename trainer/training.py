@@ -48,7 +48,7 @@ from morphid.trainer.data import (
 )
 from morphid.trainer.dataset import Dataset
 from morphid.trainer.evaluation import Evaluation, evaluate
-from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, MorphologyClassifier, build_model
+from morphid.trainer.models import ARCHITECTURES, HEAD_SIZES, Classifier, build_model
 from morphid.trainer.predict import Predictor, save_weights
 from morphid.trainer.registry import (
     HISTORY_FILE,
@@ -196,7 +196,7 @@ def _all_reduce(totals: EpochTotals, world: int, device: torch.device) -> EpochT
     return EpochTotals.from_tensor(values.cpu(), totals.seconds)
 
 
-def _unwrap(model: torch.nn.Module) -> MorphologyClassifier:
+def _unwrap(model: torch.nn.Module) -> Classifier:
     return getattr(model, "module", model)  # DDP wraps the model when there are several workers
 
 
