@@ -252,3 +252,19 @@ def test_train_state_can_follow_an_accuracy_that_rises_while_the_loss_turns_up()
         )
     assert state.best_epoch == 3 and state.best_val_loss == 2.4 and state.stopped_early
     assert torch.equal(state.best_model["w"], torch.full((1,), 3.0))
+
+
+def test_the_leg_set_model_trains_and_keeps_its_symmetries_when_served(tiny, tmp_path):
+    """legs through the same Ray Train loop: it fits its robots, and the model loaded back from
+    the registry (weights and pooled moments) still answers a mirrored window exactly as the window."""
+    from morphid.schemas.model_inputs import NUM_INPUTS, mirror_inputs
+
+    registered = run_training(_config(tiny, tmp_path, architecture="legs", epochs=30, restore_best=False))
+    predictor = Predictor.load(registered.path)
+    fit = evaluate(predictor, tiny, registered.split().train).windows
+    assert fit.leg_acc >= 0.9, fit
+    norm = registered.card.normalisation
+    rng = np.random.default_rng(0)
+    windows = (rng.normal(size=(3, 32, NUM_INPUTS)) * norm.std + np.array(norm.mean)).astype(np.float32)
+    for a, b in zip(predictor.log_probs(windows), predictor.log_probs(mirror_inputs(windows).astype(np.float32))):
+        np.testing.assert_allclose(a, b, atol=1e-5)
