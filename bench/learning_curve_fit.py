@@ -26,6 +26,7 @@ from morphid.schemas.constants import NUM_JOINT_HEADS, PAPER_JNT_ACC_MEAN, PAPER
 
 METRICS = (("leg_acc", "Leg-Acc", PAPER_LEG_ACC["OM"], 1), ("jnt_acc_mean", "Jnt-Acc", PAPER_JNT_ACC_MEAN["OM"], 6))
 CLUSTER_CORES = (64, 256, 512)
+PLOT_LIMIT = 1e7  # robots; the plot stops here, however far a fit runs
 EXTRAPOLATION_LIMIT = 10  # beyond 10x the largest measured n a fitted exponent is a guess
 assert METRICS[1][3] == NUM_JOINT_HEADS
 
@@ -120,11 +121,12 @@ def plot(rows: list[dict], results: list[dict], path: Path) -> None:
     for ax, (key, label, target, _), fit in zip(axes, METRICS, results):
         error = 1 - np.array([r[key] for r in rows])
         log_a, b, _ = fit_power_law(robots, error)
-        span = np.geomspace(robots[0], max(PAPER_TRAIN_ROBOTS, fit["robots_90"][1]) * 1.2, 100)
+        right = min(max(PAPER_TRAIN_ROBOTS, fit["robots_90"][1]) * 1.2, PLOT_LIMIT)
+        span = np.geomspace(robots[0], right, 100)
         ax.loglog(robots, error, "o", color="C0", label=f"held-out error, {rows[0]['model']}")
         ax.loglog(span, np.exp(log_a) * span**-b, "-", color="C0", lw=1, label=f"fit a n^-{b:.2f}")
         ax.axhline(1 - target, color="k", ls=":", lw=1, label=f"paper OM {label} {target}")
-        ax.axvspan(*fit["robots_90"], color="C1", alpha=0.2, label="robots needed, 90% band")
+        ax.axvspan(*np.minimum(fit["robots_90"], right), color="C1", alpha=0.2, label="robots needed, 90% band")
         ax.axvline(PAPER_TRAIN_ROBOTS, color="grey", ls="--", lw=1, label=f"paper's {PAPER_TRAIN_ROBOTS:,} robots")
         ax.set_title(f"1 - {label}", fontsize=10)
         ax.set_xlabel("training robots")

@@ -32,13 +32,11 @@ from morphid.workers.sim import PhysicsSession
 
 SHOWN_ROBOTS = 8
 DEMO_TRIALS = 2  # per robot: more robots for the same physics learn more (docs/results.md)
-# The learning curve's best variant at its protocol (docs/results.md): motion statistics,
-# H = 512, mirror and leg-renaming augmentation, the best epoch by validation accuracy.
+# The learning curve's best variant at its protocol (docs/results.md): the leg-set model
+# (the mirror and the leg renaming built in), H = 512, the best epoch by validation accuracy.
 DEMO_TRAINING = TrainingOptions(
-    name="stats-demo",
-    architecture="stats-mlp",
-    mirror=True,
-    rename_legs=True,
+    name="legs-demo",
+    architecture="legs",
     learning_rate=1e-3,
     width=512,
     monitor="val_tot_acc",

@@ -8,7 +8,7 @@ def test_demo_runs_every_stage_and_prints_both_identifiers(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "dataset demo-6-3: 6 robots, 12 trials" in out
     assert "training robots" in out and "held-out robots" in out
-    assert "the classifier (stats-demo) beside identify (no model)" in out
+    assert "the classifier (legs-demo) beside identify (no model)" in out
     assert "whole robot right: classifier" in out and "identify 1/1" in out
     assert "babbled one trial in two worlds" in out and "camera 90 ms late" in out
     changed = next(line for line in out.splitlines() if "camera 90 ms late" in line)
