@@ -34,9 +34,9 @@ ArchitectureName = Literal[
     "bl-mlp",
     "mlstm-fcn",
     "legs",
+    "legs-mix",
     "legs-steps",
     "legs-noregress",
-    "legs-solo",
     "legs-faceless",
 ]
 MonitorName = Literal["val_loss", "val_tot_acc"]

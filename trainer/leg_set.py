@@ -8,10 +8,11 @@ both} (the Klein group, which acts on the four legs by exchanging them) maps eve
 recording to a recording of the same body. Here each leg becomes a token: the motion
 statistics of its own joints with the body's motion, the left legs' seen in the mirror
 (where they are right legs with their partners' codes). One encoder reads every token, so
-each robot teaches it four legs, not one; a layer across the tokens mixes each leg with
-the leg the mirror, the renaming and both map it to, by weights that depend only on which
-relabelling relates them, so the model's answer relabels exactly as its input does, for
-every window. The face decides which contacts a joint's motion makes, so each joint head
+each robot teaches it four legs, not one, and the model's answer relabels exactly as its
+input does, for every window. An optional layer across the tokens (GroupMix) mixes each
+leg with the legs the mirror, the renaming and both map it to, by weights that depend
+only on which relabelling relates them; it lowered the validation accuracy
+(docs/results.md), so the chosen model reads each leg alone. The face decides which contacts a joint's motion makes, so each joint head
 is conditioned on the leg's face and the joints' probabilities are the face posterior's
 mixture of them.
 

@@ -187,7 +187,7 @@ class Architecture:
     classifier: Callable[[str, int, np.ndarray, np.ndarray, float, float], nn.Module] | None = None
 
 
-LEG_SET_PARTS = {"mix": True, "faces": True, "regress": True, "sequence": False}  # trainer.leg_set, all of it
+LEG_SET_PARTS = {"mix": False, "faces": True, "regress": True, "sequence": False}  # trainer.leg_set as chosen
 
 
 def _leg_set(label: str, **changed: bool) -> Architecture:
@@ -216,9 +216,9 @@ ARCHITECTURES: dict[str, Architecture] = {
         "MLSTM-FCN", ALL_COLUMNS, lambda c, h, t, p: LSTMConvEncoder(c, h, p), LSTM_GRADIENT_CLIP
     ),
     "legs": _leg_set("Leg-Set"),
-    "legs-steps": _leg_set("Leg-Set+steps", sequence=True),  # also statistics learnt per sub-step
+    "legs-mix": _leg_set("Leg-Set+mix", mix=True),  # with the layer across legs (GroupMix)
+    "legs-steps": _leg_set("Leg-Set+steps", mix=True, sequence=True),  # and statistics learnt per sub-step
     "legs-noregress": _leg_set("Leg-Set-noregress", regress=False),  # ablation: no body-on-joints regression
-    "legs-solo": _leg_set("Leg-Set-solo", mix=False),  # ablation: each leg read alone, no layer across legs
     "legs-faceless": _leg_set("Leg-Set-faceless", faces=False),  # ablation: joint heads blind to the face
 }
 if set(ARCHITECTURES) != set(get_args(ArchitectureName)):  # the config's names must be buildable
