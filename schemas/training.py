@@ -35,9 +35,9 @@ ArchitectureName = Literal[
     "mlstm-fcn",
     "legs",
     "legs-mix",
+    "legs-faces",
     "legs-steps",
     "legs-noregress",
-    "legs-faceless",
 ]
 MonitorName = Literal["val_loss", "val_tot_acc"]
 DEFAULT_WIDTH = 64  # H; RELEASE_WIDTH reproduces the authors' size

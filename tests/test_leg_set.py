@@ -11,7 +11,7 @@ from morphid.trainer.models import build_model
 RNG = np.random.default_rng(7)
 MEAN, STD = RNG.normal(size=NUM_INPUTS), RNG.uniform(0.5, 2.0, NUM_INPUTS)
 WINDOWS = (RNG.normal(size=(6, 48, NUM_INPUTS)) * STD + MEAN).astype(np.float32)
-LEG_SET = ["legs", "legs-mix", "legs-steps", "legs-noregress", "legs-faceless"]
+LEG_SET = ["legs", "legs-mix", "legs-faces", "legs-steps", "legs-noregress"]
 
 
 def _outputs(name: str, windows: np.ndarray) -> list[torch.Tensor]:

@@ -12,9 +12,11 @@ each robot teaches it four legs, not one, and the model's answer relabels exactl
 input does, for every window. An optional layer across the tokens (GroupMix) mixes each
 leg with the legs the mirror, the renaming and both map it to, by weights that depend
 only on which relabelling relates them; it lowered the validation accuracy
-(docs/results.md), so the chosen model reads each leg alone. The face decides which contacts a joint's motion makes, so each joint head
-is conditioned on the leg's face and the joints' probabilities are the face posterior's
-mixture of them.
+(docs/results.md), so the chosen model reads each leg alone. The face decides which
+contacts a joint's motion makes, so the joint head can be conditioned on the leg's face,
+the joints' probabilities then the face posterior's mixture of them; that lowered the
+validation accuracy too (each face's head learns from a sixth of the legs), so the chosen
+model's joint head reads the token alone.
 
 A leg's covariances with the body mix in every other leg's motion (the gait moves them
 together), so a token also carries its leg's rows of a ridge regression of the body's

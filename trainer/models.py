@@ -187,7 +187,7 @@ class Architecture:
     classifier: Callable[[str, int, np.ndarray, np.ndarray, float, float], nn.Module] | None = None
 
 
-LEG_SET_PARTS = {"mix": False, "faces": True, "regress": True, "sequence": False}  # trainer.leg_set as chosen
+LEG_SET_PARTS = {"mix": False, "faces": False, "regress": True, "sequence": False}  # trainer.leg_set as chosen
 
 
 def _leg_set(label: str, **changed: bool) -> Architecture:
@@ -217,9 +217,9 @@ ARCHITECTURES: dict[str, Architecture] = {
     ),
     "legs": _leg_set("Leg-Set"),
     "legs-mix": _leg_set("Leg-Set+mix", mix=True),  # with the layer across legs (GroupMix)
-    "legs-steps": _leg_set("Leg-Set+steps", mix=True, sequence=True),  # and statistics learnt per sub-step
+    "legs-faces": _leg_set("Leg-Set+faces", faces=True),  # with joint heads conditioned on the face
+    "legs-steps": _leg_set("Leg-Set+steps", mix=True, faces=True, sequence=True),  # all that and learnt statistics
     "legs-noregress": _leg_set("Leg-Set-noregress", regress=False),  # ablation: no body-on-joints regression
-    "legs-faceless": _leg_set("Leg-Set-faceless", faces=False),  # ablation: joint heads blind to the face
 }
 if set(ARCHITECTURES) != set(get_args(ArchitectureName)):  # the config's names must be buildable
     raise AssertionError(f"registry {sorted(ARCHITECTURES)} != config names {get_args(ArchitectureName)}")
