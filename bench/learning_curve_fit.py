@@ -1,7 +1,7 @@
 """How many robots the paper's accuracy needs: a power law fitted to a learning curve.
 
     .venv/bin/python bench/learning_curve_fit.py --rows ROWS.json [--rows MORE.json ...]
-        --model NAME [--from-robots 400] [--seconds-per-robot 2.89] [--boot 2000]
+        --model NAME [--from-robots 400] [--at 4600] [--seconds-per-robot 2.89] [--boot 2000]
         [--plot PNG] [--json OUT]
 
 Each metric's error (1 - accuracy) is fitted as a n^-b in the training robots n, by least
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,7 @@ def main() -> None:
     parser.add_argument("--model", required=True)
     parser.add_argument("--from-robots", type=int, default=400, help="the smallest training set the fit reads")
     parser.add_argument("--seconds-per-robot", type=float, default=2.89, help="one core, the run's trials")
+    parser.add_argument("--at", type=int, default=4600, help="also print the fitted accuracy at this many robots")
     parser.add_argument("--boot", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plot", type=Path)
@@ -89,6 +91,7 @@ def main() -> None:
                 "metric": label,
                 "target": target,
                 "exponent": b,
+                "accuracy_at": {args.at: 1 - math.exp(log_a) * args.at**-b},
                 "robots": needed,
                 "robots_90": [low, high],
                 "extrapolation": needed / robots[-1],
@@ -98,7 +101,8 @@ def main() -> None:
         )
         trust = "inside" if needed <= EXTRAPOLATION_LIMIT * robots[-1] else "beyond"
         print(
-            f"{label}: error ~ n^-{b:.3f}; {target} at {needed:,.0f} robots (90%: {low:,.0f}-{high:,.0f}), "
+            f"{label}: error ~ n^-{b:.3f}, {1 - math.exp(log_a) * args.at**-b:.3f} at {args.at:,} robots; "
+            f"{target} at {needed:,.0f} robots (90%: {low:,.0f}-{high:,.0f}), "
             f"{needed / robots[-1]:.0f}x the largest point ({trust} {EXTRAPOLATION_LIMIT}x); "
             f"{needed * args.seconds_per_robot / 3600:,.0f} core-hours: "
             + ", ".join(f"{h:,.1f} h on {c}" for c, h in hours.items())
