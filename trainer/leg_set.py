@@ -36,7 +36,7 @@ from morphid.schemas.constants import NUM_JOINT_CODES, NUM_JOINTS, NUM_LEGS, RIG
 from morphid.schemas.model_inputs import LEG_RENAME_PERMUTATION, MIRROR_PERMUTATION, MIRROR_SIGN, POSE_COLUMNS
 from morphid.schemas.morphology import LEG_PAIRS
 from morphid.schemas.rotations import EULER_DIM
-from morphid.trainer.statistics import covariance
+from morphid.trainer.statistics import motion_statistics
 from torch import nn
 
 JOINTS_PER_LEG = NUM_JOINTS // NUM_LEGS
@@ -222,23 +222,7 @@ def leg_series(views: torch.Tensor, target_to_position: torch.Tensor) -> torch.T
 def leg_statistics(series: torch.Tensor) -> torch.Tensor:
     """(B, 4, T, SERIES_DIM) -> (B, 4, TOKEN_DIM): each token's moments and covariances."""
     targets, positions, error, velocity, twist, pose = series.split((JOINTS_PER_LEG,) * 4 + (TWIST_DIM, POSE_DIM), -1)
-    return torch.cat(
-        [
-            pose.mean(dim=2),
-            pose.std(dim=2),
-            pose[:, :, 0],
-            twist.mean(dim=2),
-            twist.std(dim=2),
-            targets.mean(dim=2),
-            error.mean(dim=2),
-            error.std(dim=2),
-            covariance(velocity, twist),
-            covariance(positions, pose),
-            covariance(error, pose),
-            covariance(error, twist),
-        ],
-        dim=-1,
-    )
+    return motion_statistics(targets, positions, error, velocity, twist, pose)
 
 
 class StepEncoder(nn.Module):

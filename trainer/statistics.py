@@ -70,20 +70,33 @@ class MotionStatistics(nn.Module):
         targets, twist, positions, pose = x[..., TARGETS], x[..., TWIST], x[..., POSITIONS], x[..., POSE]
         error = positions - self.target_to_position * targets
         velocity = torch.diff(positions, dim=1, prepend=positions[:, :1])
-        return torch.cat(
-            [
-                pose.mean(dim=1),
-                pose.std(dim=1),
-                pose[:, 0],
-                targets.mean(dim=1),
-                error.mean(dim=1),
-                error.std(dim=1),
-                twist.mean(dim=1),
-                twist.std(dim=1),
-                covariance(velocity, twist),
-                covariance(positions, pose),
-                covariance(error, pose),
-                covariance(error, twist),
-            ],
-            dim=1,
-        )
+        return motion_statistics(targets, positions, error, velocity, twist, pose)
+
+
+def motion_statistics(
+    targets: torch.Tensor,
+    positions: torch.Tensor,
+    error: torch.Tensor,
+    velocity: torch.Tensor,
+    twist: torch.Tensor,
+    pose: torch.Tensor,
+) -> torch.Tensor:
+    """The vector above from joint series (..., T, joints) and body series (..., T, 6 | 3),
+    time second to last: for all twelve joints here, for one leg's three in trainer.leg_set."""
+    return torch.cat(
+        [
+            pose.mean(dim=-2),
+            pose.std(dim=-2),
+            pose.select(-2, 0),
+            targets.mean(dim=-2),
+            error.mean(dim=-2),
+            error.std(dim=-2),
+            twist.mean(dim=-2),
+            twist.std(dim=-2),
+            covariance(velocity, twist),
+            covariance(positions, pose),
+            covariance(error, pose),
+            covariance(error, twist),
+        ],
+        dim=-1,
+    )
