@@ -11,7 +11,9 @@ through the stream map with the declared settings of its path:
   against gravity, one joint's encoder gain wrong, one joint's encoder offset undeclared,
   joint states stale (held);
 - imu: one joint's encoder offset undeclared, the IMU's tilt wandering over the trial, the
-  IMU late past the search's reach.
+  IMU late past the search's reach;
+- either: the noise smoothed over time (a tracker's or an attitude filter's), each frame's
+  error at the declared size but remembering the frames before.
 
 The dangerous size is the one just small enough to pass the consistency checks, so every
 size is one row: exact, certified, certified and wrong, and the margin of the best wrong
@@ -152,6 +154,41 @@ def _imu_late(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Gener
     return late, stream_map(late, pose=False), IMU
 
 
+def _remembering(times: np.ndarray, seconds: float, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) unit-variance errors at `times`, each keeping exp(-dt / seconds) of the one
+    before: a filter that smooths its sensor over about `seconds`."""
+    keep = np.exp(-np.diff(times, prepend=times[0]) / seconds)[:, None]
+    draws = rng.normal(0.0, 1.0, (len(times), 3))
+    errors = np.empty_like(draws)
+    errors[0] = draws[0]
+    for t in range(1, len(times)):
+        errors[t] = keep[t] * errors[t - 1] + np.sqrt(1.0 - keep[t] ** 2) * draws[t]
+    return errors
+
+
+def _turned(orientations: np.ndarray, rotvecs: np.ndarray) -> np.ndarray:
+    return (Rotation.from_rotvec(rotvecs) * Rotation.from_quat(orientations)).as_quat()
+
+
+def _camera_remembering(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The camera's noise, at its declared size a frame, smoothed over `size` s (a tracker's filter)."""
+    loggers = Loggers()
+    clean = make_logs(trace, replace(loggers, position_std_m=0.0, orientation_std_rad=0.0), rng)
+    positions = clean.positions + loggers.position_std_m * _remembering(clean.pose_times, size, rng)
+    turns = loggers.orientation_std_rad * _remembering(clean.pose_times, size, rng)
+    smooth = replace(clean, positions=positions, orientations=_turned(clean.orientations, turns))
+    return smooth, stream_map(smooth), CAMERA
+
+
+def _imu_remembering(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The IMU's noise, at its declared size a sample, smoothed over `size` s (its attitude filter)."""
+    loggers = Loggers()
+    clean = make_logs(trace, replace(loggers, orientation_std_rad=0.0), rng)
+    turns = loggers.orientation_std_rad * _remembering(clean.imu_times, size, rng)
+    smooth = replace(clean, imu=_turned(clean.imu, turns))
+    return smooth, stream_map(smooth, pose=False), IMU
+
+
 @dataclass(frozen=True)
 class Departure:
     name: str
@@ -173,6 +210,8 @@ DEPARTURES = (
     Departure("imu late past the search", "ms", (100.0, 200.0, 300.0, 500.0), _imu_late),
     Departure("camera clock jumping mid-trial", "ms", (5.0, 10.0, 20.0, 50.0), _clock_jump),
     Departure("imu path, one joint's offset undeclared", "deg", (0.5, 1.0, 3.0, 10.0), _imu_offset),
+    Departure("camera noise smoothed over time", "s", (0.1, 0.25, 0.5, 1.0), _camera_remembering),
+    Departure("imu noise smoothed over time", "s", (0.1, 0.25, 0.5, 1.0), _imu_remembering),
 )
 FIRST_AUDIT = 10  # the first audit's departures, whose draws tests rebuild
 SIZES = 4
@@ -239,6 +278,7 @@ def run_robot(job: Job, departures: tuple[Departure, ...] = DEPARTURES) -> list[
                             "encoder_nats": answer.consistency.encoder_nats,
                             "freed_margin": None if answer.freed is None else answer.freed.nats,
                             "noise_scale": answer.consistency.noise_scale,
+                            "residual_inflation": answer.consistency.residual_inflation,
                             "seconds": answer.seconds,
                         }
                     )

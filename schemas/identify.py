@@ -203,8 +203,15 @@ class IdentifyResponse(BaseModel):
     )
     noise_scale: float = Field(
         1.0,
-        description="how much noisier the recording reads than declared (the support residuals' mean square in "
-        "declared noise units, at least 1); geometry certifies margin_nats divided by it (camera path)",
+        description="how many times margin_nats overstates the evidence the recording holds: the support "
+        "residuals' mean square in declared noise units (at least 1) times residual_inflation; each path certifies "
+        "margin_nats divided by it",
+    )
+    residual_inflation: float = Field(
+        1.0,
+        description="how much the support residuals remember from one frame to the next (their long-run variance "
+        "over their variance, Bartlett's window of 5 sub-steps, beyond what white residuals read by chance; at "
+        "least 1): frames whose errors are correlated carry the evidence of fewer",
     )
     freed_margin_nats: float | None = Field(
         None,

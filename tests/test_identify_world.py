@@ -15,6 +15,7 @@ from morphid.workers.babbling import babble_in_world
 from morphid.workers.identify import Trial, identify
 from morphid.workers.identify.certificate import (
     CAMERA_SUPPORT_RMS_LIMIT,
+    GEOMETRY_MARGIN_NATS,
     IMU_LIMITS,
     IMU_TILT_CHI2_LIMIT,
     OFFSETS_CHI2_LIMIT,
@@ -137,6 +138,41 @@ def test_noise_beyond_what_certificates_were_measured_at_certifies_nothing(sessi
     trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
     result = identify(session, [trial], IdentifySettings(noise=heavy))
     assert not result.certified and result.stopped == "noise_too_high"
+
+
+def _remembering(trial: Trial, rho: float, seed: int = 0) -> Trial:
+    """The trial as a tracker that smooths its pose records it: each frame's error, of the
+    camera's declared size, keeps `rho` of the one before (0: white, as declared)."""
+    rng = np.random.default_rng(seed)
+    frames = len(trial.base_position)
+    errors = np.empty((frames, 6))
+    errors[0] = rng.normal(size=6)
+    for t in range(1, frames):
+        errors[t] = rho * errors[t - 1] + math.sqrt(1.0 - rho**2) * rng.normal(size=6)
+    position = trial.base_position + CAMERA.position_std_m * errors[:, :3]
+    turn = Rotation.from_rotvec(CAMERA.orientation_std_rad * errors[:, 3:])
+    orientation = (turn * Rotation.from_quat(trial.base_orientation)).as_quat()
+    joints = trial.joint_positions + rng.normal(0.0, CAMERA.joint_std_rad, trial.joint_positions.shape)
+    return Trial(trial.targets, position, orientation, joints)
+
+
+def test_a_camera_whose_noise_remembers_is_charged_for_it(session, robot):
+    """The failing case first: a tracker that smooths its pose, each frame's error keeping
+    90% of the one before at the declared size. Every per-frame statistic reads as
+    declared, and a margin summed frame by frame counts 161 fresh draws where the recording
+    holds the evidence of far fewer; the residuals' memory shows it, and the margin
+    certifies divided by it."""
+    truth, _ = _recorded(session, robot, steps=10)
+    settings = IdentifySettings(noise=CAMERA)
+    white = identify(session, [_remembering(truth, 0.0)], settings)
+    smooth = identify(session, [_remembering(truth, 0.9)], settings)
+    assert white.certified and white.consistency.residual_inflation < 1.1
+    said = smooth.consistency
+    assert said.support_rms < CAMERA_SUPPORT_RMS_LIMIT and said.residual_inflation > 2.5
+    assert said.noise_scale >= said.residual_inflation
+    assert str(smooth.code) == str(robot[1].code) or not smooth.certified
+    assert not smooth.certified or smooth.margin_nats / said.noise_scale >= GEOMETRY_MARGIN_NATS
+    assert smooth.response(1).residual_inflation == said.residual_inflation
 
 
 def test_each_statistic_beyond_its_limit_is_inconsistent():

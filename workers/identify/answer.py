@@ -119,6 +119,7 @@ class Identification:
             mount_nats=self.consistency.mount_nats,
             encoder_nats=self.consistency.encoder_nats,
             noise_scale=self.consistency.noise_scale,
+            residual_inflation=self.consistency.residual_inflation,
             freed_margin_nats=None if self.freed is None else self.freed.nats,
             freed_rival=None if self.freed is None or self.freed.rival is None else str(self.freed.rival),
             camera_mount_error_m=None if error is None else list(error),

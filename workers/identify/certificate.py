@@ -38,6 +38,7 @@ from morphid.workers.identify.freed_rivals import encoder_test
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames, base_z_rows, body_heights, robot_heights
 from morphid.workers.identify.imu_mount_tilt import tilt_chi2, untilted_frames, within_scan
+from morphid.workers.identify.residual_memory import variance_inflation
 from morphid.workers.identify.search_result import SearchResult
 from morphid.workers.identify.time_offset import RATE_STEP
 from scipy import stats
@@ -92,17 +93,20 @@ class Consistency:
     imu_tilt_chi2: float = 0.0  # the fitted IMU mount tilt squared in units of its declared spread; 0: none
     imu_tilt_within_scan: bool = True  # the fitted IMU mount tilt lies where the tilt scan searched
     clock_within_search: bool = True  # the fitted clock rate lies inside the declared max_clock_rate
+    residual_inflation: float = 1.0  # how much the support residuals remember frame to frame (residual_memory)
     limits: ConsistencyLimits = field(default=CAMERA_LIMITS)
 
     @property
     def noise_scale(self) -> float:
-        """How much noisier the recording reads than declared, as a variance ratio (1 where
-        it reads as declared or quieter). The two lowest legs of a standing robot are at the
-        ground, so their residuals measure the height noise the recording has; every nat
-        scales with 1/sigma^2, so a margin scored at the declared noise of a recording twice
-        as noisy is 4x what the recording supports. The geometry margin certifies divided
-        by this: never on the declared figure where the recording shows more."""
-        return max(1.0, self.support_rms) ** 2
+        """How many times the margin's nats overstate the evidence the recording holds (1
+        where it reads as declared). The two lowest legs of a standing robot are at the
+        ground, so their residuals measure the noise the recording has, in size and in time:
+        every nat scales with 1/sigma^2, so a margin scored at the declared noise of a
+        recording twice as noisy is 4x what it supports, and counts every frame as a fresh
+        draw, so residuals that wander slowly carry the evidence of fewer frames
+        (residual_inflation). Each path's margin certifies divided by this: never on the
+        declared figure where the recording shows more."""
+        return max(1.0, self.support_rms) ** 2 * self.residual_inflation
 
     @property
     def consistent(self) -> bool:
@@ -140,7 +144,8 @@ def clock_within_search(rate: float, max_rate: float) -> bool:
 def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: HeightNoise) -> Consistency:
     """The answer's support and penetration statistics over every frame of every trial,
     with its fitted encoder offsets taken out (their size in offsets_chi2), beside its
-    camera_tilt and camera_mount tests and whether its clock fit inside its bound. Offsets far beyond the declared spread are the answer bending to a
+    camera_tilt and camera_mount tests, whether its clock fit inside its bound and how much
+    the two lowest legs' mean residual remembers in time. Offsets far beyond the declared spread are the answer bending to a
     departure the model does not cover, not encoders; a slope the offsets can follow
     within their spread shows in the tilt test."""
     corrections = result.terms.encoder_corrections_rad
@@ -163,6 +168,7 @@ def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: 
     return Consistency(
         support_rms=float(math.sqrt(np.mean(residuals**2))),
         below_fraction=float(np.concatenate(below).mean()),
+        residual_inflation=variance_inflation([s.mean(axis=1) for s in support]),
         offsets_chi2=chi2,
         tilt_nats=tilt.nats,
         mount_nats=mount.nats,
@@ -176,7 +182,9 @@ def imu_consistency(result: SearchResult, settings: IdentifySettings, noise: Hei
     """The camera path's statistics with the ground of each frame free (the two lowest
     legs less their mean, and the share of frames whose body lies BELOW_STDS under that
     ground: a robot babbling stands on its legs, never on its body), at the fitted IMU
-    mount tilt, which must lie where the scan searched (imu_mount_tilt.within_scan)."""
+    mount tilt, which must lie where the scan searched (imu_mount_tilt.within_scan). Their
+    mean is the frame's ground, so what the residuals remember in time is read from the
+    half gap between them."""
     tilt = result.terms.imu_mount_tilt_rad
     frames = Frames.relative(result.trials)
     if tilt is not None:
@@ -192,6 +200,7 @@ def imu_consistency(result: SearchResult, settings: IdentifySettings, noise: Hei
     return Consistency(
         support_rms=float(math.sqrt(np.mean(residuals**2))),
         below_fraction=float(np.concatenate(below).mean()),
+        residual_inflation=variance_inflation([s[:, 1] for s in support]),
         imu_tilt_chi2=0.0 if tilt is None else tilt_chi2(tilt, settings.imu),
         imu_tilt_within_scan=tilt is None or within_scan(tilt, settings.imu),
         limits=IMU_LIMITS,

@@ -101,8 +101,9 @@ def _with_position(
 def _without_position(
     result: SearchResult, settings: IdentifySettings, noise: HeightNoise, start_s: float
 ) -> Identification:
-    """The IMU path's answer certified: consistent, and its margin rules out every rival."""
+    """The IMU path's answer certified: consistent, and its margin, at the evidence the
+    recording holds, rules out every rival."""
     consistency = imu_consistency(result, settings, noise)
-    evidence = (("proprioception", result.margin_nats >= PROPRIOCEPTIVE_MARGIN_NATS),)
+    evidence = (("proprioception", result.margin_nats / consistency.noise_scale >= PROPRIOCEPTIVE_MARGIN_NATS),)
     said = verdict(consistency, True, evidence, False)
     return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0, None)
