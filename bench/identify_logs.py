@@ -179,6 +179,7 @@ def run_robot(job: Job) -> list[dict]:
                         "stopped": str(answer.stopped),
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
+                        "residual_inflation": answer.consistency.residual_inflation,
                         "encoder_nats": answer.consistency.encoder_nats,
                         "freed_margin": None if answer.freed is None else answer.freed.nats,
                         "offset_s": answer.time_offset_s,

@@ -111,6 +111,7 @@ def run(robots: int, seed: int, json_path: Path | None, names: list[str]) -> lis
                         "stopped": str(answer.stopped),
                         "margin": answer.margin_nats,
                         "support_rms": answer.consistency.support_rms,
+                        "residual_inflation": answer.consistency.residual_inflation,
                         "below_fraction": answer.consistency.below_fraction,
                         "chi2": answer.consistency.imu_tilt_chi2,
                         "seconds": answer.seconds,
@@ -149,6 +150,7 @@ def summary(rows: list[dict], name: str) -> dict:
         "margin_right_p05": float(np.quantile([r["margin"] for r in part if r["exact"]] or [np.nan], 0.05)),
         "margin_wrong_max": max([r["margin"] for r in part if not r["exact"]], default=None),
         "support_right_max": max([r["support_rms"] for r in part if r["exact"]], default=None),
+        "inflation_right_max": max([r["residual_inflation"] for r in part if r["exact"]], default=None),
         "stopped": {s: sum(r["stopped"] == s for r in part) for s in sorted({r["stopped"] for r in part})},
     }
 
