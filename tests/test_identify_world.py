@@ -22,6 +22,9 @@ from morphid.workers.identify.certificate import (
     TILT_NATS_LIMIT,
     Consistency,
 )
+from morphid.workers.identify.encoder_offsets import TermPriors
+from morphid.workers.identify.freed_rivals import EVERY_TERM, FreedFit
+from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.sampling import take_accepted
 from scipy.spatial.transform import Rotation
 
@@ -173,6 +176,26 @@ def test_a_camera_whose_noise_remembers_is_charged_for_it(session, robot):
     assert str(smooth.code) == str(robot[1].code) or not smooth.certified
     assert not smooth.certified or smooth.margin_nats / said.noise_scale >= GEOMETRY_MARGIN_NATS
     assert smooth.response(1).residual_inflation == said.residual_inflation
+
+
+def test_each_rival_is_freed_on_a_clock_of_its_own(session, robot):
+    """The failing case first: the freed ranking scored every rival at the answer's pairing
+    of the two streams, so a code whose own best pairing differs was denied its clock. The
+    true code paired 40 ms off loses about a hundred nats with every other term freed; with
+    its clock freed too it gets most of them back, and where the pairing is right freeing
+    the clock buys next to nothing."""
+    trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
+    settings = IdentifySettings(noise=CAMERA)
+    priors = TermPriors.of(settings, HeightNoise.of(settings))
+    code = robot[1].code
+    kept = replace(EVERY_TERM, clock_std_s=0.0, rate_std=0.0)
+
+    def nll(late_s: float, freed) -> float:
+        return FreedFit([trial.aligned(late_s)], priors, freed).nll(code)
+
+    lost_kept, lost_freed = nll(0.04, kept) - nll(0.0, kept), nll(0.04, EVERY_TERM) - nll(0.0, EVERY_TERM)
+    assert lost_kept > 50.0 and lost_freed < 0.4 * lost_kept
+    assert 0.0 <= nll(0.0, kept) - nll(0.0, EVERY_TERM) < 5.0
 
 
 def test_each_statistic_beyond_its_limit_is_inconsistent():

@@ -11,7 +11,9 @@ compared with a truth that was never given it.
 The construction here does not depend on having seen the departure. Every term a robot's
 sensors can carry is freed under a wide prior, for the answer and for each near rival
 alike: each encoder's offset and gain (its affine calibration), the camera frame's tilt,
-the camera's lever arm, and the pose's drift as declared. Each code's profile likelihood
+the camera's lever arm, the camera's clock (its lateness and its rate about the answer's,
+linearised through the joints' velocities: each code's pairing of the streams is its own,
+not the answer's), and the pose's drift as declared. Each code's profile likelihood
 is then its best explanation of the recording with all of them, and a departure in the
 span of those terms (or near it) is explained by the true code as well as by any other.
 Freed, codes a joint step apart come close, and some rival now and then explains a true
@@ -34,6 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from morphid.schemas.morphology import LegCode, RobotCode
+from morphid.schemas.world import SUBSTEP_S
 from morphid.workers.identify.camera_mount import LEVER_PRIOR_STD_M, lever_columns
 from morphid.workers.identify.camera_tilt import TILT_PRIOR_STD_RAD, tilt_columns
 from morphid.workers.identify.encoder_offsets import FitLeg, TermPriors, drift_columns, fit_leg, fit_legs, neighbours
@@ -43,6 +46,9 @@ from morphid.workers.identify.search_result import SearchResult
 
 FREE_OFFSET_STD_RAD = math.radians(15.0)  # wide: any encoder a robot could carry
 FREE_GAIN_STD = 0.2  # an encoder's reading per radian turned, less 1: a gear ratio or a scale misread
+FREE_CLOCK_STD_S = 0.02  # a rival's lateness about the answer's: the fine pass's steps are 5 ms, and at 20 ms a
+# babbling joint (up to ~3 rad/s) turns 0.06 rad, where the linearised height is still within 0.4 mm
+FREE_RATE_STD = 0.002  # and its rate about the answer's, s/s: 20 ms over a 10 s trial, the same reach
 RIVALS_PER_LEG = 12  # each right leg's best candidates after the answer's own, beside its 26 neighbours
 
 
@@ -54,11 +60,15 @@ class FreedTerms:
     gain_std: float = 0.0
     tilt_std_rad: float = 0.0
     lever_std_m: float = 0.0
+    clock_std_s: float = 0.0
+    rate_std: float = 0.0
 
 
 AS_DECLARED = FreedTerms()
 ENCODER_OFFSETS = FreedTerms(offset_std_rad=FREE_OFFSET_STD_RAD)
-EVERY_TERM = FreedTerms(FREE_OFFSET_STD_RAD, FREE_GAIN_STD, TILT_PRIOR_STD_RAD, LEVER_PRIOR_STD_M)
+EVERY_TERM = FreedTerms(
+    FREE_OFFSET_STD_RAD, FREE_GAIN_STD, TILT_PRIOR_STD_RAD, LEVER_PRIOR_STD_M, FREE_CLOCK_STD_S, FREE_RATE_STD
+)
 
 
 class FreedFit:
@@ -74,7 +84,17 @@ class FreedFit:
         self._turned = joints - joints.mean(axis=0)  # a gain scales the angle about the recording's mean
         self._rows = [base_rows(t.base_position, t.base_orientation) for t in trials] if freed.tilt_std_rad else []
         self._lever = lever_columns(self._frames) if freed.lever_std_m else np.zeros((self._frames.count, 0))
-        spreads = [(freed.gain_std, len(joints.T)), (freed.tilt_std_rad, 2), (freed.lever_std_m, 2)]
+        self._velocity = np.concatenate(
+            [np.gradient(q.astype(np.float64), SUBSTEP_S, axis=0) for q in self._frames.joints]
+        )
+        self._times = np.concatenate([SUBSTEP_S * np.arange(len(q)) for q in self._frames.joints])
+        spreads = [
+            (freed.gain_std, len(joints.T)),
+            (freed.tilt_std_rad, 2),
+            (freed.lever_std_m, 2),
+            (freed.clock_std_s, 1),
+            (freed.rate_std, 1),
+        ]
         self._shared_prior = np.concatenate(
             [np.ones(self._ramps.shape[1])] + [np.full(n, 1.0 / std**2) for std, n in spreads if std]
         )
@@ -94,6 +114,11 @@ class FreedFit:
             if self._freed.tilt_std_rad:
                 columns.append(tilt_columns(self._rows, self._trials, leg, code))
             columns.append(self._lever)
+            late = -np.sum(fitted.own * self._velocity[:, 3 * leg : 3 * leg + 3], axis=1)  # m per s of lateness
+            if self._freed.clock_std_s:
+                columns.append(late[:, None])
+            if self._freed.rate_std:
+                columns.append((late * self._times)[:, None])
             self._legs[key] = replace(fitted, shared=np.hstack(columns))
         return self._legs[key]
 
