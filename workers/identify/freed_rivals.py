@@ -48,7 +48,7 @@ FREE_OFFSET_STD_RAD = math.radians(15.0)  # wide: any encoder a robot could carr
 FREE_GAIN_STD = 0.2  # an encoder's reading per radian turned, less 1: a gear ratio or a scale misread
 FREE_CLOCK_STD_S = 0.02  # a rival's lateness about the answer's: the fine pass's steps are 5 ms, and at 20 ms a
 # babbling joint (up to ~3 rad/s) turns 0.06 rad, where the linearised height is still within 0.4 mm
-FREE_RATE_STD = 0.002  # and its rate about the answer's, s/s: 20 ms over a 10 s trial, the same reach
+FREE_RATE_STD = 0.002  # and its rate about the answer's, s/s: 20 ms ten seconds into a trial, 40 ms at its end
 RIVALS_PER_LEG = 12  # each right leg's best candidates after the answer's own, beside its 26 neighbours
 
 
