@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=25  # the slowest tests named, to keep the suite short
 
 # ruff's rules and format live in pyproject.toml; `make format` applies both.
 lint: $(STAMP)
