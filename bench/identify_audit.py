@@ -11,7 +11,7 @@ through the stream map with the declared settings of its path:
   against gravity, one joint's encoder gain wrong, one joint's encoder offset undeclared,
   joint states stale (held);
 - imu: one joint's encoder offset undeclared, the IMU's tilt wandering over the trial, the
-  IMU late past the search's reach;
+  IMU mounted tilted and declared level, the IMU late past the search's reach;
 - either: the noise smoothed over time (a tracker's or an attitude filter's), each frame's
   error at the declared size but remembering the frames before.
 
@@ -149,6 +149,15 @@ def _imu_wander(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Gen
     return replace(logs, imu=imu), stream_map(logs, pose=False), IMU
 
 
+def _imu_tilted(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
+    """The IMU mounted `size` deg off level against the body, about a horizontal axis drawn at random, and
+    declared level (no tilt declared: its path then has no tilt to fit)."""
+    heading = rng.uniform(0.0, 2 * math.pi)
+    turned = Rotation.from_rotvec(math.radians(size) * np.array([math.cos(heading), math.sin(heading), 0.0]))
+    imu = (Rotation.from_quat(logs.imu) * turned).as_quat()
+    return replace(logs, imu=imu), stream_map(logs, pose=False), IMU
+
+
 def _imu_late(trace: PhysicsTrace, logs: Logs, size: float, rng: np.random.Generator) -> Case:
     late = replace(logs, imu_times=logs.imu_times + size / 1000)
     return late, stream_map(late, pose=False), IMU
@@ -212,6 +221,7 @@ DEPARTURES = (
     Departure("imu path, one joint's offset undeclared", "deg", (0.5, 1.0, 3.0, 10.0), _imu_offset),
     Departure("camera noise smoothed over time", "s", (0.1, 0.25, 0.5, 1.0), _camera_remembering),
     Departure("imu noise smoothed over time", "s", (0.1, 0.25, 0.5, 1.0), _imu_remembering),
+    Departure("imu mounted tilted, undeclared", "deg", (0.25, 0.5, 1.0, 2.0), _imu_tilted),
 )
 FIRST_AUDIT = 10  # the first audit's departures, whose draws tests rebuild
 SIZES = 4
