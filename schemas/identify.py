@@ -215,9 +215,10 @@ class IdentifyResponse(BaseModel):
     )
     freed_margin_nats: float | None = Field(
         None,
-        description="the best near rival's score less the answer's with every sensor term (each encoder's offset "
-        "and gain, the camera frame's tilt, its lever arm) freed for each alike, nats; geometry certifies only where "
-        "it is >= -ln 3 (no rival ahead by 3:1 odds); None where the declared margin could not certify (camera path)",
+        description="the best near rival's score less the answer's with every sensor term freed for each alike "
+        "(camera: each encoder's offset and gain, the camera frame's tilt, its lever arm, its clock; IMU: the IMU's "
+        "tilt), nats; the answer certifies only where it is >= -ln 3 (no rival ahead by 3:1 odds); None where the "
+        "declared margin could not certify",
     )
     freed_rival: str | None = Field(None, description="that rival's code")
     camera_mount_error_m: list[float] | None = Field(

@@ -17,8 +17,10 @@ are in units of the per-frame height noise.
 **Evidence.** The answer's margin over every rival its search scored as it scored the
 answer: geometry on the camera path (GEOMETRY_MARGIN_NATS, over a complete refitted set,
 with no near rival clearly ahead once every sensor term is freed for each: freed_rivals),
-proprioception without a position (PROPRIOCEPTIVE_MARGIN_NATS), or a physics replay in
-the simulator's world (replay).
+proprioception without a position (PROPRIOCEPTIVE_MARGIN_NATS, with no near rival clearly
+ahead once the IMU's tilt is freed for each: imu_freed_rivals), or a physics replay in
+the simulator's world (replay). Each margin is read at the evidence the recording holds
+(Consistency.noise_scale).
 
 `verdict` turns the two into what the answer says: certified, and by what, or why not.
 """

@@ -162,6 +162,22 @@ def fit_tilt(
     It runs on the code's heights taken from secants (TiltSecant's, for one code: three
     kinematics passes instead of one an evaluation), then is polished, and scored, on the
     exact heights from a simplex POLISH_SIMPLEX of the spread across."""
+    near = secant_tilt(frames, code, sigma_m, imu, start_rad)
+    polish = POLISH_SIMPLEX * np.maximum(_spread(imu), 1e-9)
+    fit = _nelder_mead(lambda tilt: tilted_score(frames, code, sigma_m, imu, tilt), near, polish)
+    return fit.x, float(fit.fun)
+
+
+def tilted_score(frames: Frames, code: RobotCode, sigma_m: float, imu: ImuModel, tilt_rad: np.ndarray) -> float:
+    """The code's pair score with the recording corrected by tilt_rad, plus the tilt's prior."""
+    return code_score(untilted_frames(frames, tilt_rad), code, sigma_m) + tilt_prior_nats(tilt_rad, imu)
+
+
+def secant_tilt(
+    frames: Frames, code: RobotCode, sigma_m: float, imu: ImuModel, start_rad: np.ndarray | None = None
+) -> np.ndarray:
+    """fit_tilt's first stage: the tilt that minimises the code's score on heights taken
+    from secants (three kinematics passes), from start_rad (default level)."""
     spread = np.maximum(_spread(imu), 1e-9)
     level = [_code_heights(z, q, code) for z, q in zip(frames.z_rows, frames.joints)]
     slopes = [
@@ -176,15 +192,10 @@ def fit_tilt(
             cost += _score_heights(h + turn[:, :1] * sx + turn[:, 1:] * sy, sigma_m)
         return cost
 
-    def cost(tilt: np.ndarray) -> float:
-        return code_score(untilted_frames(frames, tilt), code, sigma_m) + tilt_prior_nats(tilt, imu)
-
     start = np.zeros(len(spread))
     if start_rad is not None:
         start[:2] = start_rad[:2]
-    near = _nelder_mead(secant_cost, start, spread).x
-    fit = _nelder_mead(cost, near, POLISH_SIMPLEX * spread)
-    return fit.x, float(fit.fun)
+    return _nelder_mead(secant_cost, start, spread).x
 
 
 def _nelder_mead(cost, start: np.ndarray, size: np.ndarray) -> optimize.OptimizeResult:

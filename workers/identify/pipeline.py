@@ -34,6 +34,7 @@ from morphid.workers.identify.certificate import (
 from morphid.workers.identify.encoder_offsets import TermPriors
 from morphid.workers.identify.freed_rivals import freed_margin
 from morphid.workers.identify.height_noise import HeightNoise
+from morphid.workers.identify.imu_freed_rivals import imu_freed_margin
 from morphid.workers.identify.prior import Prior
 from morphid.workers.identify.recording import Trial
 from morphid.workers.identify.replay import replay_evidence
@@ -101,9 +102,12 @@ def _with_position(
 def _without_position(
     result: SearchResult, settings: IdentifySettings, noise: HeightNoise, start_s: float
 ) -> Identification:
-    """The IMU path's answer certified: consistent, and its margin, at the evidence the
-    recording holds, rules out every rival."""
+    """The IMU path's answer certified: consistent, its margin, at the evidence the
+    recording holds, ruling out every rival, and no near rival ahead with the IMU's tilt
+    freed for each (imu_freed_rivals)."""
     consistency = imu_consistency(result, settings, noise)
-    evidence = (("proprioception", result.margin_nats / consistency.noise_scale >= PROPRIOCEPTIVE_MARGIN_NATS),)
+    ahead = result.margin_nats / consistency.noise_scale >= PROPRIOCEPTIVE_MARGIN_NATS
+    freed = imu_freed_margin(result, settings, noise) if ahead and consistency.consistent else None
+    evidence = (("proprioception", freed is not None and freed.nats >= FREED_MARGIN_NATS),)
     said = verdict(consistency, True, evidence, False)
-    return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0, None)
+    return Identification(result, consistency, said, None, time.process_time() - start_s, 0.0, freed)
