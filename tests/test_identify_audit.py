@@ -84,6 +84,10 @@ def test_an_imu_tilt_a_wrong_code_leant_with_is_caught_with_the_tilt_freed_for_e
         answer, _ = identify_bag(session, write_ros2(changed, tmp_path / f"{s}"), streams, settings)
         assert str(answer.code) == job.code or not answer.certified, (size, str(answer.code), answer.margin_nats)
         if size == TILT_FOOLED_DEG:
-            assert str(answer.code) != job.code and answer.consistency.consistent and answer.margin_nats > PROPRIOCEPTIVE_MARGIN_NATS
+            assert (
+                str(answer.code) != job.code
+                and answer.consistency.consistent
+                and answer.margin_nats > PROPRIOCEPTIVE_MARGIN_NATS
+            )
             freed = imu_freed_margin(answer.search, settings, HeightNoise.of(settings))
             assert str(freed.rival) == job.code and freed.nats < -100.0, freed
