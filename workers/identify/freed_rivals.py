@@ -32,6 +32,7 @@ its encoders' offsets alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -84,10 +85,12 @@ class FreedFit:
         self._turned = joints - joints.mean(axis=0)  # a gain scales the angle about the recording's mean
         self._rows = [base_rows(t.base_position, t.base_orientation) for t in trials] if freed.tilt_std_rad else []
         self._lever = lever_columns(self._frames) if freed.lever_std_m else np.zeros((self._frames.count, 0))
-        self._velocity = np.concatenate(
-            [np.gradient(q.astype(np.float64), SUBSTEP_S, axis=0) for q in self._frames.joints]
-        )
-        self._times = np.concatenate([SUBSTEP_S * np.arange(len(q)) for q in self._frames.joints])
+        self._clocked = bool(freed.clock_std_s or freed.rate_std)
+        if self._clocked:
+            self._velocity = np.concatenate(
+                [np.gradient(q.astype(np.float64), SUBSTEP_S, axis=0) for q in self._frames.joints]
+            )
+            self._times = np.concatenate([SUBSTEP_S * np.arange(len(q)) for q in self._frames.joints])
         spreads = [
             (freed.gain_std, len(joints.T)),
             (freed.tilt_std_rad, 2),
@@ -114,11 +117,12 @@ class FreedFit:
             if self._freed.tilt_std_rad:
                 columns.append(tilt_columns(self._rows, self._trials, leg, code))
             columns.append(self._lever)
-            late = -np.sum(fitted.own * self._velocity[:, 3 * leg : 3 * leg + 3], axis=1)  # m per s of lateness
-            if self._freed.clock_std_s:
-                columns.append(late[:, None])
-            if self._freed.rate_std:
-                columns.append((late * self._times)[:, None])
+            if self._clocked:
+                late = -np.sum(fitted.own * self._velocity[:, 3 * leg : 3 * leg + 3], axis=1)  # m per s late
+                if self._freed.clock_std_s:
+                    columns.append(late[:, None])
+                if self._freed.rate_std:
+                    columns.append((late * self._times)[:, None])
             self._legs[key] = replace(fitted, shared=np.hstack(columns))
         return self._legs[key]
 
@@ -157,11 +161,16 @@ class FreedMargin:
     rival: RobotCode | None  # that rival
 
 
+def lead_over_near_rivals(result: SearchResult, freed_nll: Callable[[RobotCode], float]) -> FreedMargin:
+    """The answer's lead over its near rivals, each scored by freed_nll (a code's negative
+    log-likelihood with the freed terms fitted for it), the answer alike: either path's."""
+    own = freed_nll(result.code)
+    scored = [(freed_nll(code) - own, code) for code in near_rivals(result)]
+    nats, rival = min(scored, key=lambda s: s[0], default=(math.inf, None))
+    return FreedMargin(nats, rival)
+
+
 def freed_margin(result: SearchResult, priors: TermPriors) -> FreedMargin:
     """The answer's lead over its near rivals with every sensor term freed for each; trials
     on the answer's clock."""
-    fit = FreedFit(result.trials, priors, EVERY_TERM)
-    own = fit.nll(result.code)
-    scored = [(fit.nll(code) - own, code) for code in near_rivals(result)]
-    nats, rival = min(scored, key=lambda s: s[0], default=(math.inf, None))
-    return FreedMargin(nats, rival)
+    return lead_over_near_rivals(result, FreedFit(result.trials, priors, EVERY_TERM).nll)

@@ -23,7 +23,7 @@ import math
 from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.morphology import RobotCode
 from morphid.schemas.world import ImuModel
-from morphid.workers.identify.freed_rivals import FreedMargin, near_rivals
+from morphid.workers.identify.freed_rivals import FreedMargin, lead_over_near_rivals
 from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.heights import Frames
 from morphid.workers.identify.imu_mount_tilt import secant_tilt, tilted_score
@@ -43,7 +43,4 @@ def imu_freed_margin(result: SearchResult, settings: IdentifySettings, noise: He
         tilt = secant_tilt(frames, code, noise.relative_m, imu, start)
         return tilted_score(frames, code, noise.relative_m, imu, tilt)
 
-    own = freed(result.code)
-    scored = [(freed(code) - own, code) for code in near_rivals(result)]
-    nats, rival = min(scored, key=lambda s: s[0], default=(math.inf, None))
-    return FreedMargin(nats, rival)
+    return lead_over_near_rivals(result, freed)
