@@ -368,7 +368,13 @@ def main_audit(
     """bench/identify.py --audit [--departures NAMES]."""
     start = time.perf_counter()
     departures = chosen(names)
-    rows = run_robots(robots, seed, workers, functools.partial(run_robot, departures=departures), trials)
+
+    def saved(rows: list[dict]) -> None:
+        if json_path:
+            document = {"seed": seed, "trials": trials, "summaries": summary(rows, departures), "rows": rows}
+            json_path.write_text(json.dumps(document, indent=1))
+
+    rows = run_robots(robots, seed, workers, functools.partial(run_robot, departures=departures), trials, saved)
     summaries = summary(rows, departures)
     print(
         f"{'departure':<40} {'size':>8} {'robots':>6} {'exact':>6} {'cert':>6} {'wrong+cert':>10} "
@@ -381,9 +387,5 @@ def main_audit(
             f"{s['certified']:>6.2f} {s['wrong_certified']:>10} {best:>22} {_nats(s['best_wrong_freed_margin']):>17}"
         )
     print(f"{time.perf_counter() - start:.0f} s")
-    if json_path:
-        json_path.write_text(
-            json.dumps({"seed": seed, "trials": trials, "summaries": summaries, "rows": rows}, indent=1)
-        )
     if plot_path:
         plot(summaries, plot_path, trials, departures)

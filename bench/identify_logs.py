@@ -116,9 +116,17 @@ def robot_trace(session: PhysicsSession, job: Job, trial: int = 0) -> PhysicsTra
     )
 
 
-def run_robots(robots: int, seed: int, workers: int, run: Callable[[Job], list[dict]], trials: int = 1) -> list[dict]:
+def run_robots(
+    robots: int,
+    seed: int,
+    workers: int,
+    run: Callable[[Job], list[dict]],
+    trials: int = 1,
+    saved: Callable[[list[dict]], None] | None = None,
+) -> list[dict]:
     """`run`'s rows for `robots` robots drawn with morphid's sampling, `workers` at a time,
-    progress printed as they come."""
+    progress printed as they come, and handed to `saved` after each robot so that a run of
+    hours stopped part way still leaves the robots it finished."""
     with PhysicsSession() as session:
         accepted, _ = take_accepted(session, robots, seed)
     jobs = [Job(i, str(result.code), result.posture, seed, trials) for i, (_, result) in enumerate(accepted)]
@@ -128,6 +136,8 @@ def run_robots(robots: int, seed: int, workers: int, run: Callable[[Job], list[d
             rows += part
             wrong = sum(r["certified"] and not r["exact"] for r in rows if not r.get("fell"))
             print(f"  {done}/{robots} robots, {wrong} certified and wrong", flush=True)
+            if saved:
+                saved(rows)
     return rows
 
 
