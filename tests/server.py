@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -53,12 +54,20 @@ class Server:
         self.process.wait()
 
     def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGTERM)
+        """SIGTERM to the server alone, as Docker and Kubernetes send it: its shutdown takes
+        its local Ray down. Sent to the whole group, Ray's own processes die under the
+        server's feet and its shutdown waits out Ray's timeouts (12-38 s, where this takes
+        3). Whatever is left in the group after it is killed."""
+        if self.process is None:
+            return
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
             try:
                 self.process.wait(timeout=30)
             except subprocess.TimeoutExpired:
-                self.kill()
+                pass
+        with contextlib.suppress(ProcessLookupError):
+            self.kill()
 
 
 @pytest.fixture(scope="module", name="server")
