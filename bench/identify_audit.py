@@ -289,6 +289,9 @@ def run_robot(job: Job, departures: tuple[Departure, ...] = DEPARTURES) -> list[
                             "freed_margin": None if answer.freed is None else answer.freed.nats,
                             "noise_scale": answer.consistency.noise_scale,
                             "residual_inflation": answer.consistency.residual_inflation,
+                            "tilt_nats": answer.consistency.tilt_nats,
+                            "mount_nats": answer.consistency.mount_nats,
+                            "redeclared": answer.redeclared is not None,
                             "seconds": answer.seconds,
                         }
                     )

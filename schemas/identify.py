@@ -226,6 +226,17 @@ class IdentifyResponse(BaseModel):
         description="where the camera fits best less where it was declared, along the body's x and y, m: add it to "
         "the stream map's pose.mount.translation_m",
     )
+    redeclared_tilt_rad: list[float] | None = Field(
+        None,
+        description="where the answer was certified on the recording declared again: the camera frame turned by "
+        "this about its x and y levels it (the tilt test measured it on a first answer it refused), rad; None: "
+        "certified as declared, or not certified",
+    )
+    redeclared_mount_m: list[float] | None = Field(
+        None,
+        description="and the camera this far from the stream map's mount along the body's x and y (the mount test "
+        "measured it), m: add it to pose.mount.translation_m; zeros where only the tilt was redeclared",
+    )
     replay_error: float | None = Field(
         None, description="RMS replay residual in units of the noise (floor 1 mm / 1 mrad); with dynamics 'simulator'"
     )

@@ -12,7 +12,7 @@ from morphid.schemas.identify import IdentifySettings
 from morphid.schemas.noise import NoiseModel
 from morphid.schemas.world import SUBSTEP_S, Dynamics, SensorModel
 from morphid.workers.babbling import babble_in_world
-from morphid.workers.identify import Trial, identify
+from morphid.workers.identify import Trial, camera_search, identify
 from morphid.workers.identify.certificate import (
     CAMERA_SUPPORT_RMS_LIMIT,
     GEOMETRY_MARGIN_NATS,
@@ -21,6 +21,7 @@ from morphid.workers.identify.certificate import (
     OFFSETS_CHI2_LIMIT,
     TILT_NATS_LIMIT,
     Consistency,
+    camera_consistency,
 )
 from morphid.workers.identify.encoder_offsets import TermPriors
 from morphid.workers.identify.freed_rivals import EVERY_TERM, FreedFit
@@ -115,19 +116,55 @@ def test_a_camera_that_jumps_is_refused_even_when_the_answer_is_right(session, r
     assert not result.certified and result.stopped == "inconsistent"
 
 
-def test_a_slope_the_offsets_can_follow_is_refused_by_the_tilt_test(session, robot):
+def test_a_slope_the_offsets_can_follow_is_refused_by_the_tilt_test_then_certified_levelled(session, robot):
     """The failing case first: a frame tilted 1 deg with 1 deg encoder offsets declared.
     The offsets bend the answer's legs to the slope within their spread and its support
-    looks fine, so those checks alone would let it through; the tilt test refuses it."""
+    looks fine, so those checks alone would let it through; the tilt test refuses it as
+    declared. The tilt it measured is then declared (redeclared): levelled, the recording
+    is one the model covers, and the answer is certified there, saying so."""
     trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
     settings = IdentifySettings(noise=CAMERA, encoder_offset_std_rad=math.radians(1.0), pose_drift_m=0.01)
     level = identify(session, [trial], settings)
-    result = identify(session, [_tilted(trial, 1.0)], settings)
-    assert level.certified and level.consistency.tilt_nats < TILT_NATS_LIMIT
-    fitted = result.consistency
-    assert fitted.offsets_chi2 <= OFFSETS_CHI2_LIMIT and fitted.support_rms <= CAMERA_SUPPORT_RMS_LIMIT
-    assert fitted.tilt_nats > TILT_NATS_LIMIT
-    assert not result.certified and result.stopped == "inconsistent"
+    assert level.certified and level.consistency.tilt_nats < TILT_NATS_LIMIT and level.redeclared is None
+    tilted = [_tilted(trial, 1.0)]
+    noise = HeightNoise.of(settings)
+    declared = camera_consistency(camera_search.search(tilted, settings, noise), settings, noise)
+    assert declared.offsets_chi2 <= OFFSETS_CHI2_LIMIT and declared.support_rms <= CAMERA_SUPPORT_RMS_LIMIT
+    assert declared.tilt_nats > TILT_NATS_LIMIT and not declared.consistent
+    result = identify(session, tilted, settings)
+    assert result.certified and str(result.code) == str(robot[1].code)
+    about_x, about_y = result.redeclared.tilt_rad
+    assert -1.3 < math.degrees(about_x) < -0.7 and abs(math.degrees(about_y)) < 0.3  # it levels the 1 deg turn
+    assert result.redeclared.lever_m == (0.0, 0.0) and result.consistency.tilt_nats < TILT_NATS_LIMIT
+
+
+@pytest.mark.parametrize(
+    "departure, sizes",
+    [("tilt_deg", (0.5, 2.0, 4.0)), ("mount_cm", (1.0, 3.0))],
+)
+def test_a_frame_tilted_or_a_mount_moved_from_small_to_large_is_right_or_refused(session, robot, departure, sizes):
+    """Each size of the two departures a redeclaration takes out: every certified answer
+    is the robot, and where the declared answer was refused and the redeclared one
+    certified, the redeclaration measured the departure it took out."""
+    trial, _ = _recorded(session, robot, sensors=SensorModel(noise=CAMERA), steps=10)
+    turned = Rotation.from_quat(trial.base_orientation)
+    redeclared = 0
+    for size in sizes:
+        if departure == "tilt_deg":
+            changed = _tilted(trial, size)
+        else:  # the base as a camera mounted `size` cm further along x than declared puts it
+            changed = replace(trial, base_position=trial.base_position + turned.apply([size / 100, 0.0, 0.0]))
+        result = identify(session, [changed], IdentifySettings(noise=CAMERA))
+        assert not result.certified or str(result.code) == str(robot[1].code), (size, result.stopped)
+        if result.redeclared is not None:
+            redeclared += 1
+            measured = (
+                -math.degrees(result.redeclared.tilt_rad[0])
+                if departure == "tilt_deg"
+                else 100 * result.redeclared.lever_m[0]
+            )
+            assert abs(measured - size) < 0.3 * size, (size, result.redeclared)
+    assert redeclared >= 1  # the construction certifies, not only refuses
 
 
 def test_noise_beyond_what_certificates_were_measured_at_certifies_nothing(session, robot):

@@ -20,6 +20,7 @@ from morphid.schemas.morphology import RobotCode
 from morphid.schemas.streams import StreamReport
 from morphid.workers.identify.certificate import Consistency, Verdict
 from morphid.workers.identify.freed_rivals import FreedMargin
+from morphid.workers.identify.redeclared import Redeclaration
 from morphid.workers.identify.replay import ReplayEvidence
 from morphid.workers.identify.search_result import REPORTED_PER_LEG, LegCandidate, SearchResult
 
@@ -38,6 +39,7 @@ class Identification:
     kinematic_s: float  # CPU seconds of the search and the consistency checks
     replay_s: float  # CPU seconds of the replays
     freed: FreedMargin | None  # the camera path's freed ranking, where the declared margin would certify
+    redeclared: Redeclaration | None = None  # what the recording was declared again with (redeclared)
 
     @property
     def code(self) -> RobotCode:
@@ -123,6 +125,8 @@ class Identification:
             freed_margin_nats=None if self.freed is None else self.freed.nats,
             freed_rival=None if self.freed is None or self.freed.rival is None else str(self.freed.rival),
             camera_mount_error_m=None if error is None else list(error),
+            redeclared_tilt_rad=None if self.redeclared is None else list(self.redeclared.tilt_rad),
+            redeclared_mount_m=None if self.redeclared is None else list(self.redeclared.lever_m),
             replay_error=self.replay_error,
             threshold=self.threshold,
             replays=self.replays,

@@ -29,7 +29,7 @@ TILT_PRIOR_STD_RAD = math.radians(10.0)  # wide: any way a camera could be mount
 @dataclass(frozen=True)
 class TiltTest:
     nats: float  # the tilted fit's negative log-likelihood below the level one's
-    tilt_rad: float  # the fitted tilt
+    tilt_rad: tuple[float, float]  # the fitted tilt about the frame's x and y
 
 
 def tilt_columns(rows: list[np.ndarray], trials: list[Trial], leg: int, code: LegCode) -> np.ndarray:
@@ -51,4 +51,4 @@ def tilt_test(trials: list[Trial], code: RobotCode, priors: TermPriors) -> TiltT
     frames = Frames([r[2] for r in rows], [t.joint_positions for t in trials])
     tilts = [tilt_columns(rows, trials, k, leg) for k, leg in enumerate(code.legs)]
     nats, tilt = with_shared_terms(frames, code, priors, tilts, np.full(2, 1.0 / TILT_PRIOR_STD_RAD**2))
-    return TiltTest(nats, float(np.hypot(*tilt)))
+    return TiltTest(nats, (float(tilt[0]), float(tilt[1])))

@@ -89,6 +89,7 @@ class Consistency:
     below_fraction: float  # of leg-frames (the body's, without a position) more than BELOW_STDS under the ground
     offsets_chi2: float = 0.0  # the fitted encoder offsets squared in units of their declared spread; 0: none
     tilt_nats: float = 0.0  # how much better a tilted camera frame fits (camera_tilt)
+    tilt_rad: tuple[float, float] | None = None  # the tilt that fits best, about the frame's x and y
     mount_nats: float = 0.0  # how much better a camera mounted elsewhere fits (camera_mount)
     mount_error_m: tuple[float, float] | None = None  # where the camera fits best less where it was declared
     encoder_nats: float = 0.0  # how much better the encoders fit freed (encoder_test); reported, not a limit
@@ -173,6 +174,7 @@ def camera_consistency(result: SearchResult, settings: IdentifySettings, noise: 
         residual_inflation=variance_inflation([s.mean(axis=1) for s in support]),
         offsets_chi2=chi2,
         tilt_nats=tilt.nats,
+        tilt_rad=tilt.tilt_rad,
         mount_nats=mount.nats,
         mount_error_m=mount.error_m,
         encoder_nats=encoders,

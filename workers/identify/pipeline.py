@@ -12,15 +12,21 @@ says what the evidence certifies:
   Neither is sound above MAX_CERTIFIED_HEIGHT_NOISE_M;
 - IMU: **proprioception**, the margin over every rival the search scored.
 
+A camera answer refused by a test that measured a term the declaration lacks (the
+frame's tilt, the mount's lever arm) is searched and certified again on the recording
+declared with that term (redeclared), a few rounds at most; an answer found so stands
+only if it is certified, and says what was redeclared.
+
 The settings' noise is read once, into a HeightNoise every stage asks.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
-from morphid.schemas.identify import IdentifySettings
+from morphid.schemas.identify import IdentifySettings, Stopped
 from morphid.workers.identify import camera_search, imu_search
 from morphid.workers.identify.answer import Identification
 from morphid.workers.identify.certificate import (
@@ -37,6 +43,7 @@ from morphid.workers.identify.height_noise import HeightNoise
 from morphid.workers.identify.imu_freed_rivals import imu_freed_margin
 from morphid.workers.identify.prior import Prior
 from morphid.workers.identify.recording import Trial
+from morphid.workers.identify.redeclared import REDECLARATIONS, Redeclaration, redeclaration
 from morphid.workers.identify.replay import replay_evidence
 from morphid.workers.identify.search_result import SearchResult
 from morphid.workers.sim import PhysicsSession
@@ -58,7 +65,21 @@ def identify(
     if settings.ignore_base_position or any(t.base_position is None for t in trials):
         return _without_position(imu_search.search(trials, settings, noise), settings, noise, start)
     result = camera_search.search(trials, settings, noise, prior)
-    return _with_position(session, trials, result, settings, noise, prior, start)
+    declared = _with_position(session, trials, result, settings, noise, prior, start)
+    answer, redeclared = declared, None
+    for _ in range(REDECLARATIONS):
+        measured = redeclaration(answer.consistency) if answer.stopped is Stopped.INCONSISTENT else None
+        if measured is None:
+            break
+        redeclared = measured if redeclared is None else redeclared.then(measured)
+        levelled = redeclared.trials(trials)
+        again = camera_search.search(levelled, settings, noise, prior)
+        answer = _with_position(session, levelled, again, settings, noise, prior, start, redeclared)
+        if answer.certified:
+            return answer
+    if answer is declared:
+        return declared
+    return replace(declared, kinematic_s=time.process_time() - start - declared.replay_s)
 
 
 def check_trials(trials: list[Trial], settings: IdentifySettings) -> None:
@@ -77,14 +98,16 @@ def _with_position(
     noise: HeightNoise,
     prior: Prior | None,
     start_s: float,
+    redeclared: Redeclaration | None = None,
 ) -> Identification:
     """The camera path's answer certified: consistent, and its margin (geometry, at the
-    noise the recording has, which the freed ranking must not overturn) or, in the
-    simulator's world, its replay rules out the rest. start_s: the process time the
-    search began at."""
+    noise the recording has, which the freed ranking must not overturn; on a redeclared
+    recording also paying for what the redeclaration measured) or, in the simulator's
+    world, its replay rules out the rest. start_s: the process time the search began at."""
     consistency = camera_consistency(result, settings, noise)
     certifiable = noise.camera_certifiable
-    ahead = result.margin_nats / consistency.noise_scale >= GEOMETRY_MARGIN_NATS and result.complete
+    threshold = GEOMETRY_MARGIN_NATS + (0.0 if redeclared is None else redeclared.chance_nats)
+    ahead = result.margin_nats / consistency.noise_scale >= threshold and result.complete
     freed = freed_margin(result, TermPriors.of(settings, noise)) if ahead and consistency.consistent else None
     kinematic_s = time.process_time() - start_s
     replay = None
@@ -96,7 +119,7 @@ def _with_position(
     )
     said = verdict(consistency, certifiable, evidence, replay is not None and replay.strayed)
     replay_s = time.process_time() - start_s - kinematic_s
-    return Identification(result, consistency, said, replay, kinematic_s, replay_s, freed)
+    return Identification(result, consistency, said, replay, kinematic_s, replay_s, freed, redeclared)
 
 
 def _without_position(
