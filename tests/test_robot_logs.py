@@ -135,20 +135,25 @@ def test_one_joint_reading_wrong_shows_in_the_encoder_statistic(trace, logs, fol
     assert off["encoder_nats"] > as_declared["encoder_nats"] + 20.0, (off["encoder_nats"], as_declared["encoder_nats"])
 
 
-def test_a_camera_world_tilted_against_gravity_is_levelled_by_the_imu(trace, capsys, tmp_path):
+def test_a_camera_world_tilted_against_gravity_is_levelled_by_the_imu_or_by_the_tilt_it_measures(
+    trace, capsys, tmp_path
+):
     """A tracking camera whose world is turned 4 deg against gravity puts the ground on a
-    slope: on its own the answer is refused (the tilt test); with the IMU's gravity
-    (`gravity: imu`) the world is levelled and the answer certified."""
+    slope. With the IMU's gravity (`gravity: imu`) the world is levelled as read and the
+    answer certified as declared; on its own the tilt test refuses it as declared and
+    measures the tilt, and the recording levelled by it (redeclared) certifies, saying so."""
     tilted = make_logs(trace[1], Loggers(camera_world_tilt_rad=math.radians(4.0)), np.random.default_rng(SEED))
     write_ros2(tilted, tmp_path / "bag")
-    for gravity, certified in (("pose", False), ("imu", True)):
+    answers = {}
+    for gravity in ("pose", "imu"):
         (tmp_path / "map.yaml").write_text(yaml.safe_dump(stream_map(tilted, gravity=gravity)))
-        answer = _answer(capsys, str(tmp_path / "bag"), "--streams", str(tmp_path / "map.yaml"), *CAMERA_WORLD)
-        assert answer["certified"] is certified, (gravity, answer)
-        if certified:
-            assert answer["code"] == trace[0] and answer["tilt_nats"] < 15
-        else:
-            assert answer["stopped"] == "inconsistent"
+        answers[gravity] = _answer(
+            capsys, str(tmp_path / "bag"), "--streams", str(tmp_path / "map.yaml"), *CAMERA_WORLD
+        )
+        assert answers[gravity]["certified"] and answers[gravity]["code"] == trace[0], (gravity, answers[gravity])
+    assert "redeclared_tilt_rad" not in answers["imu"] and answers["imu"]["tilt_nats"] < 15  # None is left out
+    measured = math.degrees(math.hypot(*answers["pose"]["redeclared_tilt_rad"]))
+    assert abs(measured - 4.0) < 1.0, answers["pose"]["redeclared_tilt_rad"]
 
 
 def test_an_imu_alone_with_the_pose_left_out_of_the_map(trace, folder, capsys):
