@@ -1,9 +1,10 @@
 """identify on recordings from worlds that are not the simulator: bench/identify.py --world.
 
 Each class changes one thing a real robot changes (schemas.world), or all of them at once;
-"tilted_camera" is one the world model does not cover (the camera's frame turned 3 deg
-about a random horizontal axis, so the ground is a slope in the recording), where
-refusing is the right answer. Robots are drawn with morphid's own sampling from the
+"tilted_camera" is one the declared model does not cover (the camera's frame turned 3 deg
+about a random horizontal axis, so the ground is a slope in the recording): refused as
+declared, and then either refused or certified on the recording levelled by the tilt its
+test measured (redeclared); certified and wrong is the one wrong outcome. Robots are drawn with morphid's own sampling from the
 seed, each babbled one trial per physics world (babble_in_world) and seen through the
 class's sensors with camera-and-encoder noise on top.
 """
