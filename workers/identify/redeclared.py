@@ -5,7 +5,8 @@ Two consistency tests fit a term the declared model lacks: the camera frame's ti
 refuses the answer, the recording departs from its declaration along that term, and the
 test has measured by how much. A tracking camera whose world frame starts a degree off
 gravity, or a mount measured a centimetre off, is then refused for ever, with every answer
-right (bench/identify.py --audit: 0 of 16 certified at 0.5-2 deg and at 1-2 cm).
+right (bench/identify.py --audit, 36 robots: a world tilted 0.5-2 deg 0.00 certified, a
+mount 1 / 2 cm off 0.44 / 0.06).
 
 The construction does not ask which departure it was. The recording is declared again
 with the measured term taken out (the frame levelled by the fitted tilt, the base moved
@@ -14,7 +15,7 @@ complete search, every consistency test (the term's own, now with nothing left t
 the freed ranking (which frees tilt and lever arm for each near rival alike, so a wrong
 code whose own tilt was measured is compared with a truth given one too), and a margin
 that also pays for the measured terms: fitted on the same recording, k of them buy the
-answer up to chi^2_k's 99.9% point / 2 nats by chance (REDECLARED_NATS_PER_PARAMETERS).
+answer up to chi^2_k's 99.9% point / 2 nats by chance (Redeclaration.chance_nats).
 A term measured on a first answer is measured on that answer's code: where the departure
 is large, that code is wrong and has absorbed part of it (a frame turned 4 deg measured
 0.7 deg), so the recording declared with it can refuse again on the same term. The
